@@ -1,0 +1,1 @@
+"""The operator's live dashboard (viser): reads station snapshots, sends operator intents."""
