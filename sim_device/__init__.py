@@ -1,1 +1,1 @@
-"""The emulated vehicle: firmware emulator, the numpy plant ("truth" physics), wind field and mocap emulator."""
+"""The emulated vehicle: firmware emulator, numpy plant ("truth" physics), wind, mocap emulator."""

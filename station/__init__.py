@@ -1,1 +1,1 @@
-"""The ground station: vehicle parameters, the controller's model, estimation, control, safety and the CLI."""
+"""The ground station: vehicle parameters, model, estimation, control, safety and the CLI."""

@@ -1,4 +1,4 @@
-"""Errors a user can cause and fix (bad file, bad value); the CLI prints them without a traceback."""
+"""Errors a user can cause and fix (bad file, bad value): printed without a traceback."""
 
 from __future__ import annotations
 
