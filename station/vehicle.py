@@ -130,6 +130,17 @@ class VehicleParams:
             return ("thrust_n", "delta_x_m", "delta_y_m")
         return ("thrust_left_n", "thrust_right_n", "gondola_x_m")
 
+    def input_bounds_si(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """Lower and upper bounds of the controller's inputs, SI, in `input_names` order."""
+        if self.arm is not None:
+            f_lo, f_hi = (v * GF_TO_N for v in self.arm.thrust_range_gf)
+            d = self.arm.delta_limit_mm * 1e-3
+            return (f_lo, -d, -d), (f_hi, d, d)
+        assert self.gondola is not None
+        f_lo, f_hi = (v * GF_TO_N for v in self.gondola.thrust_range_gf)
+        x_lo, x_hi = self.gondola.gondola_x_range_m
+        return (f_lo, f_lo, x_lo), (f_hi, f_hi, x_hi)
+
 
 def vehicles_dir() -> Path:
     return Path(str(resources.files("station") / "vehicles"))
