@@ -1,0 +1,57 @@
+"""The one lifecycle every estimator and controller shares (DESIGN.md, example 9).
+
+Build from settings, `setup()` once (build or load compiled solvers), then `step(...)` each tick
+with the time passed in. Each step returns its result with `SolveStats`, so the station can swap
+MHE-MPC, PID and open loop by configuration and act on solver trouble without exceptions: a failed
+or infeasible solve is a status, never an exception into the control loop, never a non-finite
+command.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SolveStats:
+    solve_time_ms: float = 0.0
+    iterations: int = 0
+    status: str = "ok"
+    """"ok", or a short reason an operator can read ("max iterations", "infeasible", ...)."""
+    success: bool = True
+
+
+@dataclass(frozen=True)
+class StateEstimate:
+    """What the estimator tells the controller: x̂ (12, SI, NED) and the wind v̂_w (3, NED, m/s)."""
+
+    x: np.ndarray
+    wind_ned_mps: np.ndarray
+    stats: SolveStats = field(default_factory=SolveStats)
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """The command u, SI, in `VehicleParams.input_names` order; always finite and within bounds."""
+
+    u: np.ndarray
+    stats: SolveStats = field(default_factory=SolveStats)
+    predicted_x: np.ndarray | None = None
+    """The predicted state trajectory (M+1, 12), for the dashboard; None where not applicable."""
+
+
+class Estimator(Protocol):
+    def setup(self) -> None: ...
+
+    def step(self, pose: np.ndarray, u_applied: np.ndarray, t_s: float) -> StateEstimate:
+        """pose = [p_ned_m (3), euler_rad (3)] from motion capture; u_applied = last command, SI."""
+        ...
+
+
+class Controller(Protocol):
+    def setup(self) -> None: ...
+
+    def step(self, estimate: StateEstimate, t_s: float) -> ControlOutput: ...
