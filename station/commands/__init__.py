@@ -6,4 +6,6 @@ These modules are the composition root: they alone (with `station.lockstep` and
 
 from __future__ import annotations
 
-COMMANDS: list = []
+from station.commands import keygen
+
+COMMANDS: list = [keygen]

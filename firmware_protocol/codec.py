@@ -1,0 +1,319 @@
+"""The one codec: frames messages with header, CRC and tag, and checks all of it on the way in.
+
+Frame layout and the CRC are described in `schema.py`. Decoding checks, in this order: size
+(TOO_SHORT / TOO_LONG), magic, version, flags, total length against payload_len, CRC (seeded with
+the schema hash), known message id, payload size for that id, signature (UNSIGNED when a key is
+configured and the frame is not signed, BAD_TAG when the tag is wrong or cannot be checked),
+payload values (enum members, finite floats), then freshness: per sender, the sequence must be
+newer than the last accepted one (serial-number arithmetic on 32 bits, so the counter may wrap:
+a frame is newer when it is 1..2**31-1 ahead) and the timestamp must not go backwards.
+
+`decode` raises only `DecodeError` subclasses; each has `.reason` (a `Reject`) and a message a
+person can read. `ReplayError.frame` is the authenticated frame that was only too old, so a
+station can accept an Identity answering its own Hello nonce from a rebooted device
+(`reset_peer(sender_id)`, then decode again).
+
+Threads: `encode` may be called from any thread; `decode` and `reset_peer` too (one lock guards
+the sequence counter and the replay state; nothing else is shared).
+"""
+
+from __future__ import annotations
+
+import hmac
+import struct
+import threading
+import zlib
+from dataclasses import dataclass
+from typing import Any
+
+from firmware_protocol.keys import generate_key, load_key, write_key
+from firmware_protocol.messages import MESSAGES, Reject, spec_of
+from firmware_protocol.schema import (
+    CRC_BYTES,
+    CRC_SEED,
+    FLAG_SIGNED,
+    HEADER,
+    HEADER_BYTES,
+    KEY_BYTES,
+    KNOWN_FLAGS,
+    MAGIC,
+    MAX_FRAME_BYTES,
+    MAX_PAYLOAD_BYTES,
+    MIN_FRAME_BYTES,
+    PROTOCOL_VERSION,
+    TAG_BYTES,
+)
+
+__all__ = [
+    "MAX_FRAME_BYTES",
+    "Codec",
+    "DecodeError",
+    "EncodeError",
+    "Frame",
+    "Header",
+    "Reject",
+    "decode_frame",
+    "encode_frame",
+    "generate_key",
+    "load_key",
+    "write_key",
+]
+
+_CRC = struct.Struct("<I")
+_SEQ_MOD = 1 << 32
+_SEQ_HALF = 1 << 31
+
+
+@dataclass(frozen=True, slots=True)
+class Header:
+    version: int
+    msg_id: int
+    flags: int
+    sender_id: int
+    sequence: int
+    timestamp_us: int
+    payload_len: int
+
+    @property
+    def signed(self) -> bool:
+        return bool(self.flags & FLAG_SIGNED)
+
+
+@dataclass(frozen=True, slots=True)
+class Frame:
+    header: Header
+    message: Any
+
+
+class DecodeError(Exception):
+    """A frame was refused; `.reason` says why in one word, str(error) in a sentence."""
+
+    reason: Reject
+
+    def __init__(self, reason: Reject, message: str) -> None:
+        super().__init__(message)
+        self.reason = reason
+
+
+class FramingError(DecodeError):
+    """Not a well-formed frame of this protocol version (magic, version, flags, sizes)."""
+
+
+class IntegrityError(DecodeError):
+    """The CRC does not match: corrupted, or the peer was built from other message definitions."""
+
+
+class UnknownMessageError(DecodeError):
+    """A well-formed frame of a message id this side does not know."""
+
+
+class AuthenticationError(DecodeError):
+    """Unsigned while a key is required, or the tag does not verify."""
+
+
+class PayloadError(DecodeError):
+    """An authentic frame whose payload holds an invalid value (enum, non-finite float)."""
+
+
+class ReplayError(DecodeError):
+    """An authentic frame that is not newer than the last accepted from its sender."""
+
+    def __init__(self, message: str, frame: Frame) -> None:
+        super().__init__(Reject.REPLAY, message)
+        self.frame = frame
+
+
+class EncodeError(ValueError):
+    """A message or header value that cannot be put on the wire (names the field)."""
+
+
+def _check_key(key: bytes | None) -> bytes | None:
+    if key is None:
+        return None
+    if not isinstance(key, bytes | bytearray) or len(key) != KEY_BYTES:
+        raise ValueError(f"a protocol key is {KEY_BYTES} bytes, got {key!r:.20}")
+    return bytes(key)
+
+
+def encode_frame(
+    message: Any, *, sender_id: int, sequence: int, timestamp_us: int, key: bytes | None = None
+) -> bytes:
+    """One frame carrying `message`; signed when `key` is given. No state (see Codec)."""
+    spec = spec_of(message)
+    try:
+        payload = spec.pack(message)
+    except ValueError as exc:
+        raise EncodeError(str(exc)) from None
+    flags = FLAG_SIGNED if key is not None else 0
+    try:
+        head = HEADER.pack(
+            MAGIC, PROTOCOL_VERSION, flags, spec.msg_id, sender_id, len(payload), sequence,
+            timestamp_us,
+        )  # fmt: skip
+    except struct.error as exc:
+        raise EncodeError(
+            f"{spec.name} header: sender_id 0..255, sequence 0..2**32-1 and timestamp_us "
+            f"0..2**64-1 expected, got {sender_id}, {sequence}, {timestamp_us} ({exc})"
+        ) from None
+    body = head + payload
+    body += _CRC.pack(zlib.crc32(body, CRC_SEED))
+    if key is not None:
+        body += hmac.digest(key, body, "sha256")[:TAG_BYTES]
+    return body
+
+
+def decode_frame(data: bytes | bytearray | memoryview, *, key: bytes | None = None) -> Frame:
+    """Check and decode one frame without replay state (see Codec.decode for the full check)."""
+    if not isinstance(data, bytes):
+        data = bytes(memoryview(data))  # memoryview: an int or str is a TypeError, not zeros
+    size = len(data)
+    if size < MIN_FRAME_BYTES:
+        raise FramingError(
+            Reject.TOO_SHORT,
+            f"frame of {size} bytes is shorter than the {MIN_FRAME_BYTES}-byte minimum",
+        )
+    if size > MAX_FRAME_BYTES:
+        raise FramingError(
+            Reject.TOO_LONG, f"frame of {size} bytes exceeds the {MAX_FRAME_BYTES}-byte maximum"
+        )
+    magic, version, flags, msg_id, sender_id, payload_len, sequence, timestamp_us = (
+        HEADER.unpack_from(data)
+    )
+    if magic != MAGIC:
+        raise FramingError(
+            Reject.BAD_MAGIC,
+            f"bad magic 0x{magic.hex()} (expected 0x{MAGIC.hex()}): not an RGBlimp frame",
+        )
+    if version != PROTOCOL_VERSION:
+        raise FramingError(
+            Reject.BAD_VERSION,
+            f"protocol version {version} is not supported (this side speaks {PROTOCOL_VERSION})",
+        )
+    if flags & ~KNOWN_FLAGS:
+        raise FramingError(Reject.BAD_FLAGS, f"unknown flag bits 0x{flags & ~KNOWN_FLAGS:02x} set")
+    if payload_len > MAX_PAYLOAD_BYTES:
+        raise FramingError(
+            Reject.TOO_LONG,
+            f"payload_len {payload_len} exceeds the {MAX_PAYLOAD_BYTES}-byte maximum",
+        )
+    signed = flags & FLAG_SIGNED
+    expected = HEADER_BYTES + payload_len + CRC_BYTES + (TAG_BYTES if signed else 0)
+    if size != expected:
+        raise FramingError(
+            Reject.LENGTH_MISMATCH,
+            f"frame is {size} bytes but its header announces {expected} "
+            f"(payload_len {payload_len}, {'signed' if signed else 'unsigned'})",
+        )
+    crc_end = HEADER_BYTES + payload_len
+    (crc,) = _CRC.unpack_from(data, crc_end)
+    if zlib.crc32(memoryview(data)[:crc_end], CRC_SEED) != crc:
+        raise IntegrityError(
+            Reject.CRC_MISMATCH,
+            "CRC mismatch: the frame is corrupted, or the peer uses other message definitions "
+            f"(this side's schema seed is 0x{CRC_SEED:08x})",
+        )
+    spec = MESSAGES.get(msg_id)
+    if spec is None:
+        raise UnknownMessageError(Reject.UNKNOWN_MESSAGE, f"unknown message id 0x{msg_id:02x}")
+    if payload_len != spec.size:
+        raise FramingError(
+            Reject.LENGTH_MISMATCH,
+            f"{spec.name} payload is {spec.size} bytes, frame carries {payload_len}",
+        )
+    if key is not None:
+        if not signed:
+            raise AuthenticationError(
+                Reject.UNSIGNED, f"unsigned {spec.name} refused: this side requires signed frames"
+            )
+        tag_end = crc_end + CRC_BYTES
+        tag = hmac.digest(key, memoryview(data)[:tag_end], "sha256")[:TAG_BYTES]
+        if not hmac.compare_digest(tag, data[tag_end:]):
+            raise AuthenticationError(
+                Reject.BAD_TAG, f"{spec.name} tag does not verify: wrong key or altered frame"
+            )
+    elif signed:
+        raise AuthenticationError(
+            Reject.BAD_TAG, f"signed {spec.name} cannot be verified: this side has no key"
+        )
+    try:
+        message = spec.unpack(memoryview(data)[HEADER_BYTES:crc_end])
+    except ValueError as exc:
+        raise PayloadError(Reject.BAD_PAYLOAD, f"invalid payload: {exc}") from None
+    header = Header(version, msg_id, flags, sender_id, sequence, timestamp_us, payload_len)
+    return Frame(header, message)
+
+
+class Codec:
+    """Encoder with its own sequence counter, and decoder with a replay window per sender.
+
+    `key` (32 bytes) signs every frame sent and makes unsigned frames refused. `first_sequence`
+    lets a restarted station continue above its previous run (e.g. derived from Unix time in ms),
+    since a peer keeps refusing sequences it has already seen from this sender id.
+    """
+
+    def __init__(self, sender_id: int, key: bytes | None = None, *, first_sequence: int = 0):
+        if not 0 <= sender_id <= 255:
+            raise ValueError(f"sender_id {sender_id} outside 0..255")
+        if not 0 <= first_sequence < _SEQ_MOD:
+            raise ValueError(f"first_sequence {first_sequence} outside 0..2**32-1")
+        self.sender_id = sender_id
+        self._key = _check_key(key)
+        self._next_sequence = first_sequence
+        self._peers: dict[int, tuple[int, int]] = {}
+        self._lock = threading.Lock()
+
+    @property
+    def signed(self) -> bool:
+        return self._key is not None
+
+    @property
+    def next_sequence(self) -> int:
+        return self._next_sequence
+
+    def encode(self, message: Any, *, timestamp_us: int) -> bytes:
+        """A frame for `message` with the next sequence number (wraps at 2**32)."""
+        with self._lock:
+            sequence = self._next_sequence
+            self._next_sequence = (sequence + 1) % _SEQ_MOD
+        return encode_frame(
+            message,
+            sender_id=self.sender_id,
+            sequence=sequence,
+            timestamp_us=timestamp_us,
+            key=self._key,
+        )
+
+    def decode(self, data: bytes | bytearray | memoryview) -> Frame:
+        """The checked frame; raises a DecodeError subclass (never anything else) on refusal."""
+        frame = decode_frame(data, key=self._key)
+        header = frame.header
+        with self._lock:
+            last = self._peers.get(header.sender_id)
+            if last is not None:
+                last_sequence, last_timestamp_us = last
+                ahead = (header.sequence - last_sequence) % _SEQ_MOD
+                if ahead == 0 or ahead >= _SEQ_HALF:
+                    raise ReplayError(
+                        f"{type(frame.message).__name__} from sender {header.sender_id} replayed "
+                        f"or too old: sequence {header.sequence}, last accepted {last_sequence}",
+                        frame,
+                    )
+                if header.timestamp_us < last_timestamp_us:
+                    raise ReplayError(
+                        f"{type(frame.message).__name__} from sender {header.sender_id} is older "
+                        f"than the last accepted: timestamp {header.timestamp_us} us < "
+                        f"{last_timestamp_us} us",
+                        frame,
+                    )
+            self._peers[header.sender_id] = (header.sequence, header.timestamp_us)
+        return frame
+
+    def reset_peer(self, sender_id: int) -> None:
+        """Forget the replay state of `sender_id` (it rebooted, proven by a fresh Identity)."""
+        with self._lock:
+            self._peers.pop(sender_id, None)
+
+    def last_accepted(self, sender_id: int) -> tuple[int, int] | None:
+        """(sequence, timestamp_us) of the last frame accepted from `sender_id`, if any."""
+        with self._lock:
+            return self._peers.get(sender_id)

@@ -1,0 +1,229 @@
+"""How a message's fields become bytes: field declarations, the `message` decorator, the registry.
+
+A message is a frozen dataclass whose fields are declared with the helpers below (`f32()`,
+`u16()`, `enum_u8(DeviceState)`, `array_u16(n)`...). The helper records the struct format code in
+the field's metadata, so the field list *is* the binary layout (little-endian, packed, in
+declaration order). The codec, the C generator and the golden vectors all read `MessageSpec`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import struct
+from collections.abc import Callable
+from typing import Any
+
+# struct code -> (C type, printable type name used in the schema text)
+C_TYPES = {
+    "B": "uint8_t",
+    "b": "int8_t",
+    "H": "uint16_t",
+    "h": "int16_t",
+    "I": "uint32_t",
+    "i": "int32_t",
+    "Q": "uint64_t",
+    "q": "int64_t",
+    "f": "float",
+}
+_INT_RANGES = {
+    code: (
+        (0, 2 ** (8 * struct.calcsize(code)) - 1)
+        if code.isupper()
+        else (-(2 ** (8 * struct.calcsize(code) - 1)), 2 ** (8 * struct.calcsize(code) - 1) - 1)
+    )
+    for code in "BbHhIiQq"
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class WireField:
+    """One field of a payload: name, struct code, element count (>1 = fixed array), enum type."""
+
+    name: str
+    code: str
+    count: int = 1
+    enum: type[enum.IntEnum] | None = None
+
+    @property
+    def size(self) -> int:
+        return struct.calcsize("<" + self.code) * self.count
+
+    def describe(self) -> str:
+        """Canonical text of the layout, part of the schema hash."""
+        text = f"{self.name}:{self.code}"
+        if self.count != 1:
+            text += f"[{self.count}]"
+        if self.enum is not None:
+            text += f"={self.enum.__name__}"
+        return text
+
+
+def _wire(code: str, *, count: int = 1, enum_type: Any = None, default: Any = dataclasses.MISSING):
+    return dataclasses.field(default=default, metadata={"wire": (code, count, enum_type)})
+
+
+def u8(default: Any = dataclasses.MISSING):
+    return _wire("B", default=default)
+
+
+def u16(default: Any = dataclasses.MISSING):
+    return _wire("H", default=default)
+
+
+def u32(default: Any = dataclasses.MISSING):
+    return _wire("I", default=default)
+
+
+def u64(default: Any = dataclasses.MISSING):
+    return _wire("Q", default=default)
+
+
+def f32(default: Any = dataclasses.MISSING):
+    return _wire("f", default=default)
+
+
+def enum_u8(enum_type: type[enum.IntEnum], default: Any = dataclasses.MISSING):
+    return _wire("B", enum_type=enum_type, default=default)
+
+
+def array_u16(count: int, default: Any = dataclasses.MISSING):
+    return _wire("H", count=count, default=default)
+
+
+@dataclasses.dataclass(frozen=True)
+class MessageSpec:
+    """Everything the codec needs about one message type."""
+
+    msg_id: int
+    name: str
+    cls: type
+    fields: tuple[WireField, ...]
+    layout: struct.Struct
+
+    @property
+    def size(self) -> int:
+        return self.layout.size
+
+    def describe(self) -> str:
+        fields = " ".join(f.describe() for f in self.fields)
+        return f"message 0x{self.msg_id:02x} {self.name} size={self.size} {fields}".rstrip()
+
+    def pack(self, message: Any) -> bytes:
+        """Payload bytes of `message`; ValueError names the field when a value does not fit."""
+        flat: list[Any] = []
+        for f in self.fields:
+            value = getattr(message, f.name)
+            values = _as_tuple(f, value)
+            for v in values:
+                _check_value(self.name, f, v)
+            flat.extend(values)
+        try:
+            return self.layout.pack(*flat)
+        except struct.error as exc:  # pragma: no cover - _check_value catches these first
+            raise ValueError(f"{self.name}: {exc}") from None
+
+    def unpack(self, payload: bytes | memoryview) -> Any:
+        """The message in `payload` (exactly `size` bytes); ValueError on an invalid value."""
+        raw = self.layout.unpack(payload)
+        args = []
+        for convert, start, stop in self._converters:
+            args.append(convert(raw[start] if stop is None else raw[start:stop]))
+        return self.cls(*args)
+
+    @property
+    def _converters(self) -> list[tuple[Callable[[Any], Any], int, int | None]]:
+        cached = self.__dict__.get("_conv")
+        if cached is None:
+            cached = []
+            index = 0
+            for f in self.fields:
+                stop = None if f.count == 1 else index + f.count
+                cached.append((_converter(self.name, f), index, stop))
+                index += f.count
+            object.__setattr__(self, "_conv", cached)
+        return cached
+
+
+def _as_tuple(f: WireField, value: Any) -> tuple:
+    if f.count == 1:
+        return (value,)
+    values = tuple(value)
+    if len(values) != f.count:
+        raise ValueError(f"{f.name}: expected {f.count} values, got {len(values)}")
+    return values
+
+
+def _check_value(message: str, f: WireField, value: Any) -> None:
+    where = f"{message}.{f.name}"
+    if f.code == "f":
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"{where}: expected a number, got {value!r}")
+        if not math.isfinite(value) or abs(value) > 3.4028234663852886e38:
+            raise ValueError(f"{where}: {value!r} is not a finite float32")
+        return
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ValueError(f"{where}: expected an integer, got {value!r}")
+    if f.enum is not None and value not in f.enum._value2member_map_:
+        raise ValueError(f"{where}: {value!r} is not a {f.enum.__name__}")
+    low, high = _INT_RANGES[f.code]
+    if not low <= value <= high:
+        raise ValueError(f"{where}: {value} outside [{low}, {high}]")
+
+
+def _converter(message: str, f: WireField) -> Callable[[Any], Any]:
+    where = f"{message}.{f.name}"
+    if f.enum is not None:
+        members = f.enum._value2member_map_
+        enum_name = f.enum.__name__
+
+        def to_enum(value: int) -> Any:
+            member = members.get(value)
+            if member is None:
+                raise ValueError(f"{where}: {value} is not a {enum_name}")
+            return member
+
+        return to_enum
+    if f.code == "f":
+        isfinite = math.isfinite
+
+        def to_float(value: float) -> float:
+            if not isfinite(value):
+                raise ValueError(f"{where}: {value} is not finite")
+            return value
+
+        return to_float
+    return _identity
+
+
+def _identity(value: Any) -> Any:
+    return value
+
+
+REGISTRY: dict[int, MessageSpec] = {}
+
+
+def message(msg_id: int) -> Callable[[type], type]:
+    """Class decorator: make `cls` a frozen dataclass, derive its layout, register its id."""
+
+    def register(cls: type) -> type:
+        if not 0 < msg_id < 256:
+            raise ValueError(f"{cls.__name__}: message id {msg_id} outside 1..255")
+        if msg_id in REGISTRY:
+            raise ValueError(f"{cls.__name__}: id 0x{msg_id:02x} already {REGISTRY[msg_id].name}")
+        cls = dataclasses.dataclass(frozen=True, slots=True)(cls)
+        fields = []
+        for dc_field in dataclasses.fields(cls):
+            if "wire" not in dc_field.metadata:
+                raise TypeError(f"{cls.__name__}.{dc_field.name}: declare it with u8()/f32()/...")
+            code, count, enum_type = dc_field.metadata["wire"]
+            fields.append(WireField(dc_field.name, code, count, enum_type))
+        layout = struct.Struct("<" + "".join(f"{f.count}{f.code}" for f in fields))
+        spec = MessageSpec(msg_id, cls.__name__, cls, tuple(fields), layout)
+        cls.MSG_ID = msg_id
+        cls.SPEC = spec
+        REGISTRY[msg_id] = spec
+        return cls
+
+    return register
