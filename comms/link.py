@@ -1,0 +1,200 @@
+"""The one `Link` interface every transport implements, and the receive plumbing they share.
+
+Threads
+    * The caller's thread(s): `send`, `recv`, `close`, `stats.snapshot()`, `stats.note_echo`.
+    * One receive thread per link, started at open and named ``link-rx <uri>``. It only reads the
+      transport, decodes (``codec.decode`` when a Codec was given; the Codec is thread-safe, so
+      the caller may keep encoding with it), updates `stats` and enqueues. No user code ever runs
+      on it: there are no user callbacks. The caller collects items with `recv`.
+
+Receive modes (chosen at open)
+    * ``"queue"`` (default): a bounded FIFO of ``queue_size`` items; when full the OLDEST item is
+      dropped (counted in ``stats.snapshot().dropped``) so a slow reader sees recent data.
+    * ``"latest"``: a single slot holding only the newest item (a setpoint or pose stream where
+      stale values are useless); each overwritten unread item counts as dropped.
+
+Items are `firmware_protocol` Frames when a Codec was given (rejected datagrams are counted by
+reason and discarded), otherwise the raw datagram bytes.
+
+No operation waits without a bound: `recv` takes a timeout, `close` joins the receive thread
+with a deadline, open fails promptly with a `LinkOpenError` naming the URI.
+"""
+
+from __future__ import annotations
+
+import atexit
+import threading
+import time
+import weakref
+from abc import ABC, abstractmethod
+from collections import deque
+from typing import Any
+
+from comms.errors import LinkClosedError
+from comms.stats import LinkStats
+
+RECV_MODES = ("queue", "latest")
+CLOSE_JOIN_TIMEOUT_S = 2.0
+
+# Links still open at interpreter exit are closed then: a Zenoh session left open can keep the
+# process from exiting, and callers that forget `close` should not pay for it with a hang.
+_OPEN_LINKS: weakref.WeakSet[Link] = weakref.WeakSet()
+
+
+@atexit.register
+def _close_open_links() -> None:
+    for link in list(_OPEN_LINKS):
+        link.close()
+
+
+class Inbox:
+    """Bounded hand-over from the receive thread to the caller (drop-oldest or latest-value)."""
+
+    def __init__(self, mode: str, size: int, stats: LinkStats) -> None:
+        if mode not in RECV_MODES:
+            raise ValueError(f"receive mode {mode!r}; expected one of {', '.join(RECV_MODES)}")
+        if size < 1:
+            raise ValueError(f"queue_size {size}; expected at least 1")
+        self._items: deque[Any] = deque()
+        self._limit = 1 if mode == "latest" else size
+        self._ready = threading.Condition()
+        self._stats = stats
+        self._closed = False
+
+    def put(self, item: Any) -> None:
+        """Called on the receive thread only."""
+        with self._ready:
+            if len(self._items) >= self._limit:
+                self._items.popleft()
+                self._stats.note_dropped()
+            self._items.append(item)
+            self._ready.notify()
+
+    def get(self, timeout: float | None) -> Any | None:
+        """Next item, waiting at most `timeout` s (None: until one arrives or the link closes)."""
+        with self._ready:
+            if not self._items and not self._closed and timeout != 0:
+                deadline = None if timeout is None else time.monotonic() + timeout
+                while not self._items and not self._closed:
+                    remaining = None if deadline is None else deadline - time.monotonic()
+                    if remaining is not None and remaining <= 0:
+                        break
+                    self._ready.wait(remaining)
+            return self._items.popleft() if self._items else None
+
+    def close(self) -> None:
+        with self._ready:
+            self._closed = True
+            self._ready.notify_all()
+
+    def __len__(self) -> int:
+        with self._ready:
+            return len(self._items)
+
+
+class Link(ABC):
+    """Send datagrams, receive decoded frames (or bytes); see the module docstring for threads."""
+
+    def __init__(
+        self,
+        uri: str,
+        *,
+        codec: Any | None = None,
+        recv_mode: str = "queue",
+        queue_size: int = 64,
+        stats: LinkStats | None = None,
+    ) -> None:
+        self.uri = uri
+        self.stats = stats if stats is not None else LinkStats()
+        self._codec = codec
+        self._inbox = Inbox(recv_mode, queue_size, self.stats)
+        self._closed = threading.Event()
+        self._close_lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self.receive_error: BaseException | None = None
+
+    # -- the interface -------------------------------------------------------------------------
+    def send(self, data: bytes) -> None:
+        """Send one datagram (already encoded). Raises `LinkClosedError` after `close`."""
+        if self._closed.is_set():
+            raise LinkClosedError(f"link {self.uri!r} is closed")
+        self._send(bytes(data))
+        self.stats.note_sent()
+
+    def recv(self, timeout: float | None = None) -> Any | None:
+        """The next received item, or None after `timeout` seconds (0: poll) or once closed."""
+        return self._inbox.get(timeout)
+
+    def close(self) -> None:
+        """Stop the receive thread and release the socket/session. Safe to call more than once."""
+        with self._close_lock:
+            if self._closed.is_set():
+                return
+            self._closed.set()
+            _OPEN_LINKS.discard(self)
+            try:
+                self._shutdown()
+            finally:
+                if self._thread is not None and self._thread is not threading.current_thread():
+                    self._thread.join(CLOSE_JOIN_TIMEOUT_S)
+                self._inbox.close()
+
+    @property
+    def closed(self) -> bool:
+        return self._closed.is_set()
+
+    def pending(self) -> int:
+        """Items waiting to be collected with `recv`."""
+        return len(self._inbox)
+
+    def __enter__(self) -> Link:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- for implementations -------------------------------------------------------------------
+    @abstractmethod
+    def _send(self, data: bytes) -> None:
+        """Put one datagram on the wire (caller's thread)."""
+
+    @abstractmethod
+    def _receive_loop(self) -> None:
+        """Body of the receive thread: read until closed, passing each datagram to `_deliver`."""
+
+    @abstractmethod
+    def _shutdown(self) -> None:
+        """Release the transport so `_receive_loop` returns promptly (called once, by `close`)."""
+
+    def _start(self) -> None:
+        self._thread = threading.Thread(
+            target=self._receive_loop, name=f"link-rx {self.uri}", daemon=True
+        )
+        self._thread.start()
+        _OPEN_LINKS.add(self)
+
+    def _deliver(self, data: bytes, sender: Any = None) -> bool:
+        """Decode and enqueue one datagram (receive thread). Returns whether it was accepted."""
+        if self._codec is None:
+            self.stats.note_received(sender)
+            self._inbox.put(data)
+            return True
+        try:
+            frame = self._codec.decode(data)
+        except Exception as exc:
+            reason = getattr(exc, "reason", None)
+            if reason is None:
+                # Only the codec's own errors carry a reason; anything else is a codec bug. Keep
+                # the receive thread alive but make the bug visible in the stats and here.
+                self.receive_error = exc
+                self.stats.note_rejected("CODEC_EXCEPTION")
+                return False
+            self.stats.note_rejected(getattr(reason, "name", str(reason)))
+            late = getattr(exc, "frame", None)
+            if late is not None:
+                self.stats.note_late(late.header.sender_id, late.header.sequence)
+            return False
+        header = frame.header
+        self.stats.note_received(header.sender_id, header.sequence)
+        self._inbox.put(frame)
+        return True

@@ -1,0 +1,128 @@
+"""LinkStats with a driven clock: rates, loss/reorder/duplicates from crafted sequences, RTT."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from comms.stats import LinkStats, RateMeter
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.now_s = 100.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+def _feed(stats: LinkStats, sequences, sender=1) -> None:
+    for sequence in sequences:
+        stats.note_received(sender, sequence)
+
+
+def test_gaps_count_as_loss():
+    stats = LinkStats(clock=Clock())
+    _feed(stats, [10, 11, 12, 15, 16, 20])
+    snap = stats.snapshot()
+    assert (snap.lost, snap.reordered, snap.duplicates) == (5, 0, 0)
+    assert snap.loss_ratio == pytest.approx(5 / 11)
+
+
+def test_a_late_frame_is_reordered_and_fills_its_gap():
+    stats = LinkStats(clock=Clock())
+    _feed(stats, [1, 2, 4, 3, 5])
+    snap = stats.snapshot()
+    assert (snap.lost, snap.reordered, snap.duplicates) == (0, 1, 0)
+
+
+def test_repeats_count_as_duplicates_not_as_received():
+    stats = LinkStats(clock=Clock())
+    _feed(stats, [1, 2, 2, 3, 1, 3])
+    snap = stats.snapshot()
+    assert (snap.lost, snap.reordered, snap.duplicates) == (0, 0, 3)
+    assert snap.per_sender["1"]["received"] == 3
+
+
+def test_senders_are_tracked_separately():
+    stats = LinkStats(clock=Clock())
+    _feed(stats, [1, 2, 3], sender=1)
+    _feed(stats, [1, 3], sender=2)
+    snap = stats.snapshot()
+    assert snap.per_sender["1"]["lost"] == 0
+    assert snap.per_sender["2"]["lost"] == 1
+    assert snap.lost == 1
+
+
+def test_sequence_wraparound_is_not_loss():
+    stats = LinkStats(clock=Clock())
+    _feed(stats, [2**32 - 2, 2**32 - 1, 0, 1])
+    assert stats.snapshot().lost == 0
+
+
+def test_a_big_jump_back_is_a_restart_not_a_reorder():
+    stats = LinkStats(clock=Clock())
+    _feed(stats, [50000, 50001, 0, 1, 2])
+    snap = stats.snapshot()
+    assert (snap.restarts, snap.reordered, snap.lost) == (1, 0, 0)
+
+
+def test_late_replayed_frames_classify_without_counting_received():
+    stats = LinkStats(clock=Clock())
+    _feed(stats, [1, 3])
+    stats.note_late(1, 2)
+    stats.note_late(1, 3)
+    snap = stats.snapshot()
+    assert (snap.lost, snap.reordered, snap.duplicates, snap.frames_received) == (0, 1, 1, 2)
+
+
+def test_rates_follow_a_sliding_window():
+    clock = Clock()
+    stats = LinkStats(clock=clock, window_s=1.0)
+    for _ in range(40):
+        clock.now_s += 0.025
+        stats.note_sent()
+        stats.note_received()
+    snap = stats.snapshot()
+    assert snap.sent_per_s == pytest.approx(40, abs=4)
+    assert snap.received_per_s == pytest.approx(40, abs=4)
+    clock.now_s += 5.0
+    assert stats.snapshot().received_per_s == 0
+
+
+def test_rate_meter_forgets_old_buckets():
+    meter = RateMeter(window_s=1.0, buckets=10)
+    meter.add(0.05, 100)
+    assert meter.rate(0.5) == 100
+    assert meter.rate(1.2) == 0
+
+
+def test_frame_age_and_rtt_from_echoes():
+    clock = Clock()
+    stats = LinkStats(clock=clock)
+    assert stats.snapshot().last_frame_age_s is None
+    assert stats.snapshot().rtt_last_ms is None
+    stats.note_received(1, 1)
+    clock.now_s += 0.25
+    assert stats.snapshot().last_frame_age_s == pytest.approx(0.25)
+    assert stats.note_echo(1_000_000, 1_004_000) == pytest.approx(4.0)
+    stats.note_echo(2_000_000, 2_010_000, held_us=4_000)
+    snap = stats.snapshot()
+    assert (snap.rtt_last_ms, snap.rtt_min_ms, snap.rtt_max_ms) == (6.0, 4.0, 6.0)
+    assert snap.rtt_mean_ms == pytest.approx(5.0)
+    assert snap.rtt_samples == 2
+    with pytest.raises(ValueError, match="future"):
+        stats.note_echo(5, 4)
+
+
+def test_rejections_and_drops_by_reason_survive_json():
+    stats = LinkStats(clock=Clock())
+    stats.note_rejected("CRC_MISMATCH")
+    stats.note_rejected("CRC_MISMATCH")
+    stats.note_rejected("BAD_TAG")
+    stats.note_dropped(3)
+    snap = stats.snapshot()
+    assert snap.rejected == {"CRC_MISMATCH": 2, "BAD_TAG": 1}
+    assert (snap.rejected_total, snap.dropped) == (3, 3)
+    assert json.loads(json.dumps(snap.to_dict()))["rejected"]["BAD_TAG"] == 1
