@@ -1,0 +1,103 @@
+"""Actuator dynamics the controller never sees: propeller thrust lag and moving-mass motion.
+
+Each of the three inputs is either a thrust (first-order lag towards the command) or a moving-mass
+position (a first-order lag whose rate is limited: ẏ = clip((c − y)/τ, −r, r), a servo that
+follows smoothly and saturates on large steps). Commands are clamped to the vehicle's limits
+before they reach the actuators, as the firmware does.
+
+For the paper's vehicle the inputs are [F_n, δx_m, δy_m] (thrust, mass, mass); for the original
+RGBlimp [F_left_n, F_right_n, gondola_x_m] (thrust, thrust, mass). `params` is a duck-typed
+VehicleParams (this module must not import station).
+
+The default time constants and rate limit are estimates (no measurement of the real actuators is
+available): a small propeller spins up in about a tenth of a second, and the continuum arm's
+cable winches move the mass at about 100 mm/s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+GF_TO_N = 9.8e-3
+"""1 gram-force in newtons, as the paper and ABNODE use it (g = 9.8)."""
+
+THRUST = "thrust"
+MASS = "mass"
+
+
+@dataclass(frozen=True)
+class ActuatorParams:
+    """Actuator dynamics; `enabled=False` gives ideal actuators (applied = clamped command)."""
+
+    enabled: bool = True
+    thrust_time_constant_s: float = 0.1
+    """E: first-order lag of the propeller thrust."""
+    mass_time_constant_s: float = 0.1
+    """E: first-order lag of the moving-mass position (arm tip or gondola)."""
+    mass_rate_limit_mps: float = 0.1
+    """E: fastest the moving mass moves (100 mm/s)."""
+
+    def __post_init__(self) -> None:
+        if not self.enabled:
+            return
+        for name in ("thrust_time_constant_s", "mass_time_constant_s", "mass_rate_limit_mps"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(
+                    f"ActuatorParams.{name} must be a positive finite number, got {value!r} "
+                    "(use enabled=False for ideal actuators)"
+                )
+
+
+DEFAULT_ACTUATORS = ActuatorParams()
+IDEAL_ACTUATORS = ActuatorParams(enabled=False)
+
+
+def input_kinds(params: Any) -> tuple[str, str, str]:
+    """Which inputs are thrusts and which are moving-mass positions."""
+    if params.arm is not None:
+        return (THRUST, MASS, MASS)
+    return (THRUST, THRUST, MASS)
+
+
+def input_limits(params: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) bounds of the SI inputs, from the vehicle's limits."""
+    if params.arm is not None:
+        f_min, f_max = params.arm.thrust_range_gf
+        delta_m = params.arm.delta_limit_mm * 1e-3
+        return (
+            np.array([f_min * GF_TO_N, -delta_m, -delta_m]),
+            np.array([f_max * GF_TO_N, delta_m, delta_m]),
+        )
+    f_min, f_max = params.gondola.thrust_range_gf
+    x_min, x_max = params.gondola.gondola_x_range_m
+    return (
+        np.array([f_min * GF_TO_N, f_min * GF_TO_N, x_min]),
+        np.array([f_max * GF_TO_N, f_max * GF_TO_N, x_max]),
+    )
+
+
+def clamp_inputs(params: Any, u: np.ndarray) -> np.ndarray:
+    lower, upper = input_limits(params)
+    return np.clip(np.asarray(u, dtype=float), lower, upper)
+
+
+def actuator_rates(
+    settings: ActuatorParams, kinds: tuple[str, ...], applied: np.ndarray, command: np.ndarray
+) -> np.ndarray:
+    """d(applied)/dt towards the (already clamped) command; zero for ideal actuators."""
+    if not settings.enabled:
+        return np.zeros(len(kinds))
+    rates = np.empty(len(kinds))
+    for i, kind in enumerate(kinds):
+        error = command[i] - applied[i]
+        if kind == THRUST:
+            rates[i] = error / settings.thrust_time_constant_s
+        else:
+            limit = settings.mass_rate_limit_mps
+            rates[i] = min(limit, max(-limit, error / settings.mass_time_constant_s))
+    return rates

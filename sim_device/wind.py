@@ -1,0 +1,195 @@
+"""Wind fields for the plant: uniform wind and the paper's tower fan (a turbulent plane jet).
+
+Every field has `wind_at(p_ned_m, t_s) -> v_w` (NED, m/s). Named scenarios match the paper's
+conditions: "calm", "headwind-0.5", "headwind-1.0" (fan at (6, 0) m blowing −x),
+"crosswind-0.5", "crosswind-1.0" (fan at (3, −2) m blowing +y), and "uniform:vx,vy,vz".
+
+The fan (MODEL.md, Experiment) is a bladeless tower fan about 1 m tall with a vertical slot, so its
+outflow is modelled as a plane jet: a potential core of constant speed, then a centreline speed
+falling as 1/√distance; a Gaussian lateral profile whose half-width grows linearly with distance;
+a vertical extent of the slot's height with soft edges that also spreads slowly. The field is
+scaled so that the mean speed 2 m in front of the fan at the fan's centre height is the nominal
+speed. Turbulence: a sum of random-phase sinusoids in time and space (smooth, so RK4 stays
+accurate, and repeatable from a seed), scaled by the local mean speed and an intensity that grows
+downstream from near-laminar at the fan. The spread rate, core length and intensities are
+textbook plane-jet figures, not measurements of this fan.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+NOMINAL_DISTANCE_M = 2.0
+"""The nominal speed is measured this far in front of the fan (paper §V)."""
+FAN_HEIGHT_M = 1.5
+"""Fan centre height; NED z = −1.5."""
+
+
+class WindScenarioError(ValueError):
+    """An unknown or malformed wind scenario name."""
+
+
+class WindField(Protocol):
+    def wind_at(self, p_ned_m: np.ndarray, t_s: float) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class UniformWind:
+    velocity_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        if len(self.velocity_ned_mps) != 3 or not all(
+            math.isfinite(c) for c in self.velocity_ned_mps
+        ):
+            raise WindScenarioError(
+                f"uniform wind needs three finite components, got {self.velocity_ned_mps!r}"
+            )
+
+    def wind_at(self, p_ned_m: np.ndarray, t_s: float) -> np.ndarray:
+        return np.array(self.velocity_ned_mps, dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class FanJet:
+    """A tower fan's plane jet; see the module docstring. Positions NED, metres."""
+
+    nominal_speed_mps: float
+    position_ned_m: tuple[float, float, float]
+    """The fan outlet's centre (z = −FAN_HEIGHT_M)."""
+    direction_ned: tuple[float, float]
+    """Horizontal blowing direction (unit vector, x and y)."""
+    seed: int = 0
+    slot_height_m: float = 1.0
+    core_length_m: float = 0.6
+    """Potential core: the centreline speed is constant up to here."""
+    outlet_half_width_m: float = 0.15
+    spread_rate: float = 0.11
+    """Half-velocity half-width grows by this many metres per metre (plane jets: ≈ 0.1)."""
+    vertical_spread_rate: float = 0.05
+    edge_m: float = 0.15
+    """Softness of the jet's top and bottom edges."""
+    intensity_near: float = 0.02
+    intensity_far: float = 0.25
+    intensity_length_m: float = 2.5
+    """Turbulence intensity rises from near to far over about this distance."""
+    modes: int = 12
+    _scale: float = field(init=False, repr=False)
+    _phases: np.ndarray = field(init=False, repr=False)
+    _freqs: np.ndarray = field(init=False, repr=False)
+    _waves: np.ndarray = field(init=False, repr=False)
+    _amps: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.nominal_speed_mps) and self.nominal_speed_mps >= 0):
+            raise WindScenarioError(
+                f"fan speed must be a finite number ≥ 0 m/s, got {self.nominal_speed_mps!r}"
+            )
+        dx, dy = self.direction_ned
+        norm = math.hypot(dx, dy)
+        if not (math.isfinite(norm) and norm > 0):
+            raise WindScenarioError(f"fan direction must be a non-zero 2-vector, got {(dx, dy)}")
+        object.__setattr__(self, "direction_ned", (dx / norm, dy / norm))
+        rng = np.random.default_rng(self.seed)
+        # Frequencies 0.1-2 Hz (log-spaced), wavenumbers for eddies of 0.3-3 m, random phases;
+        # per mode and per velocity component. Amplitudes make each component unit-RMS.
+        object.__setattr__(self, "_freqs", 2 * np.pi * np.geomspace(0.1, 2.0, self.modes))
+        object.__setattr__(self, "_phases", rng.uniform(0, 2 * np.pi, (3, self.modes)))
+        directions = rng.normal(size=(3, self.modes, 3))
+        directions /= np.linalg.norm(directions, axis=2, keepdims=True)
+        wavenumbers = 2 * np.pi / rng.uniform(0.3, 3.0, (3, self.modes))
+        object.__setattr__(self, "_waves", directions * wavenumbers[..., None])
+        object.__setattr__(self, "_amps", np.full(self.modes, math.sqrt(2.0 / self.modes)))
+        reference = self._mean_speed(NOMINAL_DISTANCE_M, 0.0, 0.0)
+        object.__setattr__(self, "_scale", self.nominal_speed_mps / reference)
+
+    def _mean_speed(self, along_m: float, across_m: float, up_m: float) -> float:
+        """Unscaled mean jet speed (outlet centreline speed 1)."""
+        if along_m <= 0.0:
+            return 0.0
+        centre = 1.0 if along_m <= self.core_length_m else math.sqrt(self.core_length_m / along_m)
+        half_width = self.outlet_half_width_m + self.spread_rate * along_m
+        lateral = math.exp(-math.log(2.0) * (across_m / half_width) ** 2)
+        half_height = 0.5 * self.slot_height_m + self.vertical_spread_rate * along_m
+        vertical = 0.5 * (
+            math.tanh((up_m + half_height) / self.edge_m)
+            - math.tanh((up_m - half_height) / self.edge_m)
+        )
+        # Fade in over the first 5 cm so the field is continuous at the outlet plane.
+        ramp = min(1.0, along_m / 0.05)
+        return ramp * centre * lateral * vertical
+
+    def local_coordinates(self, p_ned_m: np.ndarray) -> tuple[float, float, float]:
+        """(along the jet, across it horizontally, up from the fan's centre), metres."""
+        dx, dy = self.direction_ned
+        rel_x = float(p_ned_m[0]) - self.position_ned_m[0]
+        rel_y = float(p_ned_m[1]) - self.position_ned_m[1]
+        up = -(float(p_ned_m[2]) - self.position_ned_m[2])
+        return rel_x * dx + rel_y * dy, -rel_x * dy + rel_y * dx, up
+
+    def mean_wind_at(self, p_ned_m: np.ndarray) -> np.ndarray:
+        along, across, up = self.local_coordinates(p_ned_m)
+        speed = self._scale * self._mean_speed(along, across, up)
+        dx, dy = self.direction_ned
+        return np.array([speed * dx, speed * dy, 0.0])
+
+    def turbulence_intensity(self, along_m: float) -> float:
+        growth = 1.0 - math.exp(-max(along_m, 0.0) / self.intensity_length_m)
+        return self.intensity_near + (self.intensity_far - self.intensity_near) * growth
+
+    def wind_at(self, p_ned_m: np.ndarray, t_s: float) -> np.ndarray:
+        mean = self.mean_wind_at(p_ned_m)
+        speed = math.hypot(mean[0], mean[1])
+        if speed == 0.0:
+            return mean
+        along, _, _ = self.local_coordinates(p_ned_m)
+        sigma = self.turbulence_intensity(along) * speed
+        position = np.asarray(p_ned_m, dtype=float)
+        arguments = self._freqs * t_s - self._waves @ position + self._phases
+        gusts = np.cos(arguments) @ self._amps
+        return mean + sigma * gusts
+
+
+SCENARIOS = {
+    "calm": "no wind",
+    "headwind-0.5": "fan at (6, 0) m blowing −x, 0.5 m/s nominal",
+    "headwind-1.0": "fan at (6, 0) m blowing −x, 1.0 m/s nominal",
+    "crosswind-0.5": "fan at (3, −2) m blowing +y, 0.5 m/s nominal",
+    "crosswind-1.0": "fan at (3, −2) m blowing +y, 1.0 m/s nominal",
+    "uniform:vx,vy,vz": "uniform wind, NED m/s, e.g. uniform:-0.5,0,0",
+}
+
+
+def headwind_fan(nominal_speed_mps: float, seed: int = 0) -> FanJet:
+    return FanJet(nominal_speed_mps, (6.0, 0.0, -FAN_HEIGHT_M), (-1.0, 0.0), seed=seed)
+
+
+def crosswind_fan(nominal_speed_mps: float, seed: int = 0) -> FanJet:
+    return FanJet(nominal_speed_mps, (3.0, -2.0, -FAN_HEIGHT_M), (0.0, 1.0), seed=seed)
+
+
+def parse_wind_scenario(name: str, seed: int = 0) -> WindField:
+    """The wind field a scenario name stands for; WindScenarioError lists the valid names."""
+    text = name.strip()
+    if text == "calm":
+        return UniformWind()
+    for prefix, build in (("headwind-", headwind_fan), ("crosswind-", crosswind_fan)):
+        if text in (f"{prefix}0.5", f"{prefix}1.0"):
+            return build(float(text[len(prefix) :]), seed)
+    if text.startswith("uniform:"):
+        parts = text[len("uniform:") :].split(",")
+        try:
+            values = tuple(float(p) for p in parts)
+        except ValueError:
+            values = ()
+        if len(values) != 3 or not all(math.isfinite(v) for v in values):
+            raise WindScenarioError(
+                f"wind scenario {name!r}: expected uniform:vx,vy,vz with three finite numbers "
+                "in m/s (NED), e.g. uniform:-0.5,0,0"
+            )
+        return UniformWind(values)  # type: ignore[arg-type]
+    known = ", ".join(SCENARIOS)
+    raise WindScenarioError(f"unknown wind scenario {name!r} (known: {known})")

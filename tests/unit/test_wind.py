@@ -1,0 +1,79 @@
+"""Wind fields: the fan's plane jet (scale, attenuation, width, turbulence) and scenario names."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim_device.wind import (
+    SCENARIOS,
+    FanJet,
+    UniformWind,
+    WindScenarioError,
+    parse_wind_scenario,
+)
+
+
+def _at(x, y=0.0, height=1.5):
+    return np.array([x, y, -height])
+
+
+@pytest.mark.parametrize("speed", [0.5, 1.0])
+def test_fans_give_the_nominal_speed_2_m_in_front_at_1_5_m_height(speed):
+    head = parse_wind_scenario(f"headwind-{speed}")
+    cross = parse_wind_scenario(f"crosswind-{speed}")
+    np.testing.assert_allclose(head.mean_wind_at(_at(4.0)), [-speed, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(cross.mean_wind_at(_at(3.0, 0.0)), [0.0, speed, 0.0], atol=1e-12)
+
+
+def test_jet_attenuates_widens_and_stays_a_bar():
+    fan = parse_wind_scenario("headwind-1.0")
+    speeds = [-fan.mean_wind_at(_at(6.0 - s))[0] for s in (1.0, 2.0, 4.0, 8.0)]
+    assert speeds == sorted(speeds, reverse=True)
+    # Beyond the core the centreline speed falls as 1/sqrt(distance) (the soft vertical edges
+    # of the slot take a further 0.02 %).
+    assert speeds[3] / speeds[2] == pytest.approx(np.sqrt(4.0 / 8.0), rel=1e-3)
+    # Width grows with distance: the same 0.4 m offset keeps more of the speed further out.
+    near = fan.mean_wind_at(_at(5.0, 0.4))[0] / fan.mean_wind_at(_at(5.0))[0]
+    far = fan.mean_wind_at(_at(2.0, 0.4))[0] / fan.mean_wind_at(_at(2.0))[0]
+    assert near < far < 1.0
+    # A bar: nothing far to the side, above the slot, or behind the fan.
+    assert abs(fan.mean_wind_at(_at(4.0, 1.5))[0]) < 1e-3
+    assert abs(fan.mean_wind_at(_at(4.0, 0.0, 3.0))[0]) < 1e-3
+    assert np.all(fan.wind_at(_at(7.0), 1.0) == 0.0)
+
+
+def test_turbulence_grows_downstream_is_time_correlated_and_repeatable():
+    fan = parse_wind_scenario("headwind-1.0", seed=4)
+    times = np.arange(0.0, 120.0, 0.05)
+
+    def series(x):
+        return np.array([fan.wind_at(_at(x), t) for t in times])
+
+    near, far = series(5.6), series(1.0)
+    intensity_near = near[:, 0].std() / abs(near[:, 0].mean())
+    intensity_far = far[:, 0].std() / abs(far[:, 0].mean())
+    assert intensity_near < 0.06 < 0.15 < intensity_far
+    # Gusts are smooth: consecutive 50 ms samples are strongly correlated.
+    fluctuation = far[:, 0] - far[:, 0].mean()
+    assert np.corrcoef(fluctuation[:-1], fluctuation[1:])[0, 1] > 0.9
+    again = parse_wind_scenario("headwind-1.0", seed=4)
+    other = parse_wind_scenario("headwind-1.0", seed=5)
+    assert np.array_equal(again.wind_at(_at(1.0), 3.3), fan.wind_at(_at(1.0), 3.3))
+    assert not np.allclose(other.wind_at(_at(1.0), 3.3), fan.wind_at(_at(1.0), 3.3))
+
+
+def test_scenario_names_parse_and_errors_say_what_was_expected():
+    assert isinstance(parse_wind_scenario("calm"), UniformWind)
+    assert isinstance(parse_wind_scenario("crosswind-0.5"), FanJet)
+    uniform = parse_wind_scenario("uniform:-0.5,0.2,0")
+    np.testing.assert_allclose(uniform.wind_at(_at(0.0), 0.0), [-0.5, 0.2, 0.0])
+    for name in SCENARIOS:
+        if ":" not in name:
+            parse_wind_scenario(name)
+    with pytest.raises(WindScenarioError, match="unknown wind scenario 'headwind-2'.*known: calm"):
+        parse_wind_scenario("headwind-2")
+    with pytest.raises(WindScenarioError, match="expected uniform:vx,vy,vz"):
+        parse_wind_scenario("uniform:1,2")
+    with pytest.raises(WindScenarioError, match="expected uniform:vx,vy,vz"):
+        parse_wind_scenario("uniform:1,nan,0")
