@@ -32,6 +32,7 @@ from typing import Any
 
 from comms.errors import LinkClosedError
 from comms.stats import LinkStats
+from firmware_protocol.codec import DecodeError, ReplayError
 
 RECV_MODES = ("queue", "latest")
 CLOSE_JOIN_TIMEOUT_S = 2.0
@@ -181,18 +182,19 @@ class Link(ABC):
             return True
         try:
             frame = self._codec.decode(data)
+        except ReplayError as exc:
+            # Authentic but not newer: still tells whether the network reordered or duplicated.
+            self.stats.note_rejected(exc.reason.name)
+            self.stats.note_late(exc.frame.header.sender_id, exc.frame.header.sequence)
+            return False
+        except DecodeError as exc:
+            self.stats.note_rejected(exc.reason.name)
+            return False
         except Exception as exc:
-            reason = getattr(exc, "reason", None)
-            if reason is None:
-                # Only the codec's own errors carry a reason; anything else is a codec bug. Keep
-                # the receive thread alive but make the bug visible in the stats and here.
-                self.receive_error = exc
-                self.stats.note_rejected("CODEC_EXCEPTION")
-                return False
-            self.stats.note_rejected(getattr(reason, "name", str(reason)))
-            late = getattr(exc, "frame", None)
-            if late is not None:
-                self.stats.note_late(late.header.sender_id, late.header.sequence)
+            # The codec promises DecodeError only; anything else is a codec bug. Keep the receive
+            # thread alive but make the bug visible in the stats and in `receive_error`.
+            self.receive_error = exc
+            self.stats.note_rejected("CODEC_EXCEPTION")
             return False
         header = frame.header
         self.stats.note_received(header.sender_id, header.sequence)

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import json
 import select
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
+
+from comms import LinkOpenError
 
 CHILD = Path(__file__).with_name("link_echo_child.py")
 ROOT = Path(__file__).resolve().parents[2]
@@ -61,3 +65,40 @@ def echo_child():
     yield start
     for child in children:
         child.kill()
+
+
+def start_with_free_port(start, make_uri, *extra: str, attempts: int = 5):
+    """Call start(make_uri(port), *extra) on fresh ports until one is not taken meanwhile."""
+    last: Exception | None = None
+    for _ in range(attempts):
+        try:
+            return start(make_uri(free_tcp_port()), *extra)
+        except (RuntimeError, LinkOpenError) as exc:
+            if "in use" not in str(exc):
+                raise
+            last = exc
+    raise AssertionError(f"no free port after {attempts} attempts: {last}")
+
+
+def echo_and_quit(link, child: EchoChild, count: int = 50) -> dict:
+    """Send `count` payloads one at a time, each must come back; then stop the child and return
+    its final link statistics."""
+    for i in range(count):
+        payload = f"frame {i}".encode()
+        link.send(payload)
+        assert link.recv(timeout=5.0) == payload
+    link.send(b"quit")
+    code, out, err = child.finish()
+    assert code == 0, err
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def exchange_until_echo(link, payload: bytes = b"ping", timeout: float = 10.0):
+    """Send `payload` until something comes back (Zenoh routes converge after open)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        link.send(payload)
+        item = link.recv(timeout=0.05)
+        if item is not None:
+            return item
+    raise AssertionError(f"no echo on {link.uri} within {timeout} s")

@@ -2,8 +2,8 @@
 
 Run as ``python link_echo_child.py URI [--codec SENDER_ID]``. Prints ``ready <port>`` (the bound
 UDP port, or 0 for Zenoh) once the link is open, echoes each item (re-encoding frames as its own
-sender when --codec is given), stops on ``b"quit"`` or after 15 s of silence, prints a JSON line of
-its link statistics and exits 0.
+sender when --codec is given), stops on ``b"quit"`` (with --codec: an `Abort` frame) or after 15 s
+of silence, prints a JSON line of its link statistics and exits 0.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ def main(argv: list[str]) -> int:
             if item is None:
                 continue
             last = time.monotonic()
-            if item == b"quit":
+            if item == b"quit" or type(getattr(item, "message", None)).__name__ == "Abort":
                 break
             if codec is None:
                 link.send(item)

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import socket
 import time
 
 import pytest
 
 from comms import LinkClosedError, LinkOpenError, NoPeerError, open_link
+from tests.integration.conftest import echo_and_quit
 
 
 def _wait_received(link, count: int, timeout: float = 5.0) -> None:
@@ -20,14 +20,7 @@ def _wait_received(link, count: int, timeout: float = 5.0) -> None:
 def test_a_child_process_echoes_datagrams_back(echo_child):
     child = echo_child("udp://127.0.0.1:0")
     with open_link(f"udp://127.0.0.1:0?peer=127.0.0.1:{child.port}") as link:
-        payloads = [f"frame {i}".encode() for i in range(50)]
-        for payload in payloads:
-            link.send(payload)
-            assert link.recv(timeout=5.0) == payload
-        link.send(b"quit")
-        code, out, _ = child.finish()
-    assert code == 0
-    child_stats = json.loads(out.strip().splitlines()[-1])
+        child_stats = echo_and_quit(link, child)
     assert child_stats["frames_received"] == 51
     assert child_stats["frames_sent"] == 50
     assert link.stats.snapshot().frames_sent == 51
