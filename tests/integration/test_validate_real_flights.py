@@ -4,20 +4,27 @@ Targets (issue 2): speed within 15 %, pitch within 2°, turn rate within max(20 
 and pitch hold on all 30 flights and all three on the 10 spirals. On the straight flights
 (121-140, equal thrusts) the real vehicle drifts into a turn of up to 7°/s late in the flight,
 with a sideslip and roll the symmetric model does not produce; the model flies them nearly
-straight, so the turn-rate target is met on only some of them. This test asserts what holds and
-keeps the count from getting worse.
+straight, so the turn-rate target is met on only some of them. The plant's accelerations equal
+the ABNODE model's own (columns vb_dot_sim, wb_dot_sim, checked below), so the miss is the
+identified model's, not a convention error here. This test asserts what holds and keeps the
+count from getting worse.
 """
 
 from __future__ import annotations
 
 import contextlib
+import csv
 import io
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from sim_device.dynamics import derivatives
 from station.cli import main
+from station.validation import load_flight
+from station.vehicle import load_vehicle
 
 FLIGHTS = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "rgblimp-flights"
 
@@ -68,3 +75,23 @@ def test_sample_interval_is_consistent_with_60_hz(report):
         # Straight flights give 16.66 ms; the spirals 16.8-16.9 ms: a rate ~1 % below 60 Hz or
         # recorded velocities ~1 % low; the replay uses 60 Hz.
         assert flight["sample_interval_s"] == pytest.approx(1 / 60, rel=0.015)
+
+
+def test_plant_accelerations_match_abnode_model_columns():
+    """The files carry ABNODE's own model accelerations (vb_dot_sim, wb_dot_sim) at each sample:
+    the plant's independent implementation reproduces them, which pins every convention."""
+    if not FLIGHTS.is_dir():
+        pytest.skip(f"the recorded flights are not beside the checkout ({FLIGHTS})")
+    params = load_vehicle("rgblimp")
+    columns = [f"{name}_{i}" for name in ("vb_dot_sim", "wb_dot_sim") for i in (1, 2, 3)]
+    worst = 0.0
+    for path in sorted(FLIGHTS.glob("*.csv")):
+        flight = load_flight(path)
+        with path.open() as handle:
+            rows = list(csv.DictReader(handle))
+        for k in range(0, len(rows), 25):
+            expected = np.array([float(rows[k][c]) for c in columns])
+            xdot = derivatives(params, flight.states[k], flight.inputs[k], np.zeros(3))
+            worst = max(worst, float(np.max(np.abs(xdot[6:] - expected))))
+    print(f"largest difference from ABNODE's model accelerations: {worst:.2e} (m/s², rad/s²)")
+    assert worst < 2e-4
