@@ -1,0 +1,323 @@
+"""Build the C codec with a test harness (system `cc`) and the inputs the harness reads.
+
+The harness source is written here; its message printer is generated from the Python message
+specs by name only, so it checks the C structs independently of `gen_c`'s layout code.
+"""
+
+from __future__ import annotations
+
+import functools
+import random
+import shutil
+import subprocess
+from pathlib import Path
+
+from firmware_protocol import schema
+from firmware_protocol.gen_c import C_DIR, c_name
+from firmware_protocol.gen_vectors import OTHER_KEY, TEST_KEY, raw_frame
+from firmware_protocol.messages import MESSAGES
+
+WARNINGS = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O1"]
+SANITIZE = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g"]
+
+HARNESS = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "rgblimp_protocol.h"
+
+static int hexval(int c)
+{
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    return -1;
+}
+
+static long parse_hex(const char *s, uint8_t *out, size_t cap)
+{
+    size_t n = 0;
+    while (s[0] && s[0] != '\n' && s[0] != ' ') {
+        int hi = hexval(s[0]), lo = hexval(s[1]);
+        if (hi < 0 || lo < 0 || n >= cap) return -1;
+        out[n++] = (uint8_t)(hi * 16 + lo);
+        s += 2;
+    }
+    return (long)n;
+}
+
+static void print_hex(const uint8_t *p, size_t n)
+{
+    size_t i;
+    for (i = 0; i < n; i++) printf("%02x", p[i]);
+}
+
+PRINT_MESSAGE
+
+/* Lines: "V <0|1>" = a fresh decoder (with the key if 1); "F <hex>" = decode one frame;
+   "H <hex key> <hex data>" = HMAC-SHA256; "S <hex data>" = SHA-256. */
+static int run_text(const uint8_t *key, FILE *in)
+{
+    static char line[70000];
+    static uint8_t data[33000], data2[33000];
+    rgb_codec_t codec;
+    rgb_codec_init(&codec, 200, NULL);
+    while (fgets(line, sizeof line, in)) {
+        if (line[0] == 'V') {
+            rgb_codec_init(&codec, 200, line[2] == '1' ? key : NULL);
+        } else if (line[0] == 'F') {
+            rgb_header_t h;
+            rgb_message_t m;
+            long n = parse_hex(line + 2, data, sizeof data);
+            int status;
+            if (n < 0) return 3;
+            status = rgb_decode(&codec, data, (size_t)n, &h, &m);
+            if (status != RGB_OK) {
+                printf("%s\n", rgb_reject_name(status));
+                continue;
+            }
+            printf("OK %s version=%u msg_id=%u flags=%u sender_id=%u payload_len=%u sequence=%lu"
+                   " timestamp_us=%llu |", rgb_message_name(h.msg_id), h.version, h.msg_id,
+                   h.flags, h.sender_id, h.payload_len, (unsigned long)h.sequence,
+                   (unsigned long long)h.timestamp_us);
+            print_message(&m);
+            {
+                rgb_codec_t enc;
+                size_t len2 = 0;
+                rgb_codec_init(&enc, h.sender_id, (h.flags & RGB_FLAG_SIGNED) ? key : NULL);
+                status = rgb_encode_frame(&enc, &m, h.sequence, h.timestamp_us, data2,
+                                          sizeof data2, &len2);
+                printf(" | reencode=%s\n", status == RGB_OK && len2 == (size_t)n
+                       && memcmp(data, data2, len2) == 0 ? "same" : "differs");
+            }
+        } else if (line[0] == 'H') {
+            uint8_t mac[32];
+            char *space = strchr(line + 2, ' ');
+            long kn = parse_hex(line + 2, data, sizeof data);
+            long dn = space ? parse_hex(space + 1, data2, sizeof data2) : -1;
+            if (kn < 0 || dn < 0) return 3;
+            rgb_hmac_sha256(data, (size_t)kn, data2, (size_t)dn, mac);
+            print_hex(mac, 32);
+            printf("\n");
+        } else if (line[0] == 'S') {
+            rgb_sha256_t s;
+            uint8_t digest[32];
+            long dn = parse_hex(line + 2, data, sizeof data);
+            if (dn < 0) return 3;
+            rgb_sha256_init(&s);
+            rgb_sha256_update(&s, data, (size_t)dn);
+            rgb_sha256_final(&s, digest);
+            print_hex(digest, 32);
+            printf("\n");
+        }
+    }
+    return 0;
+}
+
+/* Corpus: records of u16 length (little-endian) + bytes. Each record goes through a decoder
+   with the key and one without; writes two status bytes per record to out. An OK frame must
+   re-encode to the same bytes, else exit 4. */
+static int run_corpus(const uint8_t *key, FILE *in, FILE *out)
+{
+    static uint8_t data[70000], again[RGB_MAX_FRAME_BYTES];
+    rgb_codec_t keyed, open;
+    int lo, hi, pass;
+    rgb_codec_init(&keyed, 200, key);
+    rgb_codec_init(&open, 200, NULL);
+    while ((lo = fgetc(in)) != EOF && (hi = fgetc(in)) != EOF) {
+        size_t n = (size_t)lo | ((size_t)hi << 8);
+        /* decode from an exact-size heap copy so ASan sees any read past the frame */
+        uint8_t *frame = malloc(n ? n : 1);
+        if (frame == NULL || fread(data, 1, n, in) != n) return 3;
+        memcpy(frame, data, n);
+        for (pass = 0; pass < 2; pass++) {
+            rgb_header_t h;
+            rgb_message_t m;
+            rgb_codec_t *c = pass == 0 ? &keyed : &open;
+            int status = rgb_decode(c, frame, n, &h, &m);
+            fputc(status, out);
+            if (status == RGB_OK) {
+                rgb_codec_t enc;
+                size_t len2 = 0;
+                rgb_codec_init(&enc, h.sender_id, (h.flags & RGB_FLAG_SIGNED) ? key : NULL);
+                if (rgb_encode_frame(&enc, &m, h.sequence, h.timestamp_us, again, sizeof again,
+                                     &len2) != RGB_OK || len2 != n || memcmp(again, frame, n))
+                    return 4;
+            }
+        }
+        free(frame);
+    }
+    return 0;
+}
+
+int main(int argc, char **argv)
+{
+    uint8_t key[RGB_KEY_BYTES];
+    FILE *in;
+    int rc;
+    if (argc < 4 || parse_hex(argv[2], key, sizeof key) != RGB_KEY_BYTES) return 2;
+    in = fopen(argv[3], "rb");
+    if (in == NULL) return 2;
+    if (strcmp(argv[1], "text") == 0) {
+        rc = run_text(key, in);
+    } else {
+        FILE *out = fopen(argv[4], "wb");
+        if (out == NULL) return 2;
+        rc = run_corpus(key, in, out);
+        fclose(out);
+    }
+    fclose(in);
+    return rc;
+}
+"""
+
+INFO = r"""
+#include <stdio.h>
+#include "rgblimp_protocol.h"
+int main(void)
+{
+    printf("seed %lu\n", (unsigned long)RGB_SCHEMA_CRC_SEED);
+    printf("hash %s\n", RGB_SCHEMA_HASH_HEX);
+    printf("version %d\n", RGB_PROTOCOL_VERSION);
+    printf("max_frame %d\n", RGB_MAX_FRAME_BYTES);
+    printf("reject_count %d\n", RGB_REJECT_COUNT);
+MESSAGE_LINES    return 0;
+}
+"""
+
+
+def print_message_source() -> str:
+    lines = ["static void print_message(const rgb_message_t *m)", "{", "    switch (m->msg_id) {"]
+    for spec in MESSAGES.values():
+        lines.append(f"    case {spec.msg_id}:")
+        for f in spec.fields:
+            member = f"m->body.{c_name(spec)}.{f.name}"
+            if f.count != 1:
+                lines.append(f'        printf(" {f.name}=[");')
+                for i in range(f.count):
+                    sep = "," if i else ""
+                    lines.append(f'        printf("{sep}%lu", (unsigned long){member}[{i}]);')
+                lines.append('        printf("]");')
+            elif f.code == "f":
+                lines.append(f'        printf(" {f.name}=%.9g", (double){member});')
+            else:
+                lines.append(f'        printf(" {f.name}=%llu", (unsigned long long){member});')
+        lines.append("        break;")
+    lines += ["    }", "}"]
+    return "\n".join(lines)
+
+
+def info_source() -> str:
+    lines = []
+    for spec in MESSAGES.values():
+        macro = f"RGB_MSG_{c_name(spec).upper()}"
+        struct_size = f"sizeof(rgb_{c_name(spec)}_t)" if spec.fields else "0"
+        lines.append(
+            f'    printf("message {spec.name} %d %d %d\\n", (int){macro}, (int){macro}_SIZE, '
+            f"(int){struct_size} >= {spec.size});"
+        )
+    return INFO.replace("MESSAGE_LINES", "\n".join(lines) + "\n")
+
+
+def format_expected(frame: dict) -> str:
+    """What the harness prints for one golden-vector frame."""
+    if frame["expect"] != "OK":
+        return frame["expect"]
+    h = frame["header"]
+    head = " ".join(
+        f"{k}={h[k]}"
+        for k in ("version", "msg_id", "flags", "sender_id", "payload_len", "sequence")
+    )
+    parts = [f"OK {frame['message']} {head} timestamp_us={h['timestamp_us']} |"]
+    for name, value in frame["fields"].items():
+        if isinstance(value, list):
+            parts.append(f" {name}=[" + ",".join(str(v) for v in value) + "]")
+        elif isinstance(value, float):
+            parts.append(f" {name}={value:.9g}")
+        else:
+            parts.append(f" {name}={value}")
+    return "".join(parts) + " | reencode=same"
+
+
+@functools.cache
+def sanitizers_work() -> bool:
+    """Whether cc can build and run an ASan/UBSan program here (not in every container)."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp) / "t.c"
+        src.write_text("int main(void) { return 0; }\n")
+        exe = Path(tmp) / "t"
+        try:
+            subprocess.run(["cc", *SANITIZE, str(src), "-o", str(exe)], check=True,
+                           capture_output=True, timeout=60)  # fmt: skip
+            return subprocess.run([str(exe)], capture_output=True, timeout=30).returncode == 0
+        except (subprocess.SubprocessError, OSError):
+            return False
+
+
+def compile_program(source: str, out_dir: Path, name: str, *, sanitize: bool) -> Path:
+    if shutil.which("cc") is None:
+        raise RuntimeError("no system C compiler `cc` on PATH")
+    src = out_dir / f"{name}.c"
+    src.write_text(source)
+    exe = out_dir / name
+    flags = WARNINGS + (SANITIZE if sanitize and sanitizers_work() else [])
+    cmd = ["cc", *flags, "-I", str(C_DIR), str(src), str(C_DIR / "rgblimp_protocol.c"), "-o"]
+    result = subprocess.run([*cmd, str(exe)], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, f"cc failed:\n{' '.join(cmd)}\n{result.stderr}"
+    return exe
+
+
+def harness_source() -> str:
+    return HARNESS.replace("PRINT_MESSAGE", print_message_source())
+
+
+def fuzz_corpus(count: int, seed: int) -> list[bytes]:
+    """Random bytes, and valid frames (every message, signed with the test key, another key,
+    or unsigned) with random payloads, then mutated: bit flips, cuts, extensions, header edits
+    with the CRC (and tag) recomputed so the frame reaches the deeper checks."""
+    rng = random.Random(seed)
+    specs = list(MESSAGES.values())
+    corpus = []
+    for i in range(count):
+        if rng.random() < 0.1:
+            corpus.append(rng.randbytes(rng.randrange(0, 2 * schema.MAX_FRAME_BYTES)))
+            continue
+        spec = rng.choice(specs)
+        key = rng.choice((None, TEST_KEY, TEST_KEY, OTHER_KEY))
+        monotone = rng.random() < 0.7
+        fields = dict(
+            sender_id=rng.randrange(1, 4),
+            sequence=i if monotone else rng.randrange(2**32),
+            timestamp_us=10 * i if monotone else rng.randrange(2**64),
+        )
+        payload = rng.randbytes(spec.size)
+        roll = rng.random()
+        if roll < 0.15:  # header edits behind a valid CRC and tag
+            frame = raw_frame(
+                rng.choice((spec.msg_id, rng.randrange(256))),
+                payload[: rng.randrange(spec.size + 1)] if rng.random() < 0.3 else payload,
+                key=key,
+                flags=rng.choice((None, rng.randrange(256))),
+                version=rng.choice((schema.PROTOCOL_VERSION, rng.randrange(256))),
+                payload_len=rng.choice((None, rng.randrange(256))),
+                **fields,
+            )
+        else:
+            frame = bytearray(raw_frame(spec.msg_id, payload, key=key, **fields))
+            if roll < 0.45:
+                for _ in range(rng.randrange(1, 4)):
+                    frame[rng.randrange(len(frame))] ^= 1 << rng.randrange(8)
+            elif roll < 0.6:
+                frame = frame[: rng.randrange(len(frame) + 1)]
+            elif roll < 0.7:
+                frame += rng.randbytes(rng.randrange(1, 40))
+            frame = bytes(frame)
+        corpus.append(frame)
+    return corpus
+
+
+def write_corpus(corpus: list[bytes], path: Path) -> None:
+    with path.open("wb") as handle:
+        for frame in corpus:
+            handle.write(len(frame).to_bytes(2, "little") + frame)

@@ -1,0 +1,91 @@
+"""Property tests: every message round-trips, and no byte string makes the decoder raise anything
+but DecodeError (random bytes, and valid frames mutated)."""
+
+from __future__ import annotations
+
+import struct
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from firmware_protocol.codec import Codec, DecodeError, Frame, decode_frame, encode_frame
+from firmware_protocol.messages import MESSAGES
+from firmware_protocol.wire import MessageSpec, WireField
+
+KEY = bytes(range(100, 132))
+FAST = settings(max_examples=150, deadline=None)
+
+
+def _values(f: WireField) -> st.SearchStrategy:
+    if f.enum is not None:
+        return st.sampled_from(list(f.enum))
+    if f.code == "f":
+        return st.floats(allow_nan=False, allow_infinity=False, width=32)
+    bits = 8 * struct.calcsize(f.code)
+    return st.integers(0, 2**bits - 1)
+
+
+def _message(spec: MessageSpec) -> st.SearchStrategy:
+    fields = {}
+    for f in spec.fields:
+        value = _values(f)
+        fields[f.name] = st.tuples(*[value] * f.count) if f.count != 1 else value
+    return st.builds(spec.cls, **fields)
+
+
+messages = st.sampled_from(list(MESSAGES.values())).flatmap(_message)
+headers = st.fixed_dictionaries(
+    {
+        "sender_id": st.integers(0, 255),
+        "sequence": st.integers(0, 2**32 - 1),
+        "timestamp_us": st.integers(0, 2**64 - 1),
+    }
+)
+
+
+@FAST
+@given(message=messages, header=headers, signed=st.booleans())
+def test_every_message_round_trips(message, header, signed):
+    key = KEY if signed else None
+    frame = decode_frame(encode_frame(message, key=key, **header), key=key)
+    assert frame.message == message
+    assert (frame.header.sender_id, frame.header.sequence, frame.header.timestamp_us) == (
+        header["sender_id"],
+        header["sequence"],
+        header["timestamp_us"],
+    )
+    assert frame.header.signed is signed
+
+
+def _decode_only_raises_decode_error(codec: Codec, data: bytes) -> None:
+    try:
+        result = codec.decode(data)
+    except DecodeError as exc:
+        assert str(exc) and exc.reason is not None
+    else:
+        assert isinstance(result, Frame)
+
+
+@FAST
+@given(data=st.binary(max_size=300), signed=st.booleans())
+def test_random_bytes_only_raise_decode_error(data, signed):
+    _decode_only_raises_decode_error(Codec(9, KEY if signed else None), data)
+
+
+@FAST
+@given(
+    message=messages,
+    header=headers,
+    signed=st.booleans(),
+    edits=st.lists(st.tuples(st.integers(0, 400), st.integers(0, 255)), min_size=1, max_size=4),
+    cut=st.integers(0, 400),
+    tail=st.binary(max_size=20),
+)
+def test_mutated_frames_only_raise_decode_error(message, header, signed, edits, cut, tail):
+    key = KEY if signed else None
+    frame = bytearray(encode_frame(message, key=key, **header))
+    for position, value in edits:
+        frame[position % len(frame)] = value
+    mutated = bytes(frame[: max(cut, len(frame) // 2)]) + tail
+    for codec in (Codec(9, KEY), Codec(9)):
+        _decode_only_raises_decode_error(codec, mutated)
