@@ -1,0 +1,205 @@
+"""`rgblimp bench`: one closed-loop lockstep flight per solver back end, timed, in one process.
+
+Each back end flies the same flight (same plant, wind, seed and mocap noise) with its MHE and its
+MPC; the command reports the solve times the solvers give in their statistics (p50, p90, p99 and
+max, ms), the mean iterations and the failures, for the MHE, the MPC and both together per tick,
+and the closed-loop cost (station/flight_metrics.py) and final |y| of each flight. Back end
+"pid" (pose filter + PID) is accepted too, as a baseline that needs no solver.
+
+The paper's arena is 6 m long and the vehicle flies ≈ 1 m/s, so a long flight (60 s by default)
+uses a virtual arena: no end in x, and the wind pattern of the scenario repeats every 6 m (the
+default crosswind-1.0 is crossed ten times in 60 s). The |y| ≥ 2 m limit stays; a flight that
+hits it ends early and says so (`exit_reason`).
+
+JSON (`--json`, one document; keys may be added, never renamed):
+    {"reference": NAME, "fast": NAME,
+     "backends": {NAME: {"mhe": S, "mpc": S, "total": S,
+                         "closed_loop_cost": x, "final_abs_y_m": x, ...}}, ...}
+    S = {"p50_ms", "p90_ms", "p99_ms", "max_ms", "iterations_mean", "failures", ...}
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from sim_device.wind import WindScenarioError, parse_wind_scenario
+from station.errors import UserError
+from station.lifecycle import SolveStats
+from station.lockstep import FlightResult, FlightSettings, run_flight
+from station.vehicle import load_vehicle
+
+REFERENCE = "dompc"
+FAST = "fast"
+BASELINE = "pid"
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "bench", help="time the MHE and MPC back ends in a closed-loop flight"
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.add_argument("--duration", type=float, default=60.0, help="flight length, s (default 60)")
+    p.add_argument(
+        "--wind",
+        default="crosswind-1.0",
+        help="wind scenario, repeated every 6 m (default %(default)s)",
+    )
+    p.add_argument(
+        "--backends",
+        default=f"{REFERENCE},{FAST}",
+        help=f"comma-separated back ends: {REFERENCE}, {FAST}, {BASELINE} (default %(default)s)",
+    )
+    p.add_argument("--quick", action="store_true", help="a 3 s flight (for smoke tests)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--vehicle", default="rgblimp-q")
+    p.add_argument("--cpu", type=int, default=None, help="pin the process to this CPU core")
+    p.set_defaults(run=run)
+
+
+def _stats(samples: list[SolveStats]) -> dict[str, float | int]:
+    times = np.array([s.solve_time_ms for s in samples], dtype=float)
+    if times.size == 0:
+        times = np.zeros(1)
+    p50, p90, p99 = np.percentile(times, [50, 90, 99])
+    return {
+        "p50_ms": float(p50),
+        "p90_ms": float(p90),
+        "p99_ms": float(p99),
+        "max_ms": float(times.max()),
+        "iterations_mean": float(np.mean([s.iterations for s in samples])) if samples else 0.0,
+        "failures": int(sum(not s.success for s in samples)),
+        "ticks": len(samples),
+    }
+
+
+def _combined(result: FlightResult) -> list[SolveStats]:
+    """Per controlled tick, the MHE's and the MPC's statistics added together."""
+    out = []
+    for est, ctl in zip(result.estimator_stats, result.controller_stats, strict=True):
+        if est is None or ctl is None:
+            continue
+        out.append(
+            SolveStats(
+                solve_time_ms=est.solve_time_ms + ctl.solve_time_ms,
+                iterations=est.iterations + ctl.iterations,
+                status="ok" if est.success and ctl.success else "failed",
+                success=est.success and ctl.success,
+            )
+        )
+    return out
+
+
+def _build(backend: str, params: Any) -> tuple[Any, Any]:
+    if backend == BASELINE:
+        from station.pid import PidController
+        from station.pose_filter import PoseFilterEstimator
+
+        return PoseFilterEstimator(), PidController(params)
+    if backend not in (REFERENCE, FAST):
+        raise UserError(
+            f"--backends: unknown back end {backend!r} (expected {REFERENCE}, {FAST} or {BASELINE})"
+        )
+    from station.control_factory import make_controller, make_estimator
+
+    return make_estimator(f"mhe-{backend}", params), make_controller(f"mpc-{backend}", params)
+
+
+def bench_backend(backend: str, params: Any, flight: FlightSettings) -> dict[str, Any]:
+    estimator, controller = _build(backend, params)
+    t0 = time.perf_counter()
+    estimator.setup()
+    controller.setup()
+    setup_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    result = run_flight(params, estimator, controller, flight)
+    wall_s = time.perf_counter() - t0
+    mhe = [s for s in result.estimator_stats if s is not None]
+    mpc = [s for s in result.controller_stats if s is not None]
+    return {
+        "mhe": _stats(mhe),
+        "mpc": _stats(mpc),
+        "total": _stats(_combined(result)),
+        "closed_loop_cost": result.metrics.closed_loop_cost,
+        "final_abs_y_m": abs(result.metrics.final_y_m),
+        "exit_reason": result.exit_reason,
+        "flight_s": result.metrics.duration_s,
+        "max_abs_psi_deg": result.metrics.max_abs_psi_deg,
+        "rmse_y_m": result.metrics.rmse_y_m,
+        "setup_s": setup_s,
+        "wall_s": wall_s,
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
+    if not backends:
+        raise UserError("--backends: give at least one back end")
+    duration = 3.0 if args.quick else args.duration
+    if not duration > 0:
+        raise UserError(f"--duration must be positive, got {duration}")
+    if args.cpu is not None:
+        try:
+            os.sched_setaffinity(0, {args.cpu})
+        except (OSError, ValueError) as exc:
+            raise UserError(f"--cpu {args.cpu}: cannot pin to that core ({exc})") from None
+    params = load_vehicle(args.vehicle)
+    try:
+        parse_wind_scenario(args.wind)
+    except WindScenarioError as exc:
+        raise UserError(f"--wind: {exc}") from None
+    flight = FlightSettings(
+        wind=args.wind,
+        wind_repeat_m=6.0,
+        arena_length_m=None,
+        time_limit_s=duration,
+        seed=args.seed,
+    )
+    report: dict[str, Any] = {
+        "reference": REFERENCE,
+        "fast": FAST,
+        "backends": {},
+        "flight": {"duration_s": duration, "wind": args.wind, "seed": args.seed},
+    }
+    for backend in backends:
+        report["backends"][backend] = bench_backend(backend, params, flight)
+    ref, fast = report["backends"].get(REFERENCE), report["backends"].get(FAST)
+    if ref and fast:
+        report["ratio_fast_over_reference"] = {
+            part: {
+                key: (fast[part][key] / ref[part][key] if ref[part][key] else None)
+                for key in ("p50_ms", "p99_ms")
+            }
+            for part in ("mhe", "mpc", "total")
+        }
+    if args.json:
+        json.dump(report, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        _print_table(report)
+    return 0
+
+
+def _print_table(report: dict[str, Any]) -> None:
+    flight = report["flight"]
+    print(f"flight: {flight['duration_s']:g} s, wind {flight['wind']}, seed {flight['seed']}")
+    columns = ("p50", "p90", "p99", "max", "iter", "fail")
+    print(f"{'backend':8s} {'part':5s} " + " ".join(f"{c:>8s}" for c in columns), "(ms)")
+    for name, entry in report["backends"].items():
+        for part in ("mhe", "mpc", "total"):
+            s = entry[part]
+            print(
+                f"{name:8s} {part:5s} {s['p50_ms']:8.3f} {s['p90_ms']:8.3f} {s['p99_ms']:8.3f} "
+                f"{s['max_ms']:8.3f} {s['iterations_mean']:8.2f} {s['failures']:8d}"
+            )
+        print(
+            f"{name:8s} closed-loop cost {entry['closed_loop_cost']:.2f}, "
+            f"final |y| {entry['final_abs_y_m']:.3f} m, {entry['exit_reason']} "
+            f"after {entry['flight_s']:.2f} s"
+        )

@@ -1,0 +1,76 @@
+"""Lockstep flights: repeatable, the experiment's rules, and the baselines against the wind."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from station.lockstep import FlightSettings, run_flight
+from station.open_loop import OpenLoopController
+from station.pid import PidController
+from station.pose_filter import PoseFilterEstimator
+from station.vehicle import load_vehicle
+
+PARAMS = load_vehicle("rgblimp-q")
+
+
+def _fly(controller_cls, **settings):
+    estimator, controller = PoseFilterEstimator(), controller_cls(PARAMS)
+    estimator.setup()
+    controller.setup()
+    return run_flight(PARAMS, estimator, controller, FlightSettings(**settings))
+
+
+def test_same_seed_same_flight_other_seed_other_flight():
+    a = _fly(PidController, wind="crosswind-1.0", time_limit_s=6.0, seed=4)
+    b = _fly(PidController, wind="crosswind-1.0", time_limit_s=6.0, seed=4)
+    c = _fly(PidController, wind="crosswind-1.0", time_limit_s=6.0, seed=5)
+    np.testing.assert_array_equal(a.x_true, b.x_true)
+    np.testing.assert_array_equal(a.u, b.u)
+    assert a.metrics == b.metrics
+    assert not np.array_equal(a.x_true, c.x_true)
+
+
+def test_the_experiment_take_off_then_control_and_the_arena_end():
+    result = _fly(PidController, wind="calm")
+    assert result.exit_reason == "arena-end"
+    assert result.x_true[-1, 0] >= 6.0
+    np.testing.assert_allclose(result.x_true[0, :3], [0.0, 0.0, -1.5])
+    takeoff = result.t_s < 1.0
+    assert not result.controlled[takeoff].any() and result.controlled[~takeoff][:-1].all()
+    np.testing.assert_allclose(result.u[takeoff], [[10 * 9.8e-3, 0.0, 0.0]] * takeoff.sum())
+    # The estimator gets mocap poses from the first frame on, a few ms after release.
+    assert np.isnan(result.x_hat[0]).all() and np.isfinite(result.x_hat[1:]).all()
+    error = result.x_hat[1:, :3] - result.x_true[1:, :3]
+    assert np.abs(error).max() < 0.02  # mocap noise plus ≤ 25 ms of latency at ≤ 1 m/s
+    assert result.metrics.rmse_y_m < 0.05
+    assert abs(-result.x_true[-1, 2] - 1.5) < 0.15
+
+
+def test_lateral_limit_and_time_limit_end_a_flight():
+    drifting = _fly(OpenLoopController, wind="uniform:0,0.8,0", arena_length_m=None)
+    assert drifting.exit_reason == "lateral-limit"
+    assert abs(drifting.x_true[-1, 1]) >= 2.0
+    short = _fly(OpenLoopController, wind="calm", time_limit_s=2.0)
+    assert short.exit_reason == "time-limit" and short.t_s[-1] == pytest.approx(2.0)
+
+
+def test_in_a_crosswind_pid_beats_the_open_loop():
+    open_loop = _fly(OpenLoopController, wind="crosswind-1.0")
+    pid = _fly(PidController, wind="crosswind-1.0")
+    assert abs(open_loop.metrics.final_y_m) > 1.0  # it drifts far
+    assert pid.metrics.rmse_y_m < 0.6 * open_loop.metrics.rmse_y_m
+    assert abs(pid.metrics.final_y_m) < abs(open_loop.metrics.final_y_m)
+    assert pid.metrics.closed_loop_cost < open_loop.metrics.closed_loop_cost
+
+
+def test_mocap_dropouts_do_not_break_the_loop():
+    settings = FlightSettings(wind="calm", time_limit_s=4.0)
+    lossy = dataclasses.replace(settings.mocap, dropout_probability=0.1, dropout_burst_frames=4.0)
+    result = _fly(PidController, wind="calm", time_limit_s=4.0, mocap=lossy)
+    assert result.mocap_frames_dropped > 20
+    assert result.exit_reason == "time-limit"
+    assert np.all(np.isfinite(result.u))
+    assert result.metrics.rmse_y_m < 0.05
