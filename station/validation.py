@@ -230,5 +230,11 @@ def summarise(flights: list[dict[str, Any]]) -> dict[str, Any]:
 
 def validate_directory(params: Any, directory: Path) -> dict[str, Any]:
     """The report of `rgblimp validate-model`: {"flights": [...], "summary": {...}}."""
+    if params.gondola is None:
+        raise UserError(
+            f"vehicle {params.name!r} has no [gondola]: the flight files record two propeller "
+            "thrusts and a gondola position, so they replay only on a two-propeller vehicle "
+            "such as 'rgblimp'"
+        )
     flights = [validate_flight(params, path) for path in flight_files(directory)]
     return {"flights": flights, "summary": summarise(flights)}

@@ -156,3 +156,4 @@ def test_an_empty_file_and_an_unknown_vehicle_are_user_errors(tmp_path, capsys):
     (tmp_path / "empty.csv").write_text("")
     assert "empty.csv: empty file" in _error(capsys, tmp_path)
     assert "unknown vehicle 'nope'" in _error(capsys, tmp_path, "--vehicle", "nope")
+    assert "'rgblimp-q' has no [gondola]" in _error(capsys, tmp_path, "--vehicle", "rgblimp-q")
