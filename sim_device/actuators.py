@@ -81,6 +81,14 @@ def input_limits(params: Any) -> tuple[np.ndarray, np.ndarray]:
     )
 
 
+def neutral_inputs(params: Any) -> np.ndarray:
+    """Least thrust, moving mass at its nominal place (arm straight, gondola at its nominal x)."""
+    lower, _ = input_limits(params)
+    if params.arm is not None:
+        return np.array([lower[0], 0.0, 0.0])
+    return np.array([lower[0], lower[1], params.gondola.gondola_position_m[0]])
+
+
 def clamp_inputs(params: Any, u: np.ndarray) -> np.ndarray:
     lower, upper = input_limits(params)
     return np.clip(np.asarray(u, dtype=float), lower, upper)

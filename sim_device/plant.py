@@ -74,8 +74,7 @@ class Plant:
         self._kinds = actuators.input_kinds(params)
         self._x = _finite_vector(x0, dynamics.STATE_SIZE, "initial state")
         self._t = float(t0_s)
-        lower, _ = actuators.input_limits(params)
-        start = lower if u0 is None else u0
+        start = actuators.neutral_inputs(params) if u0 is None else u0
         self._requested = _finite_vector(start, dynamics.INPUT_SIZE, "initial input")
         self._command = self._clamp(self._requested)
         self._applied = self._command.copy()

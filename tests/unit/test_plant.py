@@ -72,10 +72,13 @@ def test_actuators_lag_and_rate_limit_then_settle(params_q):
 
 def test_commands_are_clamped_to_the_vehicle_limits(params_q):
     plant = Plant(params_q, _start(), actuator_params=IDEAL_ACTUATORS)
+    # Before any command: least thrust, arm straight.
+    np.testing.assert_allclose(plant.applied_inputs, [1 * GF_TO_N, 0.0, 0.0])
     plant.command([1.0, -0.2, 0.01])
     np.testing.assert_allclose(plant.applied_inputs, [15 * GF_TO_N, -0.045, 0.01])
     np.testing.assert_allclose(plant.requested_inputs, [1.0, -0.2, 0.01])
     original = Plant(load_vehicle("rgblimp"), np.zeros(12), actuator_params=IDEAL_ACTUATORS)
+    np.testing.assert_allclose(original.applied_inputs, [0.0, 0.0, 0.0747])
     original.command([0.0, 1.0, 0.5])
     np.testing.assert_allclose(original.applied_inputs, [0.0, 6.2 * GF_TO_N, 0.115])
 
