@@ -25,7 +25,7 @@ from sim_device import actuators, dynamics
 from sim_device.wind import UniformWind, WindField
 
 DEFAULT_SUBSTEP_S = 0.01
-"""Largest internal RK4 step; halving it moves a 10 s flight's end by micrometres (tested)."""
+"""Largest internal RK4 step; halving a 12.5 ms step moves a 10 s flight's end ~0.1 mm (tested)."""
 
 
 class PlantError(ValueError):
