@@ -1,0 +1,39 @@
+"""`rgblimp fly`, the README's main job, flies the emulated blimp and reports where it went."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+
+def _rgblimp(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "station.cli", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def test_fly_prints_a_track_that_moves_forward():
+    result = _rgblimp("fly", "--duration", "4", "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["vehicle"] == "rgblimp-q" and report["controller"] == "open-loop"
+    track = report["track"]
+    assert track[0]["t_s"] == 0.0 and track[-1]["t_s"] == 4.0
+    assert track[-1]["x_m"] > 1.5, "at about 1 m/s the blimp covers well over 1.5 m in 4 s"
+    assert abs(track[-1]["y_m"]) < 0.2
+    assert report["exit_reason"] == "time-limit"
+
+
+def test_fly_text_output_names_where_it_ended():
+    result = _rgblimp("fly", "--duration", "2")
+    assert result.returncode == 0, result.stderr
+    assert "ended after 2.0 s" in result.stdout and "x = " in result.stdout
+
+
+def test_fly_bad_input_is_a_clear_error_without_traceback():
+    result = _rgblimp("fly", "--wind", "hurricane")
+    assert result.returncode == 2
+    assert "hurricane" in result.stderr and "Traceback" not in result.stderr
+    result = _rgblimp("fly", "--vehicle", "rgblimp")
+    assert result.returncode == 2 and "continuum arm" in result.stderr
