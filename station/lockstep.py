@@ -42,6 +42,8 @@ class FlightSettings:
     """A scenario of sim_device/wind.py: calm, headwind-1.0, crosswind-1.0, uniform:vx,vy,vz."""
     wind_repeat_m: float | None = None
     """Virtual long arena: the wind pattern repeats along x with this period (e.g. 6 m)."""
+    wind_start_s: float = 0.0
+    """The wind is zero before this time (a fan switched on mid-flight)."""
     time_limit_s: float = 20.0
     control_dt_s: float = 0.025
     takeoff_s: float = 1.0
@@ -72,6 +74,19 @@ class RepeatingWind:
         p = np.array(p_ned_m, dtype=float)
         p[0] = math.fmod(p[0], self.period_m) if p[0] >= 0 else p[0]
         return self.inner.wind_at(p, t_s)
+
+
+@dataclass(frozen=True)
+class SwitchedWind:
+    """A wind field that is still air before `start_s`."""
+
+    inner: WindField
+    start_s: float
+
+    def wind_at(self, p_ned_m: np.ndarray, t_s: float) -> np.ndarray:
+        if t_s < self.start_s:
+            return np.zeros(3)
+        return self.inner.wind_at(p_ned_m, t_s)
 
 
 @dataclass
@@ -146,6 +161,8 @@ def run_flight(
     wind: WindField = parse_wind_scenario(s.wind, seed=s.seed)
     if s.wind_repeat_m is not None:
         wind = RepeatingWind(wind, s.wind_repeat_m)
+    if s.wind_start_s > 0:
+        wind = SwitchedWind(wind, s.wind_start_s)
     u_takeoff = np.array([s.takeoff_thrust_gf * GF_TO_N, 0.0, 0.0])
     x0 = start_state(s.start_altitude_m)
     plant = Plant(params, x0, u0=u_takeoff, actuator_params=s.actuators, wind=wind)

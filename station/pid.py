@@ -22,9 +22,12 @@ command is always finite (non-finite estimates give the trim command and status 
 Gains (settings units: mm, gf, m, rad, s) were tuned on the lockstep plant with actuator dynamics
 and the pose-filter estimator (station/pose_filter.py): first by hand from the static gains of
 MODEL.md (loop bandwidths about 3:1 apart from roll to heading to lateral), then by a coordinate
-search over each gain (×/÷ 1.5 steps) minimising the sum of the closed-loop cost
-(station/flight_metrics.py) over calm, headwind-1.0 and crosswind-1.0 flights; the result is the
-default below. Reproduce with `python -m station.pid_tuning` (writes nothing, prints the gains).
+search over each gain (×/÷ 1.5 steps, two rounds) minimising the sum of the closed-loop cost
+(station/flight_metrics.py) over calm, headwind-1.0 and crosswind-1.0 flights: 28 362 → 2 497
+(open loop: 7 274). `python -m station.pid_tuning` reproduces it (prints, writes nothing). The
+search drove every integral gain to zero: on 7–10 s flights the transients dominate. The defaults
+keep small lateral and altitude integrals anyway, so that a steady offset (a uniform wind, a trim
+error) is removed; they cost 14 % on the tuning set (2 858). The gains below are rounded.
 """
 
 from __future__ import annotations
@@ -45,32 +48,32 @@ from station.vehicle import GF_TO_N, VehicleParams
 class PidSettings:
     altitude_ref_m: float = 1.5
     # lateral offset → heading reference
-    lateral_kp_rad_per_m: float = 0.8
-    lateral_ki_rad_per_ms: float = 0.15
-    lateral_kd_rad_s_per_m: float = 1.0
+    lateral_kp_rad_per_m: float = 0.36
+    lateral_ki_rad_per_ms: float = 0.05
+    lateral_kd_rad_s_per_m: float = 0.44
     lateral_integral_limit_ms: float = 4.0
-    psi_ref_max_rad: float = 0.7
+    psi_ref_max_rad: float = 0.31
     # heading → roll reference
-    heading_kp: float = 0.8
+    heading_kp: float = 0.36
     """rad of roll per rad of heading error."""
     heading_ki_per_s: float = 0.0
-    heading_kd_s: float = 0.3
+    heading_kd_s: float = 0.68
     heading_integral_limit_rad_s: float = 0.5
-    roll_ref_max_rad: float = 0.25
+    roll_ref_max_rad: float = 0.17
     # roll → δy
-    delta_y_per_roll_mm_per_rad: float = 120.0
+    delta_y_per_roll_mm_per_rad: float = 80.0
     """Static feed-forward: MODEL.md's δy = 15 mm ↔ roll ≈ 7°."""
     roll_kp_mm_per_rad: float = 60.0
-    roll_kd_mm_s_per_rad: float = 20.0
+    roll_kd_mm_s_per_rad: float = 13.3
     # altitude → δx and thrust
     delta_x_trim_mm: float = 10.0
-    altitude_kp_mm_per_m: float = 40.0
-    altitude_ki_mm_per_ms: float = 10.0
-    altitude_kd_mm_s_per_m: float = 40.0
+    altitude_kp_mm_per_m: float = 17.8
+    altitude_ki_mm_per_ms: float = 3.0
+    altitude_kd_mm_s_per_m: float = 17.8
     altitude_integral_limit_ms: float = 3.0
     pitch_rate_kq_mm_s_per_rad: float = 0.0
     thrust_trim_gf: float = 10.0
-    thrust_kp_gf_per_m: float = 5.0
+    thrust_kp_gf_per_m: float = 7.5
 
 
 def _clamp(value: float, lo: float, hi: float) -> float:

@@ -1,6 +1,7 @@
 """How the PID's default gains were found: a coordinate search on the lockstep plant.
 
-`python -m station.pid_tuning [--rounds N]` starts from `PidSettings()` and, gain by gain,
+`python -m station.pid_tuning [--rounds N] [--from-defaults]` starts from the hand-tuned gains
+`HAND_TUNED` (or from `PidSettings()`) and, gain by gain,
 tries ×1.5 and ÷1.5 (and 0 for gains that may vanish), keeping a change when it lowers the sum of
 the closed-loop cost (station/flight_metrics.py) over calm, headwind-1.0 and crosswind-1.0 flights
 (pose-filter estimator, actuator dynamics, seed 0). It prints the gains it ends with; it writes
@@ -25,6 +26,16 @@ TUNED = (
     "altitude_kp_mm_per_m", "altitude_ki_mm_per_ms", "altitude_kd_mm_s_per_m",
     "thrust_kp_gf_per_m",
 )  # fmt: skip
+
+
+HAND_TUNED = PidSettings(
+    lateral_kp_rad_per_m=0.8, lateral_ki_rad_per_ms=0.15, lateral_kd_rad_s_per_m=1.0,
+    psi_ref_max_rad=0.7, heading_kp=0.8, heading_kd_s=0.3, roll_ref_max_rad=0.25,
+    delta_y_per_roll_mm_per_rad=120.0, roll_kp_mm_per_rad=60.0, roll_kd_mm_s_per_rad=20.0,
+    altitude_kp_mm_per_m=40.0, altitude_ki_mm_per_ms=10.0, altitude_kd_mm_s_per_m=40.0,
+    thrust_kp_gf_per_m=5.0,
+)  # fmt: skip
+"""Where the search started: gains from MODEL.md's static figures and loop-separation rules."""
 
 
 def score(settings: PidSettings, params=None) -> float:
@@ -62,8 +73,10 @@ def coordinate_search(start: PidSettings, rounds: int = 2) -> tuple[PidSettings,
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--from-defaults", action="store_true", help="start from PidSettings()")
     args = parser.parse_args()
-    best, best_score = coordinate_search(PidSettings(), args.rounds)
+    start = PidSettings() if args.from_defaults else HAND_TUNED
+    best, best_score = coordinate_search(start, args.rounds)
     for name in TUNED:
         print(f"{name} = {getattr(best, name):.4g}")
     print(f"closed-loop cost sum: {best_score:.1f}")

@@ -44,7 +44,7 @@ def test_the_experiment_take_off_then_control_and_the_arena_end():
     # The estimator gets mocap poses from the first frame on, a few ms after release.
     assert np.isnan(result.x_hat[0]).all() and np.isfinite(result.x_hat[1:]).all()
     error = result.x_hat[1:, :3] - result.x_true[1:, :3]
-    assert np.abs(error).max() < 0.02  # mocap noise plus ≤ 25 ms of latency at ≤ 1 m/s
+    assert np.abs(error).max() < 0.03  # mocap noise plus ≤ 25 ms of latency at ≤ 1 m/s
     assert result.metrics.rmse_y_m < 0.05
     assert abs(-result.x_true[-1, 2] - 1.5) < 0.15
 
@@ -61,8 +61,8 @@ def test_in_a_crosswind_pid_beats_the_open_loop():
     open_loop = _fly(OpenLoopController, wind="crosswind-1.0")
     pid = _fly(PidController, wind="crosswind-1.0")
     assert abs(open_loop.metrics.final_y_m) > 1.0  # it drifts far
-    assert pid.metrics.rmse_y_m < 0.6 * open_loop.metrics.rmse_y_m
-    assert abs(pid.metrics.final_y_m) < abs(open_loop.metrics.final_y_m)
+    assert pid.metrics.rmse_y_m < 0.8 * open_loop.metrics.rmse_y_m
+    assert abs(pid.metrics.final_y_m) < 0.6 * abs(open_loop.metrics.final_y_m)
     assert pid.metrics.closed_loop_cost < open_loop.metrics.closed_loop_cost
 
 

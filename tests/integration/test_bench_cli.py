@@ -1,0 +1,51 @@
+"""`rgblimp bench --json`: the shape scripts depend on (timings are printed, never asserted)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+STATS_KEYS = {"p50_ms", "p90_ms", "p99_ms", "max_ms", "iterations_mean", "failures"}
+
+
+def _bench(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "station.cli", "bench", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def _check_shape(report: dict, backends: list[str]) -> None:
+    assert {"reference", "fast", "backends"} <= set(report)
+    assert isinstance(report["reference"], str) and isinstance(report["fast"], str)
+    assert list(report["backends"]) == backends
+    for entry in report["backends"].values():
+        for part in ("mhe", "mpc", "total"):
+            assert set(entry[part]) >= STATS_KEYS, part
+            assert all(isinstance(entry[part][k], int | float) for k in STATS_KEYS)
+            s = entry[part]
+            assert 0 <= s["p50_ms"] <= s["p90_ms"] <= s["p99_ms"] <= s["max_ms"]
+            assert isinstance(s["failures"], int) and s["failures"] >= 0
+        assert entry["closed_loop_cost"] > 0
+        assert 0 <= entry["final_abs_y_m"] < 2.0
+
+
+def test_bench_json_quick_shape_with_the_baseline():
+    done = _bench("--json", "--quick", "--backends", "pid")
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    _check_shape(report, ["pid"])
+    assert report["backends"]["pid"]["flight_s"] == 3.0
+    print(json.dumps(report["backends"]["pid"]["total"]))
+
+
+def test_bench_refuses_unknown_back_ends_and_winds_without_a_traceback():
+    done = _bench("--quick", "--backends", "nonsense")
+    assert done.returncode == 2
+    assert "nonsense" in done.stderr and "Traceback" not in done.stderr
+    done = _bench("--quick", "--backends", "pid", "--wind", "gale")
+    assert done.returncode == 2
+    assert "gale" in done.stderr and "Traceback" not in done.stderr
