@@ -23,11 +23,10 @@ with a deadline, open fails promptly with a `LinkOpenError` naming the URI.
 from __future__ import annotations
 
 import atexit
+import queue
 import threading
-import time
 import weakref
 from abc import ABC, abstractmethod
-from collections import deque
 from typing import Any
 
 from comms.errors import LinkClosedError
@@ -48,49 +47,62 @@ def _close_open_links() -> None:
         link.close()
 
 
+class _Closed:
+    """Marker put in the inbox by `close` so a reader waiting without a timeout wakes up."""
+
+
+_CLOSED = _Closed()
+
+
 class Inbox:
-    """Bounded hand-over from the receive thread to the caller (drop-oldest or latest-value)."""
+    """Bounded hand-over from the receive thread to the caller (drop-oldest or latest-value).
+
+    Built on `queue.SimpleQueue` (implemented in C) because the hand-over is on the latency path
+    of every frame; the bound is enforced by the single producer, which discards from the head.
+    """
 
     def __init__(self, mode: str, size: int, stats: LinkStats) -> None:
         if mode not in RECV_MODES:
             raise ValueError(f"receive mode {mode!r}; expected one of {', '.join(RECV_MODES)}")
         if size < 1:
             raise ValueError(f"queue_size {size}; expected at least 1")
-        self._items: deque[Any] = deque()
+        self._items: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._limit = 1 if mode == "latest" else size
-        self._ready = threading.Condition()
         self._stats = stats
         self._closed = False
 
     def put(self, item: Any) -> None:
-        """Called on the receive thread only."""
-        with self._ready:
-            if len(self._items) >= self._limit:
-                self._items.popleft()
-                self._stats.note_dropped()
-            self._items.append(item)
-            self._ready.notify()
+        """Called on the receive thread only (the one producer)."""
+        items = self._items
+        items.put(item)
+        while items.qsize() > self._limit:
+            try:
+                items.get_nowait()
+            except queue.Empty:
+                break  # the reader took it meanwhile
+            self._stats.note_dropped()
 
     def get(self, timeout: float | None) -> Any | None:
         """Next item, waiting at most `timeout` s (None: until one arrives or the link closes)."""
-        with self._ready:
-            if not self._items and not self._closed and timeout != 0:
-                deadline = None if timeout is None else time.monotonic() + timeout
-                while not self._items and not self._closed:
-                    remaining = None if deadline is None else deadline - time.monotonic()
-                    if remaining is not None and remaining <= 0:
-                        break
-                    self._ready.wait(remaining)
-            return self._items.popleft() if self._items else None
+        try:
+            if timeout is not None and timeout <= 0:
+                item = self._items.get_nowait()
+            else:
+                item = self._items.get(timeout=timeout)
+        except queue.Empty:
+            return None
+        if item is _CLOSED:
+            self._items.put(_CLOSED)  # leave it for every later (or concurrent) reader
+            return None
+        return item
 
     def close(self) -> None:
-        with self._ready:
+        if not self._closed:
             self._closed = True
-            self._ready.notify_all()
+            self._items.put(_CLOSED)
 
     def __len__(self) -> int:
-        with self._ready:
-            return len(self._items)
+        return max(self._items.qsize() - self._closed, 0)
 
 
 class Link(ABC):

@@ -88,7 +88,7 @@ def test_reordered_frames_are_refused_as_replays_and_seen_as_reordered():
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
             for index in (0, 2, 1, 4):
                 tx.sendto(frames[index], ("127.0.0.1", port))
-            _wait(lambda: device.stats.snapshot().rejected_total == 1)
+            _wait(lambda: device.stats.snapshot().per_sender.get("1", {}).get("received") == 4)
         snap = device.stats.snapshot()
     assert snap.frames_received == 3
     assert snap.rejected == {"REPLAY": 1}

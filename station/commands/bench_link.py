@@ -1,0 +1,230 @@
+"""`rgblimp bench-link`: codec throughput and one-way setpoint latency over UDP and Zenoh.
+
+Measured in one run, so the figures compare on the same (possibly busy) machine:
+    * encode_per_s / decode_per_s: signed Setpoint frames through `firmware_protocol.Codec`.
+    * raw_udp: plain ``sendto``/``recvfrom`` of a payload as long as a signed Setpoint frame; the
+      baseline.
+    * udp / zenoh: a signed Setpoint encoded by the Codec, sent through a `comms` Link, decoded by
+      the receiving Link's thread and handed to the reader through its queue.
+
+One-way latency: the receiver is another process (`station.commands.bench_link_receiver`, started
+by this command). The
+sender puts CLOCK_MONOTONIC in microseconds in the frame (the header's timestamp_us; the first
+8 bytes for raw UDP) just before encoding; the receiver subtracts it from its own CLOCK_MONOTONIC
+when the reader gets the item. Both processes read the same clock on Linux. Frames are paced
+(`--interval-us`) so latency, not queueing, is measured; the first `--warmup` frames of each
+transport are not counted.
+
+JSON (`--json`, one document; keys may be added, never renamed):
+    {"raw_udp": L, "udp": L, "zenoh": L, "encode_per_s": x, "decode_per_s": x, ...}
+    L = {"p50_us", "p99_us", "n", "mean_us", "max_us", "lost"}
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import select
+import socket
+import struct
+import subprocess
+import sys
+import time
+from typing import Any
+
+from comms import LinkError, open_link
+from firmware_protocol.codec import Codec
+from firmware_protocol.messages import Setpoint
+from station.errors import UserError
+
+TRANSPORTS = ("raw_udp", "udp", "zenoh")
+BENCH_KEY = bytes(range(32))  # a fixed bench-only key: the figures need a signed frame, not secrecy
+SETPOINT = Setpoint(thrust_gf=12.5, delta_x_mm=-3.25, delta_y_mm=4.5, valid_for_ms=250)
+STATION_ID, DEVICE_ID = 1, 2
+STAMP = struct.Struct("<Q")  # raw UDP: the send time in us, then padding
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("bench-link", help="codec rate and one-way link latency on loopback")
+    p.add_argument("--count", type=int, default=2000, help="latency samples per transport")
+    p.add_argument("--warmup", type=int, default=50, help="frames sent first and not counted")
+    p.add_argument("--interval-us", type=int, default=500, help="pacing between frames")
+    p.add_argument("--json", action="store_true", help="one JSON document on stdout")
+    p.set_defaults(run=run)
+
+
+def now_us() -> int:
+    return time.monotonic_ns() // 1000
+
+
+def percentile(sorted_values: list[float], q: float) -> float:
+    """Nearest-rank percentile of an already sorted list (q in 0..1)."""
+    return sorted_values[min(len(sorted_values) - 1, max(0, round(q * len(sorted_values)) - 1))]
+
+
+def summarize(latencies_us: list[float], expected: int) -> dict[str, Any]:
+    values = sorted(latencies_us)
+    if not values:
+        return {"p50_us": None, "p99_us": None, "n": 0, "mean_us": None, "max_us": None,
+                "lost": expected}  # fmt: skip
+    return {
+        "p50_us": percentile(values, 0.50),
+        "p99_us": percentile(values, 0.99),
+        "n": len(values),
+        "mean_us": sum(values) / len(values),
+        "max_us": values[-1],
+        "lost": expected - len(values),
+    }
+
+
+def codec_rates(iterations: int) -> tuple[float, float, int]:
+    """(encode_per_s, decode_per_s, frame_bytes) of signed Setpoints."""
+    encoder = Codec(STATION_ID, key=BENCH_KEY)
+    start = time.perf_counter()
+    frames = [encoder.encode(SETPOINT, timestamp_us=i) for i in range(iterations)]
+    encode_s = time.perf_counter() - start
+    decoder = Codec(DEVICE_ID, key=BENCH_KEY)
+    start = time.perf_counter()
+    for frame in frames:
+        decoder.decode(frame)
+    decode_s = time.perf_counter() - start
+    return iterations / encode_s, iterations / decode_s, len(frames[0])
+
+
+class Receiver:
+    """The receiving process, driven by one JSON line per phase over its stdin/stdout."""
+
+    def __init__(self) -> None:
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "station.commands.bench_link_receiver"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env,
+        )  # fmt: skip
+
+    def ask(self, request: dict, timeout_s: float) -> dict:
+        self.proc.stdin.write(json.dumps(request) + "\n")
+        self.proc.stdin.flush()
+        readable, _, _ = select.select([self.proc.stdout], [], [], timeout_s)
+        line = self.proc.stdout.readline() if readable else ""
+        if not line:
+            raise UserError(f"bench-link: the receiver process gave no answer to {request['op']}")
+        answer = json.loads(line)
+        if "error" in answer:
+            raise UserError(f"bench-link: receiver: {answer['error']}")
+        return answer
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            with contextlib.suppress(UserError, OSError, ValueError):
+                self.ask({"op": "quit"}, 5.0)
+            try:
+                self.proc.wait(5.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+
+def _paced(total: int, interval_us: int):
+    """Yield once per slot, sleeping between slots (the sender stays idle like a 40 Hz loop)."""
+    next_ns = time.monotonic_ns()
+    for i in range(total):
+        delay_ns = next_ns - time.monotonic_ns()
+        if delay_ns > 0:
+            time.sleep(delay_ns / 1e9)
+        yield i
+        next_ns += interval_us * 1000
+
+
+def _send_raw(port: int, total: int, interval_us: int, frame_bytes: int) -> None:
+    padding = bytes(frame_bytes - STAMP.size)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        for _ in _paced(total, interval_us):
+            sock.sendto(STAMP.pack(now_us()) + padding, ("127.0.0.1", port))
+
+
+def _send_link(uri: str, total: int, interval_us: int) -> None:
+    codec = Codec(STATION_ID, key=BENCH_KEY)
+    with open_link(uri, codec=codec) as link:
+        wait_matched = getattr(link, "wait_matched", None)
+        if wait_matched is not None and not wait_matched(10.0):
+            raise UserError(f"bench-link: no subscriber matched on {uri} within 10 s")
+        for _ in _paced(total, interval_us):
+            link.send(codec.encode(SETPOINT, timestamp_us=now_us()))
+
+
+def measure(args: argparse.Namespace, frame_bytes: int) -> dict[str, dict[str, Any]]:
+    total = args.warmup + args.count
+    deadline_s = 10.0 + total * args.interval_us / 1e6 * 2
+    results: dict[str, dict[str, Any]] = {}
+    receiver = Receiver()
+    try:
+        for transport in TRANSPORTS:
+            request = {"op": transport, "warmup": args.warmup, "count": args.count,
+                       "deadline_s": deadline_s}  # fmt: skip
+            ready = receiver.ask(request, 30.0)
+            port = ready["port"]
+            if transport == "raw_udp":
+                _send_raw(port, total, args.interval_us, frame_bytes)
+            elif transport == "udp":
+                _send_link(f"udp://127.0.0.1:0?peer=127.0.0.1:{port}", total, args.interval_us)
+            else:
+                key = ready["key"]
+                _send_link(f"zenoh://tcp/127.0.0.1:{port}?key={key}", total, args.interval_us)
+            done = receiver.ask({"op": "result"}, deadline_s + 10.0)
+            results[transport] = summarize(done["latencies_us"], args.count)
+    except LinkError as exc:
+        raise UserError(f"bench-link: {exc}") from None
+    finally:
+        receiver.close()
+    return results
+
+
+def run(args: argparse.Namespace) -> int:
+    for name in ("count", "interval_us"):
+        if getattr(args, name) < 1:
+            raise UserError(f"bench-link: --{name.replace('_', '-')} must be at least 1")
+    if args.warmup < 0:
+        raise UserError("bench-link: --warmup must not be negative")
+    encode_per_s, decode_per_s, frame_bytes = codec_rates(max(2000, 10 * args.count))
+    report: dict[str, Any] = measure(args, frame_bytes)
+    report.update(
+        encode_per_s=encode_per_s,
+        decode_per_s=decode_per_s,
+        frame_bytes=frame_bytes,
+        interval_us=args.interval_us,
+    )
+    raw_p50 = report["raw_udp"]["p50_us"]
+    for transport in ("udp", "zenoh"):
+        p50 = report[transport]["p50_us"]
+        if p50 is not None and raw_p50 is not None:
+            report[f"{transport}_added_p50_us"] = p50 - raw_p50
+    if args.json:
+        print(json.dumps(report))
+    else:
+        _print_table(report)
+    return 0
+
+
+def _print_table(report: dict[str, Any]) -> None:
+    def cell(value: float | None) -> str:
+        return "-" if value is None else f"{value:9.1f}"
+
+    print(f"signed Setpoint frame: {report['frame_bytes']} bytes")
+    print(f"encode {report['encode_per_s']:12,.0f} frames/s")
+    print(f"decode {report['decode_per_s']:12,.0f} frames/s")
+    print(f"one-way latency on loopback, paced every {report['interval_us']} us:")
+    print(
+        f"{'transport':10} {'p50 us':>9} {'p99 us':>9} {'mean us':>9} {'max us':>9} {'n':>6} lost"
+    )
+    for transport in TRANSPORTS:
+        row = report[transport]
+        print(
+            f"{transport:10} {cell(row['p50_us'])} {cell(row['p99_us'])} {cell(row['mean_us'])} "
+            f"{cell(row['max_us'])} {row['n']:6d} {row['lost']}"
+        )
+    for transport in ("udp", "zenoh"):
+        added = report.get(f"{transport}_added_p50_us")
+        if added is not None:
+            print(f"{transport} adds {added:.1f} us p50 over raw UDP")
