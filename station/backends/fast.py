@@ -1,0 +1,196 @@
+"""The fast back ends: Gauss-Newton SQP (real-time iteration) on the condensed problems.
+
+Both problems are solved in single shooting: the compiled rollout gives the trajectory and its
+stage Jacobians in one call, chaining them gives the sensitivities, and the Gauss-Newton QP is
+small and dense (MPC: the 60 inputs, box constraints, primal active set warm-started; MHE: x_0
+and the wind, 15 unknowns, one linear solve). The costs are quadratic in states and inputs, so
+the Gauss-Newton Hessian is the cost's exact Hessian. State bounds are checked on the step's
+linearised trajectory; if a step would leave one, that tick's QP is solved instead by the
+multiple-shooting QP with soft state bounds (HPIPM, `station.backends.soft`), always feasible.
+Per tick: shift the previous solution one sample, one SQP step (`sqp_iterations` = 1).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from station import ocp
+from station.backends.shooting import (
+    Rollout,
+    box_qp,
+    initial_sensitivities,
+    input_sensitivities,
+)
+from station.backends.soft import mhe_soft_solver, mpc_soft_solver
+from station.backends.types import MheSolution, MheWindow, MpcSolution
+from station.model import NU, NW, NX, POSE_SIZE
+from station.ocp import BOUNDED_STATES, MheSettings, MpcSettings
+from station.vehicle import GF_TO_N, VehicleParams
+
+_BOUND_TOL = 1e-9
+_CONVERGED_STEP = 1e-9
+
+
+def _violates_bounds(x: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> bool:
+    """x (n, 12): does any of x_1..x_n leave the state bounds?"""
+    sel = x[1:, BOUNDED_STATES]
+    return bool(np.any(sel < lb - _BOUND_TOL) or np.any(sel > ub + _BOUND_TOL))
+
+
+class FastMpc:
+    def __init__(self, params: VehicleParams, settings: MpcSettings):
+        self.settings = settings
+        m = settings.horizon
+        step = ocp.discrete_step(params, settings.dt_s, settings.rk4_substeps)
+        self.rollout = Rollout(step, m, f"mpc_rollout_n{m}", use_codegen=settings.solver.codegen)
+        self.soft = mpc_soft_solver(params, settings, step)
+        lo, hi = (np.array(b) for b in params.input_bounds_si())
+        self.u_lo, self.u_hi = lo, hi
+        self.lb, self.ub = ocp.state_bounds(params)
+        self.q = ocp.mpc_state_weights(settings)
+        self.r = ocp.mpc_reference(settings)
+        rate = np.tile(ocp.input_rate_weights_si(settings, params), m)
+        diff = np.eye(NU * m) - np.eye(NU * m, k=-NU)
+        self.diff = diff
+        self.rate = rate
+        thrust = np.zeros(NU * m)
+        u_ref = np.zeros(NU * m)
+        if settings.thrust_mode == "thrust":
+            thrust[0::NU] = settings.thrust_weight
+            u_ref[0::NU] = settings.thrust_ref_gf * GF_TO_N
+        self.thrust, self.u_ref = thrust, u_ref
+        self.h_inputs = 2.0 * (diff.T @ (rate[:, None] * diff) + np.diag(thrust))
+        self._u: np.ndarray | None = None
+        self._active: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self._u = None
+        self._active = None
+
+    def solve(
+        self, x0: np.ndarray, wind: np.ndarray, u_prev: np.ndarray, iterations: int | None = None
+    ) -> MpcSolution:
+        m = self.settings.horizon
+        if self._u is None:
+            self._u = np.tile(np.clip(u_prev, self.u_lo, self.u_hi)[:, None], (1, m))
+        else:
+            self._u = np.concatenate([self._u[:, 1:], self._u[:, -1:]], axis=1)
+        winds = np.tile(np.asarray(wind, float)[:, None], (1, m))
+        n_iter = iterations or self.settings.solver.sqp_iterations
+        total_iters, ok, status = 0, True, "ok"
+        x_pred = None
+        for _ in range(n_iter):
+            xs, a, b, _e = self.rollout(x0, self._u, winds)
+            if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+                ok, status = False, "non-finite model evaluation"
+                break
+            u_new, x_pred, iters, ok, status = self._qp_step(xs, a, b, x0, wind, u_prev)
+            total_iters += iters
+            if not ok:
+                break
+            change = float(np.max(np.abs(u_new - self._u)))
+            self._u = u_new
+            if change < _CONVERGED_STEP:
+                break
+        if not ok or x_pred is None:
+            self.reset()
+            return MpcSolution(np.zeros((m, NU)), np.zeros((m + 1, NX)), total_iters, False, status)
+        return MpcSolution(self._u.T.copy(), x_pred.T.copy(), total_iters, True, "ok")
+
+    def _qp_step(self, xs, a, b, x0, wind, u_prev):
+        """One Gauss-Newton step around (xs, U): returns (U_new, X_pred, iterations, ok, status)."""
+        m = self.settings.horizon
+        g = input_sensitivities(a, b)[1:].reshape(m * NX, NU * m)
+        q = np.tile(self.q, m)
+        dev = (xs[:, 1:] - self.r[:, None]).T.ravel()
+        u_flat = self._u.T.ravel()
+        shift = np.zeros(NU * m)
+        shift[:NU] = u_prev
+        h = 2.0 * (g.T @ (q[:, None] * g)) + self.h_inputs
+        f = 2.0 * (g.T @ (q * dev))
+        f += 2.0 * (self.diff.T @ (self.rate * (self.diff @ u_flat - shift)))
+        f += 2.0 * self.thrust * (u_flat - self.u_ref)
+        lo = np.tile(self.u_lo, m) - u_flat
+        hi = np.tile(self.u_hi, m) - u_flat
+        res = box_qp(h, f, lo, hi, self._active)
+        if not res.converged or not np.all(np.isfinite(res.x)):
+            return None, None, res.iterations, False, "box QP did not converge"
+        self._active = res.active
+        x_lin = xs.copy()
+        x_lin[:, 1:] += (g @ res.x).reshape(m, NX).T
+        u_new = (u_flat + res.x).reshape(m, NU).T
+        if not _violates_bounds(x_lin.T, self.lb, self.ub):
+            return u_new, x_lin, res.iterations, True, "ok"
+        return self._soft_step(xs, x0, wind, u_prev, res.iterations)
+
+    def _soft_step(self, xs, x0, wind, u_prev, iters):
+        m = self.settings.horizon
+        z = np.vstack([xs, np.concatenate([u_prev[:, None], self._u], axis=1)])
+        z_fix = np.concatenate([x0, u_prev])
+        winds = np.tile(np.asarray(wind, float)[:, None], (1, m))
+        r = self.soft.step(z, self._u, winds, np.zeros(1), z_fix)
+        status = "ok (state bound softened)" if r.success else f"soft QP failed: {r.status}"
+        return r.u, r.z[:NX], iters + r.qp_iterations, r.success, status
+
+
+class FastMhe:
+    def __init__(self, params: VehicleParams, settings: MheSettings):
+        self.settings = settings
+        n = settings.horizon
+        step = ocp.discrete_step(params, settings.dt_s, settings.rk4_substeps)
+        self.rollout = Rollout(step, n, f"mhe_rollout_n{n}", use_codegen=settings.solver.codegen)
+        self.soft = mhe_soft_solver(params, settings, step)
+        self.lb, self.ub = ocp.state_bounds(params)
+
+    def reset(self) -> None:
+        """Stateless between ticks: the window's priors carry everything."""
+
+    def solve(self, window: MheWindow, iterations: int | None = None) -> MheSolution:
+        st = self.settings
+        n = st.horizon
+        theta = np.concatenate([window.x_prior, window.wind_prior])
+        inputs = window.inputs.T
+        meas_w = st.pose_weight * window.weights
+        n_iter = iterations or st.solver.sqp_iterations
+        ok, status, x_lin, done = True, "ok", None, 0
+        for _ in range(n_iter):
+            done += 1
+            winds = np.tile(theta[NX:, None], (1, n))
+            xs, a, _b, e = self.rollout(theta[:NX], inputs, winds)
+            if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(a)) and np.all(np.isfinite(e))):
+                ok, status = False, "non-finite model evaluation"
+                break
+            full = initial_sensitivities(a, e)
+            s = full[1:, :POSE_SIZE, :]  # (n, 6, 15)
+            resid = xs[:POSE_SIZE, 1:].T - window.poses  # (n, 6)
+            h = np.einsum("k,kij,kil->jl", meas_w, s, s)
+            grad = np.einsum("k,kij,ki->j", meas_w, s, resid)
+            h[:NX, :NX] += st.arrival_state_weight * np.eye(NX)
+            h[NX:, NX:] += st.wind_prior_weight * np.eye(NW)
+            grad[:NX] += st.arrival_state_weight * (theta[:NX] - window.x_prior)
+            grad[NX:] += st.wind_prior_weight * (theta[NX:] - window.wind_prior)
+            delta = np.linalg.solve(h, -grad)
+            if not np.all(np.isfinite(delta)):
+                ok, status = False, "non-finite step"
+                break
+            x_lin = xs + np.einsum("kij,j->ik", full, delta)
+            if _violates_bounds(x_lin.T, self.lb, self.ub):
+                return self._soft_step(xs, theta, window)
+            theta = theta + delta
+            if float(np.max(np.abs(delta))) < _CONVERGED_STEP:
+                break
+        if not ok or x_lin is None:
+            return MheSolution(np.zeros((n + 1, NX)), np.zeros(NW), done, False, status)
+        return MheSolution(x_lin.T.copy(), theta[NX:].copy(), done, True, "ok")
+
+    def _soft_step(self, xs: np.ndarray, theta: np.ndarray, window: MheWindow) -> MheSolution:
+        n = self.settings.horizon
+        z = np.vstack([xs, np.tile(theta[NX:, None], (1, n + 1))])
+        cost_params = np.concatenate(
+            [window.x_prior, window.wind_prior, window.poses.ravel(), window.weights]
+        )
+        r = self.soft.step(z, np.zeros((0, n)), window.inputs.T, cost_params, z[:, 0])
+        status = "ok (state bound softened)" if r.success else f"soft QP failed: {r.status}"
+        return MheSolution(
+            r.z[:NX].T.copy(), r.z[NX:, -1].copy(), r.qp_iterations, r.success, status
+        )

@@ -1,0 +1,46 @@
+"""What the MHE and MPC wrappers hand to a back end, and what a back end returns."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class MheWindow:
+    """One MHE problem: priors, the last N poses (slots 1..N) and the N inputs before them."""
+
+    x_prior: np.ndarray
+    """(12,) prior of x_0 (the previous solution's x_1)."""
+    wind_prior: np.ndarray
+    """(3,) prior of the wind (the previous estimate)."""
+    poses: np.ndarray
+    """(N, 6) pose of x_1..x_N; rows before the first measurement hold a copy and weight 0."""
+    inputs: np.ndarray
+    """(N, 3) u_0..u_{N−1}, SI: u_k is applied from x_k to x_{k+1}."""
+    weights: np.ndarray
+    """(N,) 1 for a measured slot, 0 for a slot before the first measurement."""
+    restart: bool = False
+    """True on the first problem (no previous solution to shift)."""
+
+
+@dataclass(frozen=True)
+class MheSolution:
+    x: np.ndarray
+    """(N+1, 12) the estimated window; x[-1] is the estimate now."""
+    wind_ned_mps: np.ndarray
+    iterations: int
+    success: bool
+    status: str
+
+
+@dataclass(frozen=True)
+class MpcSolution:
+    u: np.ndarray
+    """(M, 3) planned inputs, SI; u[0] is the command now."""
+    x: np.ndarray
+    """(M+1, 12) predicted states."""
+    iterations: int
+    success: bool
+    status: str

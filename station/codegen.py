@@ -1,0 +1,113 @@
+"""Compile CasADi functions to C once and load the cached shared library on later starts.
+
+The fast back ends evaluate their stage Jacobians through generated C. Building takes seconds, so
+a build is cached under a content hash: the generated C source (which encodes the model, the
+parameters and the horizon) plus the compiler and flags. The cache directory is
+`$RGBLIMP_CACHE_DIR` if set, else `$XDG_CACHE_HOME/rgblimp`, else `~/.cache/rgblimp`.
+
+Safe under concurrent processes: each process compiles to its own temporary name and renames the
+result into place (rename is atomic within one filesystem), so a reader never sees a half-written
+library, and two builders of the same hash produce the same file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+_CFLAGS = ("-O2", "-fPIC", "-shared", "-march=native")
+"""-O2 rather than -O3: same speed here for this straight-line code, much shorter builds."""
+
+
+class CodegenError(RuntimeError):
+    """No C compiler, or the generated code did not compile."""
+
+
+def cache_dir() -> Path:
+    explicit = os.environ.get("RGBLIMP_CACHE_DIR")
+    if explicit:
+        return Path(explicit)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg) if xdg else Path.home() / ".cache"
+    return base / "rgblimp"
+
+
+def compiler() -> str:
+    for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if name and shutil.which(name):
+            return name
+    raise CodegenError("no C compiler found (set CC or install gcc)")
+
+
+def compiled(function: ca.Function, *, verbose: bool = False) -> ca.Function:
+    """`function` as generated C, compiled and loaded; same name, inputs and outputs.
+
+    The first call for a given function builds `<cache>/<name>-<hash>.so`; later calls (in this or
+    any other process) load it without compiling.
+    """
+    name = function.name()
+    with tempfile.TemporaryDirectory(prefix="rgblimp-cg-") as tmp:
+        c_file = f"{name}.c"
+        gen = ca.CodeGenerator(c_file, {"with_header": False})
+        gen.add(function)
+        cwd = os.getcwd()
+        try:
+            os.chdir(tmp)
+            gen.generate()
+        finally:
+            os.chdir(cwd)
+        source = (Path(tmp) / c_file).read_bytes()
+        cc = compiler()
+        digest = hashlib.sha256(source + repr((cc, _CFLAGS)).encode()).hexdigest()[:16]
+        target_dir = cache_dir()
+        target_dir.mkdir(parents=True, exist_ok=True)
+        target = target_dir / f"{name}-{digest}.so"
+        if not target.exists():
+            partial = target_dir / f".{name}-{digest}.{os.getpid()}.tmp.so"
+            command = [cc, *_CFLAGS, str(Path(tmp) / c_file), "-o", str(partial), "-lm"]
+            result = subprocess.run(command, capture_output=True, text=True, check=False)
+            if result.returncode != 0:
+                partial.unlink(missing_ok=True)
+                raise CodegenError(f"compiling {name} failed: {result.stderr[-2000:]}")
+            os.replace(partial, target)
+            if verbose:
+                print(f"built {target}")
+    return ca.external(name, str(target))
+
+
+class BufferedCall:
+    """Calls a dense-output Function through numpy buffers, without CasADi's DM conversions.
+
+    Inputs are copied into preallocated column-major arrays; outputs are returned as views of
+    preallocated arrays (valid until the next call; copy what must persist).
+    """
+
+    def __init__(self, function: ca.Function):
+        self._buf, self._eval = function.buffer()
+        self._args = []
+        for i in range(function.n_in()):
+            sp = function.sparsity_in(i)
+            if not sp.is_dense():
+                raise ValueError(f"{function.name()}: input {i} must be dense")
+            arr = np.zeros((sp.size2(), sp.size1()))
+            self._buf.set_arg(i, memoryview(arr))
+            self._args.append(arr)
+        self._outs = []
+        for i in range(function.n_out()):
+            sp = function.sparsity_out(i)
+            arr = np.zeros(sp.nnz()) if not sp.is_dense() else np.zeros((sp.size2(), sp.size1()))
+            self._buf.set_res(i, memoryview(arr))
+            self._outs.append(arr if not sp.is_dense() else arr.T)
+
+    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
+        for dst, src in zip(self._args, args, strict=True):
+            dst[...] = np.asarray(src, dtype=float).reshape(dst.T.shape).T
+        self._eval()
+        return self._outs

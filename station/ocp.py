@@ -1,0 +1,173 @@
+"""The MHE and MPC problems of the paper (§IV), stated once for every back end.
+
+Both back ends (the do-mpc reference and the fast real-time iteration) build their problems from
+the functions here, so they solve the same mathematics: the same RK4 step, the same costs, the same
+bounds. Units: the state is SI (m, rad, m/s, rad/s; see `station.model`), inputs SI (N, m, m), wind
+m/s in NED. Every weight below is "per unit² of that SI quantity" unless its name says otherwise;
+the MPC's input-rate weights Qu can be read in gf/mm instead (`weight_units`), see MpcSettings.
+
+Conventions shared with do-mpc (so the reference is a faithful do-mpc configuration):
+- MHE window: states x_0..x_N (x_N is the estimate now), inputs u_0..u_{N-1} known (applied),
+  measurements y_1..y_N of the pose of x_1..x_N; arrival cost on x_0 against the previous
+  solution's x_1 and on the wind against the previous estimate. Slots before the first measurement
+  get measurement weight 0 (start-up with fewer than N measurements).
+- MPC: stage cost on x_0..x_{M-1} (x_0 = x̂ is fixed, its term a constant), terminal cost on x_M,
+  input-rate cost on u_k − u_{k−1} for k = 0..M−1 with u_{−1} the controller's previous command.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+
+from station.model import NX, VehicleModel
+from station.vehicle import GF_TO_N, VehicleParams
+
+Backend = Literal["fast", "dompc"]
+ThrustMode = Literal["paper", "speed", "thrust"]
+WeightUnits = Literal["si", "gf-mm"]
+
+BOUNDED_STATES = (6, 7, 8, 3, 4, 5)
+"""Indices of the bounded states: forward, lateral, vertical speed and the three Euler angles."""
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """How a problem is solved (not what is solved)."""
+
+    backend: Backend = "fast"
+    codegen: bool = True
+    """fast back end: compile the stage functions to C (cached); False uses CasADi's VM."""
+    sqp_iterations: int = 1
+    """fast back end: Gauss-Newton SQP iterations per tick (1 = real-time iteration)."""
+    qp_max_iter: int = 50
+    """fast back end: HPIPM interior-point iterations per QP."""
+    soft_bound_l1: float = 1000.0
+    """fast back end: exact (L1) penalty on state-bound violations, per unit of violation."""
+    soft_bound_l2: float = 1000.0
+    """fast back end: quadratic penalty on state-bound violations, per unit²."""
+    ipopt_max_iter: int = 3000
+    """reference back end: IPOPT iteration limit (IPOPT's default)."""
+    ipopt_tol: float = 1e-8
+    """reference back end: IPOPT's convergence tolerance (IPOPT's default)."""
+
+
+@dataclass(frozen=True)
+class MheSettings:
+    """Moving-horizon estimator of state and wind (paper §IV); defaults are the paper's."""
+
+    horizon: int = 20
+    dt_s: float = 0.025
+    rk4_substeps: int = 1
+    arrival_state_weight: float = 10.0
+    """Px = this·1₁₂, per unit² of the SI state (m², rad², (m/s)², (rad/s)²)."""
+    wind_prior_weight: float = 50.0
+    """Pw = this·1₃, per (m/s)² of wind."""
+    pose_weight: float = 5.0
+    """Pu = this·1₆ on the mocap pose residual, per m² and rad²."""
+    initial_wind_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    solver: SolverSettings = SolverSettings()
+
+
+@dataclass(frozen=True)
+class MpcSettings:
+    """Model predictive controller (paper §IV); defaults are the paper's numbers, SI units."""
+
+    horizon: int = 20
+    dt_s: float = 0.025
+    rk4_substeps: int = 1
+    state_weights: tuple[float, ...] = (0, 10, 10, 0, 0, 100, 0, 0, 0, 5, 5, 5)
+    """Qx diagonal, per unit² of the SI state (m², rad², (m/s)², (rad/s)²)."""
+    input_rate_weights: tuple[float, float, float] = (200.0, 300.0, 300.0)
+    """Qu diagonal on u_k − u_{k−1}, per unit² of the inputs in `weight_units`."""
+    weight_units: WeightUnits = "si"
+    """"si": Qu per N² and m² (free to act); "gf-mm": per gf² and mm² (freezes the controller)."""
+    altitude_m: float = 1.5
+    """x_des: p_z = −altitude_m (NED), p_y = 0, ψ = 0, ω = 0."""
+    thrust_mode: ThrustMode = "speed"
+    """"paper": the cost as written (nothing rewards thrust); "speed": add a reference on the
+    forward speed; "thrust": add a reference on the thrust."""
+    forward_speed_ref_mps: float = 1.0
+    forward_speed_weight: float = 10.0
+    """thrust_mode "speed": weight per (m/s)² on v_x − forward_speed_ref_mps."""
+    thrust_ref_gf: float = 10.0
+    thrust_weight: float = 1000.0
+    """thrust_mode "thrust": weight per N² on F − thrust_ref_gf."""
+    solver: SolverSettings = SolverSettings()
+
+
+def state_bounds(params: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper bounds of the `BOUNDED_STATES` (paper: v_b ∈ [0, 1.5], |e| ≤ 90°)."""
+    lim = params.limits
+    lo_v, hi_v = lim.forward_speed_range_mps
+    s, e = lim.lateral_speed_limit_mps, lim.euler_limit_rad
+    return np.array([lo_v, -s, -s, -e, -e, -e]), np.array([hi_v, s, s, e, e, e])
+
+
+def input_rate_weights_si(settings: MpcSettings, params: VehicleParams) -> np.ndarray:
+    """Qu in SI (per N², m²), from the settings' units."""
+    q = np.array(settings.input_rate_weights, dtype=float)
+    if settings.weight_units == "si":
+        return q
+    force_per_unit = GF_TO_N
+    if params.arm is not None:
+        scale = np.array([force_per_unit, 1e-3, 1e-3])
+    else:
+        scale = np.array([force_per_unit, force_per_unit, 1e-3])
+    return q / scale**2
+
+
+def mpc_reference(settings: MpcSettings) -> np.ndarray:
+    x_des = np.zeros(NX)
+    x_des[2] = -settings.altitude_m
+    x_des[6] = settings.forward_speed_ref_mps
+    return x_des
+
+
+def mpc_state_weights(settings: MpcSettings) -> np.ndarray:
+    q = np.array(settings.state_weights, dtype=float)
+    if q.shape != (NX,):
+        raise ValueError(f"state_weights needs {NX} entries, got {q.size}")
+    if settings.thrust_mode == "speed":
+        q = q.copy()
+        q[6] += settings.forward_speed_weight
+    return q
+
+
+def mpc_stage_cost(
+    x: ca.SX, u: ca.SX, u_prev: ca.SX, settings: MpcSettings, params: VehicleParams
+) -> ca.SX:
+    """‖x − x_des‖²_Qx + ‖u − u_prev‖²_Qu (+ the thrust-keeping term of `thrust_mode`)."""
+    dx = x - ca.DM(mpc_reference(settings))
+    du = u - u_prev
+    cost = ca.dot(ca.DM(mpc_state_weights(settings)) * dx, dx)
+    cost += ca.dot(ca.DM(input_rate_weights_si(settings, params)) * du, du)
+    return cost + mpc_thrust_cost(u, settings)
+
+
+def mpc_thrust_cost(u: ca.SX, settings: MpcSettings) -> ca.SX:
+    if settings.thrust_mode != "thrust":
+        return ca.SX(0)
+    return settings.thrust_weight * (u[0] - settings.thrust_ref_gf * GF_TO_N) ** 2
+
+
+def mpc_terminal_cost(x: ca.SX, settings: MpcSettings) -> ca.SX:
+    dx = x - ca.DM(mpc_reference(settings))
+    return ca.dot(ca.DM(mpc_state_weights(settings)) * dx, dx)
+
+
+def discrete_step(
+    params: VehicleParams, dt_s: float, substeps: int, *, saturate: bool = True
+) -> ca.Function:
+    """The controller's and the estimator's model: F(x, u, w), RK4 over one sample."""
+    return VehicleModel(params, saturate=saturate).discrete(dt_s, substeps)
+
+
+def initial_state_from_pose(pose: np.ndarray) -> np.ndarray:
+    """A first guess from one pose: at rest. The arrival cost lets the MHE correct it."""
+    x = np.zeros(NX)
+    x[:6] = pose
+    return x
