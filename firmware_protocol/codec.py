@@ -11,7 +11,7 @@ a frame is newer when it is 1..2**31-1 ahead) and the timestamp must not go back
 `decode` raises only `DecodeError` subclasses; each has `.reason` (a `Reject`) and a message a
 person can read. `ReplayError.frame` is the authenticated frame that was only too old, so a
 station can accept an Identity answering its own Hello nonce from a rebooted device
-(`reset_peer(sender_id)`, then decode again).
+(`accept_reboot(error, nonce)`, or `reset_peer(sender_id)` and decode again).
 
 Threads: `encode` may be called from any thread; `decode` and `reset_peer` too (one lock guards
 the sequence counter and the replay state; nothing else is shared).
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from firmware_protocol.keys import generate_key, load_key, write_key
-from firmware_protocol.messages import MESSAGES, Reject, spec_of
+from firmware_protocol.messages import MESSAGES, Identity, Reject, spec_of
 from firmware_protocol.schema import (
     CRC_BYTES,
     CRC_SEED,
@@ -56,6 +56,7 @@ __all__ = [
     "encode_frame",
     "generate_key",
     "load_key",
+    "station_first_sequence",
     "write_key",
 ]
 
@@ -243,6 +244,15 @@ def decode_frame(data: bytes | bytearray | memoryview, *, key: bytes | None = No
     return Frame(header, message)
 
 
+def station_first_sequence(unix_time_s: float) -> int:
+    """A first sequence for a station (re)started at `unix_time_s`: Unix milliseconds mod 2**32.
+
+    It stays ahead of the previous run as long as that run sent under 1000 frames/s, so a device
+    that kept its replay state accepts the restarted station (for 24 days: the half window).
+    """
+    return int(unix_time_s * 1000) % _SEQ_MOD
+
+
 class Codec:
     """Encoder with its own sequence counter, and decoder with a replay window per sender.
 
@@ -312,6 +322,25 @@ class Codec:
         """Forget the replay state of `sender_id` (it rebooted, proven by a fresh Identity)."""
         with self._lock:
             self._peers.pop(sender_id, None)
+
+    def accept_reboot(self, error: ReplayError, hello_nonce: int) -> Frame | None:
+        """The frame of `error` if it is an Identity answering our Hello(nonce=hello_nonce).
+
+        A rebooted device starts its sequence again, so its frames look replayed. An Identity
+        that echoes the nonce of a Hello we just sent cannot be an old recording (on a signed
+        link), so its sender's replay window restarts from it. Otherwise None.
+        """
+        frame = error.frame
+        message = frame.message
+        if (
+            not hello_nonce
+            or not isinstance(message, Identity)
+            or message.hello_nonce != hello_nonce
+        ):
+            return None
+        with self._lock:
+            self._peers[frame.header.sender_id] = (frame.header.sequence, frame.header.timestamp_us)
+        return frame
 
     def last_accepted(self, sender_id: int) -> tuple[int, int] | None:
         """(sequence, timestamp_us) of the last frame accepted from `sender_id`, if any."""

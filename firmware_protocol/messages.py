@@ -105,58 +105,53 @@ ENUMS: tuple[type[enum.IntEnum], ...] = (
 
 @message(0x01)
 class Hello:
-    """Identity request. The device answers with Identity echoing `nonce` (proves it is fresh)."""
+    """Identity request; the device answers with Identity echoing `nonce` (proves it is fresh)."""
 
-    nonce: int = u32(0)
+    nonce: int = u32(0, doc="random per request; 0 = none")
 
 
 @message(0x02)
 class Heartbeat:
-    """Sent by both sides (station 10 Hz, device 10 Hz). The sender's time is the header's.
+    """Sent by both sides at 10 Hz; the sender's own time is the header's timestamp_us."""
 
-    Echo fields repeat the header sequence and timestamp of the last heartbeat received from the
-    peer, and how long the sender held it before sending this one, so the peer measures round-trip
-    time as now - echo_timestamp_us - echo_delay_us on its own clock.
-    """
-
-    echo_sequence: int = u32(0)
-    echo_timestamp_us: int = u64(0)
-    echo_delay_us: int = u32(0)
+    echo_sequence: int = u32(0, doc="header sequence of the last Heartbeat heard from the peer")
+    echo_timestamp_us: int = u64(0, doc="header timestamp_us of that Heartbeat (peer's clock)")
+    echo_delay_us: int = u32(0, doc="time between receiving that Heartbeat and sending this one")
 
 
 @message(0x03)
 class Setpoint:
-    """Actuator command, valid for `valid_for_ms` after receipt (the device's watchdog)."""
+    """Actuator command; the device applies it for at most valid_for_ms (capped at 250 ms)."""
 
-    thrust_gf: float = f32()
-    delta_x_mm: float = f32()
-    delta_y_mm: float = f32()
-    valid_for_ms: int = u16()
+    thrust_gf: float = f32(doc="propeller thrust, gram-force")
+    delta_x_mm: float = f32(doc="moving-mass displacement along body x, mm (+ forward)")
+    delta_y_mm: float = f32(doc="moving-mass displacement along body y, mm (+ right)")
+    valid_for_ms: int = u16(doc="how long after receipt the device may keep applying it")
 
 
 @message(0x10)
 class Arm:
-    """Arm the actuators. Refused without a live station heartbeat or while aborted."""
+    """DISARMED -> ARMED. Refused without a live station heartbeat, or while ABORTED."""
 
 
 @message(0x11)
 class Disarm:
-    """Disarm: thrust 0, moving mass neutral."""
+    """ARMED or RELEASED -> DISARMED: thrust 0, moving mass neutral."""
 
 
 @message(0x12)
 class Release:
-    """Fire the electromagnetic releaser (only when armed)."""
+    """ARMED -> RELEASED: fire the electromagnetic releaser."""
 
 
 @message(0x13)
 class Abort:
-    """Cut thrust, neutral mass, latch ABORTED in every state."""
+    """Any state -> ABORTED: thrust 0, mass neutral; latched until ResetAbort."""
 
 
 @message(0x14)
 class ResetAbort:
-    """Leave ABORTED (only accepted while disarmed, i.e. the abort latch is the only state)."""
+    """ABORTED -> DISARMED (the actuators are already off, so the latch clears disarmed)."""
 
 
 # ---- device -> station ------------------------------------------------------------------------
@@ -164,37 +159,42 @@ class ResetAbort:
 
 @message(0x20)
 class Identity:
-    """Answer to Hello; also sent once at boot (hello_nonce 0). A new boot_id means a reboot."""
+    """Answer to Hello, and sent once at boot (hello_nonce 0). A new boot_id means a reboot."""
 
-    device_id: int = u32()
-    firmware_version: int = u32()  # (major << 16) | (minor << 8) | patch, see pack_version
-    protocol_version: int = u8()
-    capabilities: int = u32()  # Capability bits
-    boot_id: int = u32()  # random at every boot
-    hello_nonce: int = u32(0)  # the nonce of the Hello this answers
+    device_id: int = u32(doc="vehicle serial number")
+    firmware_version: int = u32(doc="(major << 16) | (minor << 8) | patch, see pack_version")
+    protocol_version: int = u8(doc="PROTOCOL_VERSION the firmware was built with")
+    capabilities: int = u32(doc="Capability bits")
+    boot_id: int = u32(doc="random at every boot")
+    hello_nonce: int = u32(0, doc="nonce of the Hello this answers (0 at boot)")
 
 
 @message(0x21)
 class Telemetry:
     """Device state at 40 Hz: state machine, applied actuators, battery, IMU, watchdog, link."""
 
-    state: DeviceState = enum_u8(DeviceState)
-    watchdog: WatchdogState = enum_u8(WatchdogState)
-    thrust_gf: float = f32()  # applied, after the watchdog and limits
-    delta_x_mm: float = f32()
-    delta_y_mm: float = f32()
-    battery_v: float = f32()
-    roll_rad: float = f32()
-    pitch_rad: float = f32()
-    yaw_rad: float = f32()
-    p_radps: float = f32()
-    q_radps: float = f32()
-    r_radps: float = f32()
-    last_setpoint_seq: int = u32()  # header sequence of the last accepted Setpoint
-    setpoint_age_ms: int = u16(AGE_UNKNOWN_MS)  # since that Setpoint arrived (saturating)
-    heartbeat_age_ms: int = u16(AGE_UNKNOWN_MS)  # since the last station Heartbeat (saturating)
-    # Frames the device rejected since boot, indexed by Reject value - 1 (each wraps at 2**16).
-    rejected_counts: tuple[int, ...] = array_u16(len(Reject), (0,) * len(Reject))
+    state: DeviceState = enum_u8(DeviceState, doc="DeviceState")
+    watchdog: WatchdogState = enum_u8(WatchdogState, doc="WatchdogState: why output is overridden")
+    thrust_gf: float = f32(doc="thrust applied now (after watchdog and limits), gram-force")
+    delta_x_mm: float = f32(doc="moving-mass x applied now, mm")
+    delta_y_mm: float = f32(doc="moving-mass y applied now, mm")
+    battery_v: float = f32(doc="battery voltage, V")
+    roll_rad: float = f32(doc="IMU roll, rad")
+    pitch_rad: float = f32(doc="IMU pitch, rad")
+    yaw_rad: float = f32(doc="IMU yaw, rad")
+    p_radps: float = f32(doc="body roll rate, rad/s")
+    q_radps: float = f32(doc="body pitch rate, rad/s")
+    r_radps: float = f32(doc="body yaw rate, rad/s")
+    last_setpoint_seq: int = u32(doc="header sequence of the last accepted Setpoint")
+    setpoint_age_ms: int = u16(AGE_UNKNOWN_MS, doc="since that Setpoint arrived (65535 = never)")
+    heartbeat_age_ms: int = u16(
+        AGE_UNKNOWN_MS, doc="since the last station Heartbeat (65535 = never)"
+    )
+    rejected_counts: tuple[int, ...] = array_u16(
+        len(Reject),
+        (0,) * len(Reject),
+        doc="frames rejected since boot by Reject value - 1 (wraps)",
+    )
 
     def rejected(self, reason: Reject) -> int:
         """How many frames the device rejected for `reason`."""
@@ -206,19 +206,19 @@ class Telemetry:
 
 @message(0x22)
 class Ack:
-    """The command in the frame with `command_seq` (of type `command_msg_id`) was carried out."""
+    """The command was carried out (or the device was already in the state it asks for)."""
 
-    command_msg_id: int = u8()
-    command_seq: int = u32()
+    command_msg_id: int = u8(doc="message id of the command")
+    command_seq: int = u32(doc="header sequence of the command frame")
 
 
 @message(0x23)
 class Nack:
     """The command was refused, and why."""
 
-    command_msg_id: int = u8()
-    command_seq: int = u32()
-    reason: NackReason = enum_u8(NackReason)
+    command_msg_id: int = u8(doc="message id of the command")
+    command_seq: int = u32(doc="header sequence of the command frame")
+    reason: NackReason = enum_u8(NackReason, doc="NackReason")
 
 
 # Discrete commands: the device answers each with Ack or Nack (Hello is answered with Identity).

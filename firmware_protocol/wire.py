@@ -45,6 +45,7 @@ class WireField:
     code: str
     count: int = 1
     enum: type[enum.IntEnum] | None = None
+    doc: str = dataclasses.field(default="", compare=False)  # for FIRMWARE.md, not in the hash
 
     @property
     def size(self) -> int:
@@ -60,36 +61,39 @@ class WireField:
         return text
 
 
-def _wire(code: str, *, count: int = 1, enum_type: Any = None, default: Any = dataclasses.MISSING):
-    return dataclasses.field(default=default, metadata={"wire": (code, count, enum_type)})
+def _wire(code: str, count: int, enum_type: Any, default: Any, doc: str):
+    return dataclasses.field(default=default, metadata={"wire": (code, count, enum_type, doc)})
 
 
-def u8(default: Any = dataclasses.MISSING):
-    return _wire("B", default=default)
+_NO = dataclasses.MISSING
 
 
-def u16(default: Any = dataclasses.MISSING):
-    return _wire("H", default=default)
+def u8(default: Any = _NO, *, doc: str = ""):
+    return _wire("B", 1, None, default, doc)
 
 
-def u32(default: Any = dataclasses.MISSING):
-    return _wire("I", default=default)
+def u16(default: Any = _NO, *, doc: str = ""):
+    return _wire("H", 1, None, default, doc)
 
 
-def u64(default: Any = dataclasses.MISSING):
-    return _wire("Q", default=default)
+def u32(default: Any = _NO, *, doc: str = ""):
+    return _wire("I", 1, None, default, doc)
 
 
-def f32(default: Any = dataclasses.MISSING):
-    return _wire("f", default=default)
+def u64(default: Any = _NO, *, doc: str = ""):
+    return _wire("Q", 1, None, default, doc)
 
 
-def enum_u8(enum_type: type[enum.IntEnum], default: Any = dataclasses.MISSING):
-    return _wire("B", enum_type=enum_type, default=default)
+def f32(default: Any = _NO, *, doc: str = ""):
+    return _wire("f", 1, None, default, doc)
 
 
-def array_u16(count: int, default: Any = dataclasses.MISSING):
-    return _wire("H", count=count, default=default)
+def enum_u8(enum_type: type[enum.IntEnum], default: Any = _NO, *, doc: str = ""):
+    return _wire("B", 1, enum_type, default, doc)
+
+
+def array_u16(count: int, default: Any = _NO, *, doc: str = ""):
+    return _wire("H", count, None, default, doc)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -217,8 +221,8 @@ def message(msg_id: int) -> Callable[[type], type]:
         for dc_field in dataclasses.fields(cls):
             if "wire" not in dc_field.metadata:
                 raise TypeError(f"{cls.__name__}.{dc_field.name}: declare it with u8()/f32()/...")
-            code, count, enum_type = dc_field.metadata["wire"]
-            fields.append(WireField(dc_field.name, code, count, enum_type))
+            code, count, enum_type, doc = dc_field.metadata["wire"]
+            fields.append(WireField(dc_field.name, code, count, enum_type, doc))
         layout = struct.Struct("<" + "".join(f"{f.count}{f.code}" for f in fields))
         spec = MessageSpec(msg_id, cls.__name__, cls, tuple(fields), layout)
         cls.MSG_ID = msg_id

@@ -39,6 +39,17 @@ extern "C" {
 #define RGB_SCHEMA_CRC_SEED 0x5286d3f4u
 #define RGB_SCHEMA_HASH_HEX "f4d386528fdc67b916595a4e0b71f1216e3675b3f4f54335bc26ebc16de191b0"
 
+/* Timing rules (FIRMWARE.md): sender periods and receiver timeouts. */
+#define RGB_STATION_HEARTBEAT_PERIOD_MS 100
+#define RGB_DEVICE_HEARTBEAT_PERIOD_MS 100
+#define RGB_SETPOINT_PERIOD_MS 25
+#define RGB_TELEMETRY_PERIOD_MS 25
+#define RGB_SETPOINT_TIMEOUT_MS 250
+#define RGB_HEARTBEAT_LIVE_MS 300
+#define RGB_LINK_LOST_MS 1000
+#define RGB_COMMAND_RETRY_MS 200
+#define RGB_COMMAND_ATTEMPTS 3
+
 /* The device's arming state machine. */
 typedef enum {
     RGB_DEVICE_STATE_DISARMED = 0,
@@ -120,19 +131,19 @@ typedef enum {
 #define RGB_MSG_NACK_SIZE 6
 #define RGB_MESSAGE_COUNT 12
 
-/* Hello (0x01): Identity request. The device answers with Identity echoing `nonce` (proves it is fresh). */
+/* Hello (0x01): Identity request; the device answers with Identity echoing `nonce` (proves it is fresh). */
 typedef struct {
     uint32_t nonce;
 } rgb_hello_t;
 
-/* Heartbeat (0x02): Sent by both sides (station 10 Hz, device 10 Hz). The sender's time is the header's. */
+/* Heartbeat (0x02): Sent by both sides at 10 Hz; the sender's own time is the header's timestamp_us. */
 typedef struct {
     uint32_t echo_sequence;
     uint64_t echo_timestamp_us;
     uint32_t echo_delay_us;
 } rgb_heartbeat_t;
 
-/* Setpoint (0x03): Actuator command, valid for `valid_for_ms` after receipt (the device's watchdog). */
+/* Setpoint (0x03): Actuator command; the device applies it for at most valid_for_ms (capped at 250 ms). */
 typedef struct {
     float thrust_gf;
     float delta_x_mm;
@@ -140,12 +151,12 @@ typedef struct {
     uint16_t valid_for_ms;
 } rgb_setpoint_t;
 
-/* Arm (0x10): no payload. Arm the actuators. Refused without a live station heartbeat or while aborted. */
-/* Disarm (0x11): no payload. Disarm: thrust 0, moving mass neutral. */
-/* Release (0x12): no payload. Fire the electromagnetic releaser (only when armed). */
-/* Abort (0x13): no payload. Cut thrust, neutral mass, latch ABORTED in every state. */
-/* ResetAbort (0x14): no payload. Leave ABORTED (only accepted while disarmed, i.e. the abort latch is the only state). */
-/* Identity (0x20): Answer to Hello; also sent once at boot (hello_nonce 0). A new boot_id means a reboot. */
+/* Arm (0x10): no payload. DISARMED -> ARMED. Refused without a live station heartbeat, or while ABORTED. */
+/* Disarm (0x11): no payload. ARMED or RELEASED -> DISARMED: thrust 0, moving mass neutral. */
+/* Release (0x12): no payload. ARMED -> RELEASED: fire the electromagnetic releaser. */
+/* Abort (0x13): no payload. Any state -> ABORTED: thrust 0, mass neutral; latched until ResetAbort. */
+/* ResetAbort (0x14): no payload. ABORTED -> DISARMED (the actuators are already off, so the latch clears disarmed). */
+/* Identity (0x20): Answer to Hello, and sent once at boot (hello_nonce 0). A new boot_id means a reboot. */
 typedef struct {
     uint32_t device_id;
     uint32_t firmware_version;
@@ -175,7 +186,7 @@ typedef struct {
     uint16_t rejected_counts[12];
 } rgb_telemetry_t;
 
-/* Ack (0x22): The command in the frame with `command_seq` (of type `command_msg_id`) was carried out. */
+/* Ack (0x22): The command was carried out (or the device was already in the state it asks for). */
 typedef struct {
     uint8_t command_msg_id;
     uint32_t command_seq;

@@ -16,6 +16,7 @@ from firmware_protocol import schema
 from firmware_protocol.gen_c import C_DIR, c_name
 from firmware_protocol.gen_vectors import OTHER_KEY, TEST_KEY, raw_frame
 from firmware_protocol.messages import MESSAGES
+from firmware_protocol.timing import TIMING
 
 WARNINGS = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O1"]
 SANITIZE = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g"]
@@ -207,7 +208,7 @@ def print_message_source() -> str:
 
 
 def info_source() -> str:
-    lines = []
+    lines = [f'    printf("timing {name} %d\\n", (int)RGB_{name});' for name in TIMING]
     for spec in MESSAGES.values():
         macro = f"RGB_MSG_{c_name(spec).upper()}"
         struct_size = f"sizeof(rgb_{c_name(spec)}_t)" if spec.fields else "0"
@@ -255,14 +256,18 @@ def sanitizers_work() -> bool:
             return False
 
 
-def compile_program(source: str, out_dir: Path, name: str, *, sanitize: bool) -> Path:
+def compile_program(
+    source: str, out_dir: Path, name: str, *, sanitize: bool, extra: tuple[Path, ...] = ()
+) -> Path:
+    """Build `source` with the C codec (and `extra` sources) into out_dir/name."""
     if shutil.which("cc") is None:
         raise RuntimeError("no system C compiler `cc` on PATH")
     src = out_dir / f"{name}.c"
     src.write_text(source)
     exe = out_dir / name
     flags = WARNINGS + (SANITIZE if sanitize and sanitizers_work() else [])
-    cmd = ["cc", *flags, "-I", str(C_DIR), str(src), str(C_DIR / "rgblimp_protocol.c"), "-o"]
+    sources = [str(src), *map(str, extra), str(C_DIR / "rgblimp_protocol.c")]
+    cmd = ["cc", *flags, "-I", str(C_DIR), *sources, "-o"]
     result = subprocess.run([*cmd, str(exe)], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, f"cc failed:\n{' '.join(cmd)}\n{result.stderr}"
     return exe
@@ -321,3 +326,156 @@ def write_corpus(corpus: list[bytes], path: Path) -> None:
     with path.open("wb") as handle:
         for frame in corpus:
             handle.write(len(frame).to_bytes(2, "little") + frame)
+
+
+def firmware_example() -> str:
+    """The C sketch in FIRMWARE.md (its first ```c block)."""
+    text = (C_DIR.parent / "FIRMWARE.md").read_text()
+    start = text.index("```c\n") + len("```c\n")
+    return text[start : text.index("```", start)]
+
+
+SCENARIO = r"""
+#include <stdio.h>
+#include <string.h>
+#include "rgblimp_protocol.h"
+
+void device_init(uint8_t vehicle_id, const uint8_t key[RGB_KEY_BYTES], uint32_t random);
+void device_on_frame(const uint8_t *data, size_t len);
+void device_tick(void);
+
+static uint64_t clock_us = 5000;
+static uint8_t key[RGB_KEY_BYTES];
+static rgb_codec_t station, stranger;
+static uint8_t last_frame[RGB_MAX_FRAME_BYTES];
+static size_t last_len;
+
+uint64_t board_time_us(void) { return clock_us; }
+void board_apply(float thrust_gf, float delta_x_mm, float delta_y_mm)
+{
+    (void)thrust_gf; (void)delta_x_mm; (void)delta_y_mm;
+}
+
+void board_send(const uint8_t *frame, size_t len)
+{
+    rgb_header_t h;
+    rgb_message_t m;
+    int status = rgb_decode(&station, frame, len, &h, &m);
+    if (status != RGB_OK) {
+        printf("undecodable %s\n", rgb_reject_name(status));
+        return;
+    }
+    switch (m.msg_id) {
+    case RGB_MSG_IDENTITY:
+        printf("Identity boot_id=%lu nonce=%lu\n", (unsigned long)m.body.identity.boot_id,
+               (unsigned long)m.body.identity.hello_nonce);
+        break;
+    case RGB_MSG_ACK:
+        printf("Ack %s\n", rgb_message_name(m.body.ack.command_msg_id));
+        break;
+    case RGB_MSG_NACK:
+        printf("Nack %s %d\n", rgb_message_name(m.body.nack.command_msg_id), m.body.nack.reason);
+        break;
+    case RGB_MSG_TELEMETRY: {
+        const rgb_telemetry_t *t = &m.body.telemetry;
+        printf("Telemetry state=%d watchdog=%d thrust=%g dx=%g dy=%g replay=%d unsigned=%d\n",
+               t->state, t->watchdog, (double)t->thrust_gf, (double)t->delta_x_mm,
+               (double)t->delta_y_mm, t->rejected_counts[RGB_REJECT_REPLAY - 1],
+               t->rejected_counts[RGB_REJECT_UNSIGNED - 1]);
+        break;
+    }
+    case RGB_MSG_HEARTBEAT:
+        break;
+    default:
+        printf("unexpected %s\n", rgb_message_name(m.msg_id));
+    }
+}
+
+static void from_station(uint8_t msg_id, rgb_codec_t *codec, rgb_message_t *m)
+{
+    m->msg_id = msg_id;
+    if (rgb_encode(codec, m, clock_us, last_frame, sizeof last_frame, &last_len) != RGB_OK) {
+        printf("encode failed\n");
+        return;
+    }
+    device_on_frame(last_frame, last_len);
+}
+
+static void command(uint8_t msg_id)
+{
+    rgb_message_t m;
+    memset(&m, 0, sizeof m);
+    from_station(msg_id, &station, &m);
+}
+
+static void setpoint(float thrust_gf, float dx, float dy, uint16_t valid_ms)
+{
+    rgb_message_t m;
+    m.body.setpoint.thrust_gf = thrust_gf;
+    m.body.setpoint.delta_x_mm = dx;
+    m.body.setpoint.delta_y_mm = dy;
+    m.body.setpoint.valid_for_ms = valid_ms;
+    from_station(RGB_MSG_SETPOINT, &station, &m);
+}
+
+int main(void)
+{
+    rgb_message_t m;
+    int i;
+    for (i = 0; i < RGB_KEY_BYTES; i++)
+        key[i] = (uint8_t)(7 * i + 1);
+    rgb_codec_init(&station, 1, key);
+    rgb_codec_init(&stranger, 1, NULL);
+    device_init(42, key, 0xB007u);
+    device_tick();                               /* never heard the station */
+    command(RGB_MSG_ARM);                        /* refused: no heartbeat */
+    command(RGB_MSG_HEARTBEAT);
+    command(RGB_MSG_ARM);
+    setpoint(10.0f, 5.0f, -5.0f, 100);
+    device_tick();                               /* applied */
+    clock_us += 150000;
+    command(RGB_MSG_HEARTBEAT);
+    device_tick();                               /* setpoint expired: thrust cut, mass neutral */
+    setpoint(99.0f, 0.0f, 0.0f, 100);            /* out of range */
+    command(RGB_MSG_RELEASE);
+    setpoint(8.0f, 0.0f, 10.0f, 60000);          /* valid_for capped at 250 ms */
+    clock_us += 200000;
+    device_tick();
+    clock_us += 100000;
+    device_tick();
+    clock_us += 1100000;                         /* no heartbeat for 1.4 s */
+    device_tick();
+    command(RGB_MSG_HEARTBEAT);
+    command(RGB_MSG_ABORT);
+    command(RGB_MSG_ARM);                        /* refused: aborted */
+    command(RGB_MSG_DISARM);                     /* refused: aborted */
+    command(RGB_MSG_RESET_ABORT);
+    device_on_frame(last_frame, last_len);       /* the same frame again: a replay */
+    memset(&m, 0, sizeof m);
+    from_station(RGB_MSG_ARM, &stranger, &m);    /* unsigned */
+    m.body.hello.nonce = 77;
+    from_station(RGB_MSG_HELLO, &station, &m);
+    device_tick();
+    return 0;
+}
+"""
+
+SCENARIO_EXPECTED = [
+    "Identity boot_id=45063 nonce=0",
+    "Telemetry state=0 watchdog=2 thrust=0 dx=0 dy=0 replay=0 unsigned=0",
+    "Nack Arm 2",
+    "Ack Arm",
+    "Telemetry state=1 watchdog=0 thrust=10 dx=5 dy=-5 replay=0 unsigned=0",
+    "Telemetry state=1 watchdog=1 thrust=0 dx=0 dy=0 replay=0 unsigned=0",
+    "Nack Setpoint 5",
+    "Ack Release",
+    "Telemetry state=2 watchdog=0 thrust=8 dx=0 dy=10 replay=0 unsigned=0",
+    "Telemetry state=2 watchdog=1 thrust=0 dx=0 dy=0 replay=0 unsigned=0",
+    "Telemetry state=0 watchdog=2 thrust=0 dx=0 dy=0 replay=0 unsigned=0",
+    "Ack Abort",
+    "Nack Arm 3",
+    "Nack Disarm 3",
+    "Ack ResetAbort",
+    "Identity boot_id=45063 nonce=77",
+    "Telemetry state=0 watchdog=1 thrust=0 dx=0 dy=0 replay=1 unsigned=1",
+]

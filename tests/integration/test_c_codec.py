@@ -18,6 +18,7 @@ import pytest
 from firmware_protocol import gen_vectors, schema
 from firmware_protocol.codec import Codec, DecodeError
 from firmware_protocol.messages import MESSAGES, Reject
+from firmware_protocol.timing import TIMING
 from tests.integration import c_harness
 
 VECTORS = json.loads(gen_vectors.VECTORS_PATH.read_text())
@@ -76,6 +77,7 @@ def test_c_header_constants_match_python(tmp_path):
         f"max_frame {schema.MAX_FRAME_BYTES}",
         f"reject_count {len(Reject)}",
     ]
+    expected += [f"timing {name} {value}" for name, value in TIMING.items()]
     expected += [f"message {s.name} {s.msg_id} {s.size} 1" for s in MESSAGES.values()]
     assert out[:-1] == expected
 
@@ -114,3 +116,14 @@ def test_c_decoder_survives_and_agrees_with_python_on_a_fuzz_corpus(harness, tmp
     print(f"\nfuzz corpus: {len(corpus)} frames, verdicts seen: {sorted(seen)}, "
           f"sanitizers: {c_harness.sanitizers_work()}")  # fmt: skip
     assert 0 in seen and len(seen) >= 10  # the corpus reaches deep checks, not only the magic
+
+
+def test_the_firmware_example_in_firmware_md_builds_and_follows_the_rules(tmp_path):
+    example = tmp_path / "device_example.c"
+    example.write_text(c_harness.firmware_example())
+    exe = c_harness.compile_program(
+        c_harness.SCENARIO, tmp_path, "scenario", sanitize=True, extra=(example,)
+    )
+    result = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines() == c_harness.SCENARIO_EXPECTED

@@ -16,6 +16,7 @@ from firmware_protocol.codec import (
     ReplayError,
     decode_frame,
     encode_frame,
+    station_first_sequence,
 )
 from firmware_protocol.messages import (
     Arm,
@@ -142,21 +143,33 @@ def test_sequence_wraps_at_32_bits():
     assert _reason(half_way_back, rx) is Reject.REPLAY
 
 
-def test_rebooted_device_is_accepted_after_reset_peer():
+def test_rebooted_device_is_accepted_when_its_identity_answers_our_hello():
     station, device = Codec(1, KEY), Codec(20, KEY)
     for t in range(3):
         station.decode(device.encode(Telemetry(**_telemetry()), timestamp_us=1000 + t))
     rebooted = Codec(20, KEY)
-    answer = rebooted.encode(
-        Identity(device_id=5, firmware_version=1, protocol_version=1, capabilities=0, boot_id=77,
-                 hello_nonce=0xABCD),
-        timestamp_us=3,
-    )  # fmt: skip
-    with pytest.raises(ReplayError) as caught:
-        station.decode(answer)
-    assert caught.value.frame.message.hello_nonce == 0xABCD  # authentic, only old-looking
+
+    def identity(nonce: int) -> bytes:
+        message = Identity(device_id=5, firmware_version=1, protocol_version=1, capabilities=0,
+                           boot_id=77, hello_nonce=nonce)  # fmt: skip
+        return rebooted.encode(message, timestamp_us=3)
+
+    with pytest.raises(ReplayError) as stale:
+        station.decode(identity(0xAAAA))  # an old recording answering another Hello
+    assert station.accept_reboot(stale.value, hello_nonce=0xABCD) is None
+    with pytest.raises(ReplayError) as fresh:
+        station.decode(identity(0xABCD))
+    assert station.accept_reboot(fresh.value, hello_nonce=0xABCD).message.boot_id == 77
+    after = rebooted.encode(Telemetry(**_telemetry()), timestamp_us=4)
+    assert station.decode(after).header.sequence == 2  # the window restarted from the Identity
     station.reset_peer(20)
-    assert station.decode(answer).message.boot_id == 77
+    assert station.last_accepted(20) is None
+
+
+def test_station_first_sequence_stays_ahead_of_a_previous_run():
+    first = station_first_sequence(1_765_000_000.0)
+    sent_in_ten_minutes = 600 * 50  # 50 frames/s
+    assert station_first_sequence(1_765_000_600.0) - first > sent_in_ten_minutes
 
 
 def test_encode_refuses_values_that_do_not_fit():
