@@ -13,7 +13,14 @@ from __future__ import annotations
 
 from typing import Any
 
-from comms.errors import LinkClosedError, LinkError, LinkOpenError, LinkUriError, NoPeerError
+from comms.errors import (
+    LinkClosedError,
+    LinkError,
+    LinkOpenError,
+    LinkSendError,
+    LinkUriError,
+    NoPeerError,
+)
 from comms.link import Link
 from comms.stats import LinkStats, LinkStatsSnapshot
 from comms.uri import UdpSpec, ZenohSpec, parse_uri
@@ -23,6 +30,7 @@ __all__ = [
     "LinkClosedError",
     "LinkError",
     "LinkOpenError",
+    "LinkSendError",
     "LinkStats",
     "LinkStatsSnapshot",
     "LinkUriError",

@@ -23,5 +23,9 @@ class LinkClosedError(LinkError):
     """An operation was attempted on a link that has been closed."""
 
 
-class NoPeerError(LinkError):
+class LinkSendError(LinkError):
+    """The transport refused a datagram (too large, network unreachable, no tx key)."""
+
+
+class NoPeerError(LinkSendError):
     """`send` was called on a UDP link that has no peer yet (no `peer=` and nothing received)."""

@@ -3,7 +3,8 @@
 `LinkStats` is fed by a Link (sent frames on the caller's thread, received frames and rejections on
 the link's receive thread) and by the caller (heartbeat echoes via `note_echo`). It is thread-safe;
 `snapshot()` returns a frozen `LinkStatsSnapshot` whose `to_dict()` is plain JSON for the
-dashboard. The clock is injectable (monotonic seconds) so tests can drive time.
+dashboard. The clock is injectable (monotonic seconds) so tests can drive time; it is called on
+whichever thread feeds or reads the stats, so it must be thread-safe (time.monotonic is).
 """
 
 from __future__ import annotations
@@ -201,6 +202,14 @@ class LinkStats:
             self._rtt_ms.append(rtt_us / 1000.0)
             self._rtt_count += 1
         return rtt_us / 1000.0
+
+    def note_heartbeat(self, heartbeat: object, now_us: int) -> float | None:
+        """Feed a received Heartbeat's echo fields (echo_timestamp_us, echo_delay_us); returns the
+        RTT in ms, or None while the peer has not echoed one of ours yet (echo_timestamp_us 0)."""
+        sent_us = heartbeat.echo_timestamp_us
+        if not sent_us:
+            return None
+        return self.note_echo(sent_us, now_us, heartbeat.echo_delay_us)
 
     def snapshot(self) -> LinkStatsSnapshot:
         with self._lock:

@@ -12,7 +12,7 @@ import contextlib
 import socket
 from typing import Any
 
-from comms.errors import LinkOpenError, NoPeerError
+from comms.errors import LinkOpenError, LinkSendError, NoPeerError
 from comms.link import Link
 from comms.uri import UdpSpec
 
@@ -67,7 +67,12 @@ class UdpLink(Link):
             raise NoPeerError(
                 f"link {self.uri!r}: no peer yet (no peer= in the URI and nothing valid received)"
             )
-        self._sock.sendto(data, peer)
+        try:
+            self._sock.sendto(data, peer)
+        except OSError as exc:
+            raise LinkSendError(
+                f"link {self.uri!r}: sending {len(data)} bytes failed: {exc}"
+            ) from exc
 
     def _receive_loop(self) -> None:
         sock = self._sock

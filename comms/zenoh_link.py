@@ -25,7 +25,7 @@ from typing import Any
 
 import zenoh
 
-from comms.errors import LinkClosedError, LinkOpenError
+from comms.errors import LinkOpenError, LinkSendError
 from comms.link import Link
 from comms.uri import ZenohSpec
 
@@ -127,8 +127,11 @@ class ZenohLink(Link):
 
     def _send(self, data: bytes) -> None:
         if self._publisher is None:
-            raise LinkClosedError(f"link {self.uri!r} has no tx key; it only receives")
-        self._publisher.put(data)
+            raise LinkSendError(f"link {self.uri!r} has no tx key; it only receives")
+        try:
+            self._publisher.put(data)
+        except zenoh.ZError as exc:
+            raise LinkSendError(f"link {self.uri!r}: publishing failed: {exc}") from exc
 
     def _receive_loop(self) -> None:
         if self._subscriber is None:

@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from comms import LinkClosedError, LinkOpenError, NoPeerError, open_link
+from comms import LinkClosedError, LinkOpenError, LinkSendError, NoPeerError, open_link
 from tests.integration.conftest import echo_and_quit
 
 
@@ -88,6 +88,14 @@ def test_close_is_idempotent_and_wakes_a_waiting_reader():
     assert link.recv(timeout=None) is None
     with pytest.raises(LinkClosedError):
         link.send(b"x")
+
+
+def test_a_datagram_the_socket_refuses_raises_naming_the_uri():
+    with open_link("udp://127.0.0.1:0?peer=127.0.0.1:9") as link:
+        with pytest.raises(LinkSendError, match="udp://127.0.0.1:0") as caught:
+            link.send(bytes(70_000))
+        assert "70000 bytes" in str(caught.value)
+        assert link.stats.snapshot().frames_sent == 0
 
 
 def test_binding_a_taken_port_fails_naming_the_uri():

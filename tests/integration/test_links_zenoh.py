@@ -12,7 +12,7 @@ import uuid
 
 import pytest
 
-from comms import LinkClosedError, LinkOpenError, open_link
+from comms import LinkOpenError, LinkSendError, open_link
 from tests.integration.conftest import (
     ROOT,
     echo_and_quit,
@@ -81,7 +81,7 @@ def test_stations_and_vehicles_meet_through_a_router_process():
             assert dashboard.recv(timeout=5.0) == b"telemetry 1"
             assert station_2.recv(timeout=0.2) is None
             assert vehicle_2.recv(timeout=0) is None
-            with pytest.raises(LinkClosedError, match="only receives"):
+            with pytest.raises(LinkSendError, match="only receives"):
                 dashboard.send(b"x")
     finally:
         router.send_signal(signal.SIGTERM)

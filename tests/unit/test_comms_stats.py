@@ -116,6 +116,16 @@ def test_frame_age_and_rtt_from_echoes():
         stats.note_echo(5, 4)
 
 
+def test_heartbeat_echoes_feed_rtt_once_the_peer_echoes():
+    from firmware_protocol.messages import Heartbeat
+
+    stats = LinkStats(clock=Clock())
+    assert stats.note_heartbeat(Heartbeat(), now_us=5_000_000) is None
+    echo = Heartbeat(echo_sequence=3, echo_timestamp_us=4_990_000, echo_delay_us=2_000)
+    assert stats.note_heartbeat(echo, now_us=5_000_000) == pytest.approx(8.0)
+    assert stats.snapshot().rtt_samples == 1
+
+
 def test_rejections_and_drops_by_reason_survive_json():
     stats = LinkStats(clock=Clock())
     stats.note_rejected("CRC_MISMATCH")
