@@ -260,7 +260,8 @@ def doc_region() -> str:
         lines += ["| offset | field | type | meaning |", "|---|---|---|---|"]
         offset = 0
         for f in spec.fields:
-            lines.append(f"| {offset} | `{f.name}` | {_doc_type(f)} | {f.doc} |")
+            meaning = f.doc.replace("|", "\\|")  # a bare | would end the table cell
+            lines.append(f"| {offset} | `{f.name}` | {_doc_type(f)} | {meaning} |")
             offset += f.size
         lines.append("")
     lines += ["### Enumerations and bits", ""]

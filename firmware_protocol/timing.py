@@ -10,8 +10,7 @@ DEVICE_HEARTBEAT_PERIOD_MS = 100  # device -> station Heartbeat, 10 Hz
 SETPOINT_PERIOD_MS = 25  # station -> device Setpoint, 40 Hz (the control rate)
 TELEMETRY_PERIOD_MS = 25  # device -> station Telemetry, 40 Hz
 SETPOINT_TIMEOUT_MS = 250  # longest a Setpoint is applied: then thrust 0, mass neutral
-HEARTBEAT_LIVE_MS = 300  # Arm needs a station Heartbeat heard within this
-LINK_LOST_MS = 1000  # no station Heartbeat for this long: failsafe, disarm, report LINK_LOST
+LINK_LOST_MS = 1000  # no station Heartbeat for this long: failsafe, disarm, refuse Arm
 COMMAND_RETRY_MS = 200  # station resends a command (as a new frame) without Ack/Nack by then
 COMMAND_ATTEMPTS = 3  # ... at most this many times
 
@@ -21,7 +20,6 @@ TIMING: dict[str, int] = {
     "SETPOINT_PERIOD_MS": SETPOINT_PERIOD_MS,
     "TELEMETRY_PERIOD_MS": TELEMETRY_PERIOD_MS,
     "SETPOINT_TIMEOUT_MS": SETPOINT_TIMEOUT_MS,
-    "HEARTBEAT_LIVE_MS": HEARTBEAT_LIVE_MS,
     "LINK_LOST_MS": LINK_LOST_MS,
     "COMMAND_RETRY_MS": COMMAND_RETRY_MS,
     "COMMAND_ATTEMPTS": COMMAND_ATTEMPTS,

@@ -430,13 +430,16 @@ int main(void)
     device_tick();                               /* never heard the station */
     command(RGB_MSG_ARM);                        /* refused: no heartbeat */
     command(RGB_MSG_HEARTBEAT);
+    setpoint(10.0f, 5.0f, -5.0f, 100);           /* refused: not armed */
     command(RGB_MSG_ARM);
+    setpoint(99.0f, 60.0f, -50.0f, 100);         /* clamped: 15 gf, +-45 mm */
+    device_tick();
     setpoint(10.0f, 5.0f, -5.0f, 100);
     device_tick();                               /* applied */
     clock_us += 150000;
     command(RGB_MSG_HEARTBEAT);
     device_tick();                               /* setpoint expired: thrust cut, mass neutral */
-    setpoint(99.0f, 0.0f, 0.0f, 100);            /* out of range */
+    setpoint(10.0f, 0.0f, 0.0f, 0);              /* valid for 0 ms: out of range */
     command(RGB_MSG_RELEASE);
     setpoint(8.0f, 0.0f, 10.0f, 60000);          /* valid_for capped at 250 ms */
     clock_us += 200000;
@@ -464,7 +467,9 @@ SCENARIO_EXPECTED = [
     "Identity boot_id=45063 nonce=0",
     "Telemetry state=0 watchdog=2 thrust=0 dx=0 dy=0 replay=0 unsigned=0",
     "Nack Arm 2",
+    "Nack Setpoint 1",
     "Ack Arm",
+    "Telemetry state=1 watchdog=0 thrust=15 dx=45 dy=-45 replay=0 unsigned=0",
     "Telemetry state=1 watchdog=0 thrust=10 dx=5 dy=-5 replay=0 unsigned=0",
     "Telemetry state=1 watchdog=1 thrust=0 dx=0 dy=0 replay=0 unsigned=0",
     "Nack Setpoint 5",
@@ -477,5 +482,5 @@ SCENARIO_EXPECTED = [
     "Nack Disarm 3",
     "Ack ResetAbort",
     "Identity boot_id=45063 nonce=77",
-    "Telemetry state=0 watchdog=1 thrust=0 dx=0 dy=0 replay=1 unsigned=1",
+    "Telemetry state=0 watchdog=0 thrust=0 dx=0 dy=0 replay=1 unsigned=1",
 ]
