@@ -18,6 +18,8 @@ transport are not counted.
 JSON (`--json`, one document; keys may be added, never renamed):
     {"raw_udp": L, "udp": L, "zenoh": L, "encode_per_s": x, "decode_per_s": x, ...}
     L = {"p50_us", "p99_us", "n", "mean_us", "max_us", "lost"}
+    also: frame_bytes, interval_us, encode_paced_p50_us / decode_paced_p50_us (one call after a
+    sleep, as on the latency path), udp_added_p50_us / zenoh_added_p50_us (p50 minus raw_udp's)
 """
 
 from __future__ import annotations
@@ -91,6 +93,30 @@ def codec_rates(iterations: int) -> tuple[float, float, int]:
         decoder.decode(frame)
     decode_s = time.perf_counter() - start
     return iterations / encode_s, iterations / decode_s, len(frames[0])
+
+
+def codec_paced_us(samples: int, interval_us: int) -> tuple[float, float]:
+    """p50 cost in us of one encode and one decode when called at the latency pacing.
+
+    A call after a sleep runs with cold caches and costs several times the tight-loop figure;
+    this is the share of the link latency the codec itself explains.
+    """
+    encoder, decoder = Codec(STATION_ID, key=BENCH_KEY), Codec(DEVICE_ID, key=BENCH_KEY)
+    encode_ns, decode_ns = [], []
+    frame = b""
+    # Encode and decode in alternate slots, so each call comes right after a sleep.
+    for i in _paced(2 * samples, interval_us):
+        start = time.perf_counter_ns()
+        if i % 2 == 0:
+            frame = encoder.encode(SETPOINT, timestamp_us=i)
+            encode_ns.append(time.perf_counter_ns() - start)
+        else:
+            decoder.decode(frame)
+            decode_ns.append(time.perf_counter_ns() - start)
+    return (
+        percentile(sorted(encode_ns), 0.5) / 1000,
+        percentile(sorted(decode_ns), 0.5) / 1000,
+    )
 
 
 class Receiver:
@@ -188,10 +214,13 @@ def run(args: argparse.Namespace) -> int:
     if args.warmup < 0:
         raise UserError("bench-link: --warmup must not be negative")
     encode_per_s, decode_per_s, frame_bytes = codec_rates(max(2000, 10 * args.count))
+    encode_paced_us, decode_paced_us = codec_paced_us(min(args.count, 500), args.interval_us)
     report: dict[str, Any] = measure(args, frame_bytes)
     report.update(
         encode_per_s=encode_per_s,
         decode_per_s=decode_per_s,
+        encode_paced_p50_us=encode_paced_us,
+        decode_paced_p50_us=decode_paced_us,
         frame_bytes=frame_bytes,
         interval_us=args.interval_us,
     )
@@ -214,6 +243,10 @@ def _print_table(report: dict[str, Any]) -> None:
     print(f"signed Setpoint frame: {report['frame_bytes']} bytes")
     print(f"encode {report['encode_per_s']:12,.0f} frames/s")
     print(f"decode {report['decode_per_s']:12,.0f} frames/s")
+    print(
+        f"one encode / decode at the pacing below: {report['encode_paced_p50_us']:.1f} / "
+        f"{report['decode_paced_p50_us']:.1f} us p50"
+    )
     print(f"one-way latency on loopback, paced every {report['interval_us']} us:")
     print(
         f"{'transport':10} {'p50 us':>9} {'p99 us':>9} {'mean us':>9} {'max us':>9} {'n':>6} lost"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -46,7 +47,7 @@ def test_a_child_process_echoes_frames_over_zenoh(echo_child):
 
 
 def test_stations_and_vehicles_meet_through_a_router_process():
-    router = None
+    router, errors = None, ""
     for _ in range(5):
         port = free_tcp_port()
         router = subprocess.Popen(
@@ -54,10 +55,13 @@ def test_stations_and_vehicles_meet_through_a_router_process():
              "--listen", f"tcp/127.0.0.1:{port}"],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
         )  # fmt: skip
-        line = router.stdout.readline()
+        readable, _, _ = select.select([router.stdout], [], [], 20.0)
+        line = router.stdout.readline() if readable else ""
         if line:
             break
-        router.communicate(timeout=20)
+        router.kill()  # the port was taken meanwhile (it exited), or it hung: try another
+        errors = router.communicate()[1]
+    assert line, f"the router never started: {errors}"
     assert json.loads(line)["listen"] == [f"tcp/127.0.0.1:{port}"]
     base = f"zenoh://tcp/127.0.0.1:{port}?mode=client"
     one, two = _key(), _key()
@@ -121,9 +125,12 @@ def test_listening_on_a_taken_port_fails_naming_the_uri():
 
 def test_closing_a_zenoh_link_is_idempotent_and_prompt():
     link = open_link(f"zenoh://?key={_key()}&listen=tcp/127.0.0.1:{free_tcp_port()}")
-    start = time.monotonic()
-    link.close()
-    link.close()
+    try:
+        start = time.monotonic()
+        link.close()
+        link.close()
+    finally:
+        link.close()
     assert time.monotonic() - start < 5.0
     assert link.session.is_closed()
     assert link.recv(timeout=None) is None
