@@ -131,23 +131,55 @@ class MessageSpec:
     def unpack(self, payload: bytes | memoryview) -> Any:
         """The message in `payload` (exactly `size` bytes); ValueError on an invalid value."""
         raw = self.layout.unpack(payload)
+        plan = self._plan
+        for run in plan.float_runs:
+            # A sum of float32 values cannot overflow a double: it is finite iff every term is.
+            if not math.isfinite(sum(raw[run])):
+                self._raise_first_invalid(raw)
+        if plan.simple:
+            return self.cls(*raw)
         args = []
-        for convert, start, stop in self._converters:
+        for convert, start, stop in plan.converters:
             args.append(convert(raw[start] if stop is None else raw[start:stop]))
         return self.cls(*args)
 
+    def _raise_first_invalid(self, raw: tuple) -> None:
+        for convert, start, stop in self._plan.converters:
+            convert(raw[start] if stop is None else raw[start:stop])
+
     @property
-    def _converters(self) -> list[tuple[Callable[[Any], Any], int, int | None]]:
-        cached = self.__dict__.get("_conv")
-        if cached is None:
-            cached = []
-            index = 0
-            for f in self.fields:
-                stop = None if f.count == 1 else index + f.count
-                cached.append((_converter(self.name, f), index, stop))
-                index += f.count
-            object.__setattr__(self, "_conv", cached)
-        return cached
+    def _plan(self) -> _UnpackPlan:
+        plan = self.__dict__.get("_cached_plan")
+        if plan is None:
+            plan = _UnpackPlan.of(self)
+            object.__setattr__(self, "_cached_plan", plan)
+        return plan
+
+
+@dataclasses.dataclass(frozen=True)
+class _UnpackPlan:
+    """How to turn struct values into a message fast: which slices are floats to check, and
+    whether the values can go to the constructor as they are (no enums, no arrays)."""
+
+    float_runs: tuple[slice, ...]
+    simple: bool
+    converters: tuple[tuple[Callable[[Any], Any], int, int | None], ...]
+
+    @classmethod
+    def of(cls, spec: MessageSpec) -> _UnpackPlan:
+        converters, runs = [], []
+        index = 0
+        for f in spec.fields:
+            stop = None if f.count == 1 else index + f.count
+            converters.append((_converter(spec.name, f), index, stop))
+            if f.code == "f":
+                if runs and runs[-1][1] == index:
+                    runs[-1][1] = index + f.count
+                else:
+                    runs.append([index, index + f.count])
+            index += f.count
+        simple = all(f.enum is None and f.count == 1 for f in spec.fields)
+        return cls(tuple(slice(a, b) for a, b in runs), simple, tuple(converters))
 
 
 def _as_tuple(f: WireField, value: Any) -> tuple:
