@@ -3,12 +3,21 @@ but DecodeError (random bytes, and valid frames mutated)."""
 
 from __future__ import annotations
 
+import dataclasses
 import struct
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from firmware_protocol.codec import Codec, DecodeError, Frame, decode_frame, encode_frame
+from firmware_protocol.codec import (
+    Codec,
+    DecodeError,
+    EncodeError,
+    Frame,
+    decode_frame,
+    encode_frame,
+)
 from firmware_protocol.messages import MESSAGES
 from firmware_protocol.wire import MessageSpec, WireField
 
@@ -89,3 +98,20 @@ def test_mutated_frames_only_raise_decode_error(message, header, signed, edits, 
     mutated = bytes(frame[: max(cut, len(frame) // 2)]) + tail
     for codec in (Codec(9, KEY), Codec(9)):
         _decode_only_raises_decode_error(codec, mutated)
+
+
+@FAST
+@given(spec=st.sampled_from([s for s in MESSAGES.values() if s.fields]), data=st.data())
+def test_values_that_do_not_fit_raise_encode_error_naming_the_field(spec, data):
+    message = data.draw(_message(spec))
+    f = data.draw(st.sampled_from(spec.fields))
+    if f.code == "f":
+        bad = data.draw(st.sampled_from([float("nan"), float("inf"), 1e39, "1.0"]))
+    else:
+        bits = 8 * struct.calcsize(f.code)
+        bad = data.draw(st.sampled_from([-1, 2**bits, 1.5, None]))
+    if f.count != 1:
+        bad = (bad,) * f.count
+    broken = dataclasses.replace(message, **{f.name: bad})
+    with pytest.raises(EncodeError, match=f.name):
+        encode_frame(broken, sender_id=1, sequence=0, timestamp_us=0)

@@ -75,3 +75,8 @@ def test_a_changed_definition_changes_the_schema_seed(monkeypatch):
     monkeypatch.setitem(schema.MESSAGES, 0x03, spec)
     monkeypatch.setattr(schema, "ENUMS", schema.ENUMS[:-1])
     assert schema.schema_text() != before
+
+
+def test_generators_check_mode_reports_fresh_files(capsys):
+    assert gen_c.main(["--check"]) == 0
+    assert gen_vectors.main(["--check"]) == 0
