@@ -179,10 +179,11 @@ def run_flight(
     while True:
         t_tick = k * s.control_dt_s
         try:
+            # max(0, ·): a capture and a tick may coincide to within rounding.
             while mocap.next_capture_s <= t_tick + 1e-12:
-                plant.step(mocap.next_capture_s - plant.t_s)
+                plant.step(max(0.0, mocap.next_capture_s - plant.t_s))
                 mocap.capture(plant.state)
-            plant.step(t_tick - plant.t_s)
+            plant.step(max(0.0, t_tick - plant.t_s))
         except PlantError:
             exit_reason = "plant-diverged"
             break

@@ -33,11 +33,14 @@ from sim_device.wind import WindScenarioError, parse_wind_scenario
 from station.errors import UserError
 from station.lifecycle import SolveStats
 from station.lockstep import FlightResult, FlightSettings, run_flight
+from station.pairs import make_pair
 from station.vehicle import load_vehicle
 
 REFERENCE = "dompc"
 FAST = "fast"
 BASELINE = "pid"
+QUICK_DURATION_S = 1.5
+"""--quick: the 1 s take-off and 0.5 s (20 ticks) of MHE-MPC control."""
 
 
 def register(subparsers: Any) -> None:
@@ -56,7 +59,9 @@ def register(subparsers: Any) -> None:
         default=f"{REFERENCE},{FAST}",
         help=f"comma-separated back ends: {REFERENCE}, {FAST}, {BASELINE} (default %(default)s)",
     )
-    p.add_argument("--quick", action="store_true", help="a 3 s flight (for smoke tests)")
+    p.add_argument(
+        "--quick", action="store_true", help=f"a {QUICK_DURATION_S:g} s flight (smoke test)"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--vehicle", default="rgblimp-q")
     p.add_argument("--cpu", type=int, default=None, help="pin the process to this CPU core")
@@ -97,18 +102,11 @@ def _combined(result: FlightResult) -> list[SolveStats]:
 
 
 def _build(backend: str, params: Any) -> tuple[Any, Any]:
-    if backend == BASELINE:
-        from station.pid import PidController
-        from station.pose_filter import PoseFilterEstimator
-
-        return PoseFilterEstimator(), PidController(params)
-    if backend not in (REFERENCE, FAST):
+    if backend not in (REFERENCE, FAST, BASELINE):
         raise UserError(
             f"--backends: unknown back end {backend!r} (expected {REFERENCE}, {FAST} or {BASELINE})"
         )
-    from station.control_factory import make_controller, make_estimator
-
-    return make_estimator(f"mhe-{backend}", params), make_controller(f"mpc-{backend}", params)
+    return make_pair(BASELINE if backend == BASELINE else f"mhe-mpc-{backend}", params)
 
 
 def bench_backend(backend: str, params: Any, flight: FlightSettings) -> dict[str, Any]:
@@ -141,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     if not backends:
         raise UserError("--backends: give at least one back end")
-    duration = 3.0 if args.quick else args.duration
+    duration = QUICK_DURATION_S if args.quick else args.duration
     if not duration > 0:
         raise UserError(f"--duration must be positive, got {duration}")
     if args.cpu is not None:

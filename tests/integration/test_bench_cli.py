@@ -38,7 +38,7 @@ def test_bench_json_quick_shape_with_the_baseline():
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout)
     _check_shape(report, ["pid"])
-    assert report["backends"]["pid"]["flight_s"] == 3.0
+    assert report["backends"]["pid"]["flight_s"] == 1.5
     print(json.dumps(report["backends"]["pid"]["total"]))
 
 

@@ -1,0 +1,44 @@
+"""Named estimator + controller pairs, so runners and commands build flights by configuration.
+
+| name | estimator | controller |
+|---|---|---|
+| `open-loop` | pose filter (station/pose_filter.py) | the paper's open loop, F = 10 gf, δ = 0 |
+| `pid` | pose filter | the cascade PID (station/pid.py) |
+| `mhe-mpc-fast` | MHE, fast back end | MPC, fast back end (station/mhe.py, station/mpc.py) |
+| `mhe-mpc-dompc` | MHE, do-mpc reference (IPOPT) | MPC, do-mpc reference |
+
+The baselines do not use the wind, so they get the pose filter (pose as measured, rates from a
+windowed fit, wind estimate zero) rather than the MHE. Pairs are built but not set up: call
+`setup()` on both (that is where solvers are compiled or loaded from the cache).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from station.errors import UserError
+from station.lifecycle import Controller, Estimator
+from station.vehicle import VehicleParams
+
+PAIRS = ("open-loop", "pid", "mhe-mpc-fast", "mhe-mpc-dompc")
+
+
+def make_pair(name: str, params: VehicleParams) -> tuple[Estimator, Controller]:
+    """The estimator and controller called `name` (see the module docstring), not yet set up."""
+    if name in ("open-loop", "pid"):
+        from station.open_loop import OpenLoopController
+        from station.pid import PidController
+        from station.pose_filter import PoseFilterEstimator
+
+        controller: Any = (
+            OpenLoopController(params) if name == "open-loop" else PidController(params)
+        )
+        return PoseFilterEstimator(), controller
+    if name in ("mhe-mpc-fast", "mhe-mpc-dompc"):
+        from station.mhe import Mhe
+        from station.mpc import Mpc
+        from station.ocp import MheSettings, MpcSettings, SolverSettings
+
+        solver = SolverSettings(backend="fast" if name.endswith("fast") else "dompc")
+        return Mhe(params, MheSettings(solver=solver)), Mpc(params, MpcSettings(solver=solver))
+    raise UserError(f"unknown controller {name!r} (known: {', '.join(PAIRS)})")
