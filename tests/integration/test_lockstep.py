@@ -74,3 +74,71 @@ def test_mocap_dropouts_do_not_break_the_loop():
     assert result.exit_reason == "time-limit"
     assert np.all(np.isfinite(result.u))
     assert result.metrics.rmse_y_m < 0.05
+
+
+# -- MHE-MPC (fast back end) against the baselines --------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def crosswind_flights():
+    from station.pairs import make_pair
+
+    flights = {}
+    for name in ("open-loop", "pid", "mhe-mpc-fast"):
+        estimator, controller = make_pair(name, PARAMS)
+        estimator.setup()
+        controller.setup()
+        flights[name] = run_flight(
+            PARAMS, estimator, controller, FlightSettings(wind="crosswind-1.0")
+        )
+    return flights
+
+
+def test_mhe_mpc_beats_pid_and_open_loop_in_a_crosswind(crosswind_flights):
+    mpc = crosswind_flights["mhe-mpc-fast"]
+    assert mpc.exit_reason == "arena-end"
+    assert not any(s is not None and not s.success for s in mpc.controller_stats)
+    for name in ("open-loop", "pid"):
+        other = crosswind_flights[name].metrics
+        assert mpc.metrics.closed_loop_cost < 0.6 * other.closed_loop_cost, name
+        assert mpc.metrics.crmse_y_m < 0.7 * other.crmse_y_m, name
+        assert mpc.metrics.rmse_psi_deg < 0.6 * other.rmse_psi_deg, name
+        assert mpc.metrics.rmse_y_m < other.rmse_y_m, name
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 5 target not met yet by the fast MHE-MPC on the plant: max |ψ| 7.8°, "
+    "final |y| 0.76 m (measured 2026-12-13); remove this marker when it passes",
+)
+def test_mhe_mpc_holds_heading_within_5_deg_and_ends_within_0p35_m(crosswind_flights):
+    mpc = crosswind_flights["mhe-mpc-fast"].metrics
+    assert mpc.max_abs_psi_deg < 5.0
+    assert abs(mpc.final_y_m) < 0.35
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 5 target not met yet: the MHE's wind error is still 0.2-0.6 m/s 2 s after "
+    "a 1 m/s wind starts (measured 2026-12-13); remove this marker when it passes",
+)
+@pytest.mark.parametrize("direction_deg", [0, 90, 225])
+def test_mhe_wind_estimate_within_0p1_mps_2_s_after_a_constant_wind_starts(direction_deg):
+    from station.pairs import make_pair
+
+    a = np.radians(direction_deg)
+    estimator, controller = make_pair("mhe-mpc-fast", PARAMS)
+    estimator.setup()
+    controller.setup()
+    settings = FlightSettings(
+        wind=f"uniform:{np.cos(a):.6f},{np.sin(a):.6f},0",
+        wind_start_s=2.0,
+        time_limit_s=6.0,
+        arena_length_m=None,
+        lateral_limit_m=50.0,
+    )
+    result = run_flight(PARAMS, estimator, controller, settings)
+    assert result.exit_reason == "time-limit"
+    error = np.linalg.norm(result.wind_hat_ned_mps - result.wind_true_ned_mps, axis=1)
+    settled = result.t_s >= settings.wind_start_s + 2.0
+    assert error[settled].max() < 0.1
