@@ -73,6 +73,8 @@ class Inbox:
 
     def put(self, item: Any) -> None:
         """Called on the receive thread only (the one producer)."""
+        if self._closed:
+            return  # a straggler after close must not displace the wake-up marker
         items = self._items
         items.put(item)
         while items.qsize() > self._limit:
@@ -124,6 +126,8 @@ class Link(ABC):
         self._closed = threading.Event()
         self._close_lock = threading.Lock()
         self._thread: threading.Thread | None = None
+        # The last unexpected error seen on the receive thread (a codec bug, a socket error);
+        # None while all is well. Read by the caller, e.g. for a health display.
         self.receive_error: BaseException | None = None
 
     # -- the interface -------------------------------------------------------------------------

@@ -79,7 +79,9 @@ class UdpLink(Link):
         while not self._closed.is_set():
             try:
                 data, sender = sock.recvfrom(RECV_BUFFER_BYTES)
-            except OSError:
+            except OSError as exc:
+                if not self._closed.is_set():
+                    self.receive_error = exc  # visible to the caller; the link receives no more
                 return
             if self._closed.is_set():
                 return
