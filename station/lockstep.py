@@ -14,8 +14,9 @@ controller takes over after `takeoff_s` (1 s; the transient with large α). The 
 |y| ≥ 2 m, x ≥ the arena length (6 m; None for an unbounded "virtual" arena), the vehicle
 reaches the floor, or at the time limit.
 
-At each tick the estimator gets the latest delivered pose (stale by the mocap latency, or longer
-after a dropout) and the command sent at the previous tick (the one that acted since then).
+At each tick the estimator gets the newest pose delivered since the last tick (stale by the mocap
+latency and the frame's age), or a NaN pose when none arrived (a dropout: the convention of the
+estimators), and the command sent at the previous tick (the one that acted since then).
 """
 
 from __future__ import annotations
@@ -190,8 +191,8 @@ def run_flight(
         pose = None
         for frame in mocap.delivered(t_tick):
             pose = adapter.push(_sample(frame))
-        if pose is None:
-            pose = adapter.pose_ned
+        if pose is None and adapter.latest is not None:
+            pose = np.full(6, np.nan)  # no new frame since the last tick: a dropout
         x_true = plant.state
         reason = _exit_reason(x_true, t_tick, s)
 

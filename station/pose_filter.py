@@ -4,8 +4,10 @@ The PID and the open loop need the full state but not the wind. This estimator t
 [p_ned_m, euler_rad] each tick, fits a straight line to the last `window_samples` poses over their
 tick times (a least-squares derivative: for white noise σ its rate noise is
 σ·√(12 / (n(n²−1))) / Δt, a fifth of a two-point difference at n = 6, for a lag of (n−1)Δt/2),
-and returns x̂ = [pose, v_b = Rᵀ ṗ, ω = J(e)⁻¹ ė] with a zero wind estimate. It implements the
-Estimator protocol of station/lifecycle.py; it never fails (statistics report zero iterations).
+and returns x̂ = [pose, v_b = Rᵀ ṗ, ω = J(e)⁻¹ ė] with a zero wind estimate. A non-finite pose
+is a dropout (the convention the MHE shares): the last pose is carried forward along the fitted
+rates. It implements the Estimator protocol of station/lifecycle.py; it has no solver, so its
+statistics report zero iterations and only fail before the first measurement.
 """
 
 from __future__ import annotations
@@ -45,16 +47,25 @@ class PoseFilterEstimator:
 
     def step(self, pose: np.ndarray, u_applied: np.ndarray, t_s: float) -> StateEstimate:
         start = time.perf_counter()  # for the statistics only; control time is t_s
-        pose = np.asarray(pose, dtype=float)
-        self._times.append(float(t_s))
-        self._poses.append(pose.copy())
+        pose = np.asarray(pose, dtype=float).reshape(-1)
+        measured = pose.shape == (6,) and bool(np.all(np.isfinite(pose)))
+        if measured:
+            self._times.append(float(t_s))
+            self._poses.append(pose.copy())
+        elif not self._poses:
+            elapsed_ms = (time.perf_counter() - start) * 1e3
+            stats = SolveStats(elapsed_ms, 0, "no measurement yet", False)
+            return StateEstimate(x=np.full(12, np.nan), wind_ned_mps=np.zeros(3), stats=stats)
         rates = np.zeros(6)
         if len(self._times) >= 2:
             t = np.array(self._times)
-            t = t - t.mean()
-            spread = float(t @ t)
+            t_mean = t.mean()
+            spread = float((t - t_mean) @ (t - t_mean))
             if spread > 0:
-                rates = t @ np.array(self._poses) / spread
+                rates = (t - t_mean) @ np.array(self._poses) / spread
+        if not measured:
+            # A dropout: carry the last pose forward along the fitted rates.
+            pose = self._poses[-1] + rates * (float(t_s) - self._times[-1])
         phi, theta, psi = pose[3:6]
         rotation = np.array(rotation_body_to_ned(ca.DM(pose[3:6])))
         v_body = rotation.T @ rates[0:3]
