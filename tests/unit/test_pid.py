@@ -92,3 +92,22 @@ def test_a_non_finite_estimate_gives_the_trim_command_and_a_status():
     assert not out.stats.success and out.stats.status == "bad estimate"
     assert np.all(np.isfinite(out.u))
     assert np.all(out.u >= LOWER) and np.all(out.u <= UPPER)
+
+
+def test_pid_and_flight_settings_load_strictly_from_toml(tmp_path):
+    from station.lockstep import FlightSettings
+    from station.settings import SettingsError, load_toml
+
+    path = tmp_path / "pid.toml"
+    path.write_text("lateral_kp_rad_per_m = 0.5\nthrust_trim_gf = 9\n")
+    settings = load_toml(PidSettings, path)
+    assert settings.lateral_kp_rad_per_m == 0.5 and settings.thrust_trim_gf == 9.0
+    path.write_text("lateral_kp = 0.5\n")
+    with pytest.raises(SettingsError, match="lateral_kp"):
+        load_toml(PidSettings, path)
+    path.write_text(
+        'wind = "crosswind-1.0"\n[mocap]\nlatency_s = 0.02\n[actuators]\nenabled = false\n'
+    )
+    flight = load_toml(FlightSettings, path)
+    assert flight.mocap.latency_s == 0.02 and flight.mocap.rate_hz == 60.0
+    assert not flight.actuators.enabled
