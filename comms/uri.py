@@ -31,6 +31,9 @@ Zenoh
     retry=1             instead of failing, open at once and keep trying to connect in background
     multicast=1         enable multicast scouting (off by default)
     express=0           batch publications (default 1: each frame sent at once, lowest latency)
+    congestion=         ``drop`` (default: a frame that meets a full queue is dropped, the sender
+                        never stalls; right for setpoints) or ``block`` (wait for room; Zenoh
+                        takes the transport down after its wait_before_close, so still bounded)
     ring=N              capacity of the Zenoh receive ring (default 256; oldest dropped when full)
     ==================  ===========================================================================
 
@@ -70,6 +73,7 @@ _ZENOH_PARAMS = {
     "multicast",
     "express",
     "ring",
+    "congestion",
 }
 # A Zenoh key chunk: no empty chunks and none of the characters Zenoh reserves.
 _KEY_CHUNK = re.compile(r"^[^/*$#?]+$")
@@ -101,6 +105,7 @@ class ZenohSpec:
     retry: bool
     express: bool
     ring_capacity: int
+    congestion: str = "drop"
 
 
 def parse_uri(uri: str) -> UdpSpec | ZenohSpec:
@@ -234,6 +239,9 @@ def _parse_zenoh(uri: str, rest: str) -> ZenohSpec:
         )
     if mode == "client" and not connect and not multicast:
         raise LinkUriError(f"link URI {uri!r}: mode=client needs an endpoint to connect to")
+    congestion = _single(uri, params, "congestion", "drop")
+    if congestion not in ("drop", "block"):
+        raise LinkUriError(f"link URI {uri!r}: congestion={congestion!r}; expected drop or block")
     return ZenohSpec(
         uri=uri,
         mode=mode,
@@ -246,4 +254,5 @@ def _parse_zenoh(uri: str, rest: str) -> ZenohSpec:
         retry=_flag(uri, params, "retry", False),
         express=_flag(uri, params, "express", True),
         ring_capacity=_positive_int(uri, params, "ring", 256),
+        congestion=congestion,
     )

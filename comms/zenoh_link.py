@@ -90,7 +90,11 @@ class ZenohLink(Link):
                 self._publisher = self._session.declare_publisher(
                     spec.tx_key,
                     express=spec.express,
-                    congestion_control=zenoh.CongestionControl.DROP,
+                    congestion_control=(
+                        zenoh.CongestionControl.BLOCK
+                        if spec.congestion == "block"
+                        else zenoh.CongestionControl.DROP
+                    ),
                 )
             if spec.rx_key is not None:
                 self._subscriber = self._session.declare_subscriber(

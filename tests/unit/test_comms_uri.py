@@ -30,12 +30,13 @@ def test_zenoh_station_defaults():
 def test_zenoh_device_role_listen_and_overrides():
     spec = parse_uri(
         "zenoh://?key=rgblimp/7&role=device&listen=tcp/127.0.0.1:7447,tcp/127.0.0.1:7448"
-        "&connect=tcp/10.0.0.1:7447&mode=router&express=0&ring=16"
+        "&connect=tcp/10.0.0.1:7447&mode=router&express=0&ring=16&congestion=block"
     )
     assert (spec.tx_key, spec.rx_key) == ("rgblimp/7/telemetry", "rgblimp/7/cmd")
     assert spec.listen == ("tcp/127.0.0.1:7447", "tcp/127.0.0.1:7448")
     assert spec.connect == ("tcp/10.0.0.1:7447",)
     assert (spec.mode, spec.express, spec.ring_capacity) == ("router", False, 16)
+    assert spec.congestion == "block"
     custom = parse_uri("zenoh://tcp/127.0.0.1:7447?key=fleet/2&tx=up&rx=down")
     assert (custom.tx_key, custom.rx_key) == ("fleet/2/up", "fleet/2/down")
 
@@ -67,6 +68,7 @@ def test_a_monitor_may_watch_every_vehicle():
         ("zenoh://?key=rgblimp/1&listen=tcp/127.0.0.1:1&mode=client", "mode=client needs"),
         ("zenoh://tcp/127.0.0.1:1?key=rgblimp/1&tx=&rx=", "neither tx nor rx"),
         ("zenoh://tcp/127.0.0.1:1?key=rgblimp/1&ring=0", "ring='0'"),
+        ("zenoh://tcp/127.0.0.1:1?key=rgblimp/1&congestion=wait", "congestion='wait'"),
         ("zenoh://tcp/127.0.0.1:1?key=rgblimp/1&retry=maybe", "retry='maybe'"),
         ("zenoh://tcp/127.0.0.1:1?key=a&key=b", "'key' given 2 times"),
         ("zenoh://tcp/127.0.0.1:1?key=rgblimp/1&scouting=1", "unknown option(s) scouting"),
