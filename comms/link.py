@@ -16,8 +16,9 @@ Receive modes (chosen at open)
 Items are `firmware_protocol` Frames when a Codec was given (rejected datagrams are counted by
 reason and discarded), otherwise the raw datagram bytes.
 
-No operation waits without a bound: `recv` takes a timeout, `close` joins the receive thread
-with a deadline, open fails promptly with a `LinkOpenError` naming the URI.
+Bounded waits: `recv(timeout)` returns None after `timeout` s (``recv(None)`` waits until an item
+arrives or the link is closed, which wakes it), `close` joins the receive thread with a deadline,
+open fails promptly with a `LinkOpenError` naming the URI.
 """
 
 from __future__ import annotations

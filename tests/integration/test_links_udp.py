@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import socket
+import threading
 import time
 
 import pytest
@@ -77,6 +78,18 @@ def test_recv_returns_none_after_the_timeout():
         start = time.monotonic()
         assert rx.recv(timeout=0.05) is None
         assert time.monotonic() - start >= 0.05
+
+
+def test_close_wakes_a_reader_blocked_without_timeout():
+    link = open_link("udp://127.0.0.1:0")
+    got = []
+    reader = threading.Thread(target=lambda: got.append(link.recv(timeout=None)))
+    reader.start()
+    time.sleep(0.05)
+    link.close()
+    reader.join(5.0)
+    assert not reader.is_alive()
+    assert got == [None]
 
 
 def test_close_is_idempotent_and_wakes_a_waiting_reader():
