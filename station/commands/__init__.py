@@ -6,6 +6,24 @@ These modules are the composition root: they alone (with `station.lockstep` and
 
 from __future__ import annotations
 
-from station.commands import bench, bench_link, compare, fly, keygen, validate_model, zenoh_router
+from station.commands import (
+    bench,
+    bench_link,
+    compare,
+    device_emulator,
+    fly,
+    keygen,
+    validate_model,
+    zenoh_router,
+)
 
-COMMANDS: list = [fly, keygen, validate_model, zenoh_router, bench, bench_link, compare]
+COMMANDS: list = [
+    fly,
+    keygen,
+    validate_model,
+    zenoh_router,
+    bench,
+    bench_link,
+    compare,
+    device_emulator,
+]

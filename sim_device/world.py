@@ -1,0 +1,146 @@
+"""The world behind the emulated firmware: the plant as hardware, the floor, the mocap cameras.
+
+`PlantHardware` is what the firmware drives (firmware.Hardware): thrust and moving-mass commands
+go to the plant's actuator dynamics in SI, the releaser lets the plant go, the IMU reads the
+plant's attitude and rates, the battery sags with thrust. `World` owns the plant, advances it
+event by event (`advance_to`) so mocap frames are exposed at their exact capture times, and keeps
+the vehicle on the floor once it lands (the plant itself has no ground). Time is passed in; the
+emulator owns the clock.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from sim_device.actuators import DEFAULT_ACTUATORS, GF_TO_N, ActuatorParams
+from sim_device.mocap import MocapEmulator, MocapEmulatorConfig, MocapFrame
+from sim_device.plant import Plant
+from sim_device.wind import WindField
+
+BATTERY_FULL_V = 4.1
+"""E: a 1S LiPo under no load, part charged."""
+BATTERY_SAG_V_PER_GF = 0.01
+"""E: internal resistance seen as volts lost per gram-force of thrust."""
+
+
+def start_state(altitude_m: float) -> np.ndarray:
+    """In the releaser: at the arena origin, `altitude_m` up, heading +x, at rest."""
+    x0 = np.zeros(12)
+    x0[2] = -altitude_m
+    return x0
+
+
+class PlantHardware:
+    """firmware.Hardware on top of a Plant whose inputs are [F_n, δx_m, δy_m]."""
+
+    def __init__(self, plant: Plant) -> None:
+        self.plant = plant
+
+    def command(self, thrust_gf: float, delta_x_mm: float, delta_y_mm: float) -> None:
+        self.plant.command([thrust_gf * GF_TO_N, delta_x_mm * 1e-3, delta_y_mm * 1e-3])
+
+    def release(self) -> None:
+        self.plant.release()
+
+    def imu(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        x = self.plant.state
+        return (float(x[3]), float(x[4]), float(x[5])), (float(x[9]), float(x[10]), float(x[11]))
+
+    def battery_v(self) -> float:
+        return BATTERY_FULL_V - BATTERY_SAG_V_PER_GF * self.thrust_gf()
+
+    def thrust_gf(self) -> float:
+        return float(self.plant.applied_inputs[0]) / GF_TO_N
+
+
+class World:
+    """Plant, wind, floor and mocap on one simulated clock (seconds)."""
+
+    def __init__(
+        self,
+        params: Any,
+        *,
+        wind: WindField,
+        mocap: MocapEmulatorConfig,
+        seed: int,
+        start_altitude_m: float = 1.5,
+        actuator_params: ActuatorParams = DEFAULT_ACTUATORS,
+    ) -> None:
+        if params.arm is None:
+            raise ValueError(
+                f"vehicle {params.name!r} has no moving-mass arm: the protocol's Setpoint "
+                "(thrust_gf, delta_x_mm, delta_y_mm) drives the rgblimp-q layout only"
+            )
+        # The firmware applies the limits (thrust may be cut to 0, below the flying minimum).
+        self.plant = Plant(
+            params,
+            start_state(start_altitude_m),
+            u0=np.zeros(3),
+            actuator_params=actuator_params,
+            wind=wind,
+            held=True,
+            enforce_limits=False,
+        )
+        self.hardware = PlantHardware(self.plant)
+        self.mocap = MocapEmulator(mocap, seed=seed)
+        self.landed = False
+        self._deliveries: deque[float] = deque()
+
+    @property
+    def t_s(self) -> float:
+        return self.plant.t_s
+
+    def next_capture_s(self) -> float:
+        return self.mocap.next_capture_s
+
+    def next_delivery_s(self) -> float:
+        return self._deliveries[0] if self._deliveries else math.inf
+
+    def advance_to(self, t_s: float) -> None:
+        """Integrate to `t_s`, exposing every mocap frame whose capture time falls on the way."""
+        while self.mocap.next_capture_s <= t_s:
+            self._integrate_to(self.mocap.next_capture_s)
+            frame = self.mocap.capture(self.plant.state)
+            if frame is not None:
+                self._deliveries.append(frame.delivery_time_s)
+        self._integrate_to(t_s)
+
+    def delivered(self, t_s: float) -> list[MocapFrame]:
+        """Mocap frames that reach the receiver by `t_s` (call advance_to(t_s) first)."""
+        frames = self.mocap.delivered(t_s)
+        for _ in frames:
+            self._deliveries.popleft()
+        return frames
+
+    def _integrate_to(self, t_s: float) -> None:
+        dt = t_s - self.plant.t_s
+        if dt <= 1e-12:
+            return
+        self.plant.step(dt)
+        x = self.plant.state
+        if x[2] >= 0.0 and not self.plant.held:
+            # On the floor: stays where it touched down, upright in pitch and roll, at rest.
+            x[2] = 0.0
+            x[3] = x[4] = 0.0
+            self.plant.hold(x)
+            self.landed = True
+
+    def truth(self) -> dict[str, Any]:
+        x = self.plant.state
+        applied = self.plant.applied_inputs
+        return {
+            "t_s": self.plant.t_s,
+            "p_ned_m": x[0:3].tolist(),
+            "euler_rad": x[3:6].tolist(),
+            "v_body_mps": x[6:9].tolist(),
+            "omega_body_radps": x[9:12].tolist(),
+            "wind_ned_mps": self.plant.true_wind_ned_mps().tolist(),
+            "thrust_gf": float(applied[0]) / GF_TO_N,
+            "delta_x_mm": float(applied[1]) * 1e3,
+            "delta_y_mm": float(applied[2]) * 1e3,
+            "held": self.plant.held,
+        }

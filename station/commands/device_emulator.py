@@ -1,0 +1,235 @@
+"""`rgblimp device-emulator`: the emulated vehicle on the network, as the station sees the blimp.
+
+    rgblimp device-emulator --listen udp://0.0.0.0:47000 --key blimp.key \\
+        [--vehicle rgblimp-q] [--wind headwind-0.5] [--seed 0] [--realtime | --lockstep] \\
+        [--mocap udp://0.0.0.0:0?peer=127.0.0.1:47100] [--truth URI] [--device-id 1] \\
+        [--faults faults.toml | --loss-percent 5 --latency-ms 20 ... --reboot-at 4.0]
+
+It speaks firmware_protocol over the device link exactly as the firmware does
+(sim_device/firmware.py), flies the plant behind it, publishes the mocap stream
+(sim_device/mocap_wire.py) and the ground truth (sim_device/truth_wire.py) on their own links.
+stdout carries JSON lines: first ``{"ready": true, "listen": URI, ...}`` once every link is
+open (with the bound port when ``--listen`` asked for port 0), last ``{"stopped": true, ...}``
+with counters. With ``--lockstep`` the lines in between answer the lockstep protocol of
+sim_device/runner.py, read from stdin.
+SIGINT and SIGTERM stop it cleanly, closing every link. This module is the composition root: it
+may import sim_device and station.vehicle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import signal
+import sys
+from dataclasses import replace
+from typing import Any
+
+from comms import Link, LinkError, open_link
+from firmware_protocol.keys import KeyFileError, load_key
+from firmware_protocol.timing import TELEMETRY_PERIOD_MS
+from sim_device.emulator import Emulator, LinkGate
+from sim_device.faults import FaultConfig, LinkFaults, MocapFaults
+from sim_device.firmware import FirmwareConfig
+from sim_device.mocap import MocapEmulatorConfig
+from sim_device.runner import run_lockstep, run_realtime
+from sim_device.wind import WindScenarioError, parse_wind_scenario
+from sim_device.world import World
+from station.errors import UserError
+from station.settings import load_toml
+from station.vehicle import load_vehicle
+
+_LINK_FLAGS = {
+    "loss_percent": "--loss-percent",
+    "burst_frames": "--burst-frames",
+    "latency_ms": "--latency-ms",
+    "jitter_ms": "--jitter-ms",
+    "duplicate_percent": "--duplicate-percent",
+    "reorder_percent": "--reorder-percent",
+}
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "device-emulator", help="run the emulated vehicle (firmware, plant, mocap) on a link"
+    )
+    p.add_argument(
+        "--listen", required=True, metavar="URI", help="device link, e.g. udp://0.0.0.0:47000"
+    )
+    p.add_argument("--key", required=True, metavar="FILE", help="the vehicle's protocol key file")
+    p.add_argument(
+        "--vehicle", default="rgblimp-q", help="vehicle name or TOML (default rgblimp-q)"
+    )
+    p.add_argument(
+        "--wind",
+        default=None,
+        metavar="SCENARIO",
+        help="wind scenario (default: the faults file's, else calm)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seeds wind turbulence, mocap noise, faults")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument(
+        "--realtime", dest="lockstep", action="store_false", help="run on the wall clock (default)"
+    )
+    mode.add_argument(
+        "--lockstep",
+        dest="lockstep",
+        action="store_true",
+        help="advance time only when told on stdin",
+    )
+    p.add_argument("--mocap", metavar="URI", help="publish the mocap stream (60 Hz) on this link")
+    p.add_argument("--truth", metavar="URI", help="publish ground truth (100 Hz) on this link")
+    p.add_argument("--device-id", type=int, default=1, help="device id and sender id, 1..255")
+    p.add_argument(
+        "--telemetry-hz",
+        type=float,
+        default=1000 / TELEMETRY_PERIOD_MS,
+        help="telemetry rate (default 40, FIRMWARE.md)",
+    )
+    p.add_argument(
+        "--faults", metavar="FILE", help="fault injection settings (TOML, see sim_device/faults.py)"
+    )
+    for name, flag in _LINK_FLAGS.items():
+        p.add_argument(
+            flag,
+            type=float,
+            dest=name,
+            default=None,
+            help=f"device link {name.replace('_', ' ')}, both directions",
+        )
+    p.add_argument(
+        "--mocap-dropout-percent", type=float, default=None, help="share of mocap frames lost"
+    )
+    p.add_argument(
+        "--reboot-at",
+        type=float,
+        action="append",
+        default=None,
+        metavar="S",
+        help="reboot the device at S seconds (repeatable)",
+    )
+    p.set_defaults(run=run)  # fmt: skip
+
+
+def fault_config(args: argparse.Namespace) -> FaultConfig:
+    """The run's faults: the --faults file or the flags (not both), then --wind."""
+    link_flags = {
+        name: getattr(args, name) for name in _LINK_FLAGS if getattr(args, name) is not None
+    }
+    flagged = bool(link_flags) or args.mocap_dropout_percent is not None or args.reboot_at
+    try:
+        if args.faults:
+            if flagged:
+                raise UserError(f"--faults {args.faults} and fault flags both given; use one")
+            faults = load_toml(FaultConfig, args.faults)
+        else:
+            faults = FaultConfig(
+                uplink=LinkFaults(**link_flags),
+                downlink=LinkFaults(**link_flags),
+                mocap=MocapFaults(dropout_percent=args.mocap_dropout_percent or 0.0),
+                reboot_at_s=tuple(args.reboot_at or ()),
+            )
+        if args.wind is not None:
+            faults = replace(faults, wind=args.wind)
+    except (ValueError, TypeError) as exc:
+        where = f"--faults {args.faults}" if args.faults else "fault flags"
+        raise UserError(f"{where}: {exc}") from None
+    return faults
+
+
+def _open(uri: str, what: str, **options: Any) -> Link:
+    try:
+        return open_link(uri, **options)
+    except LinkError as exc:
+        raise UserError(f"{what}: {exc}") from None
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        key = load_key(args.key)
+    except KeyFileError as exc:
+        raise UserError(f"--key: {exc}") from None
+    params = load_vehicle(args.vehicle)
+    faults = fault_config(args)
+    try:
+        wind = parse_wind_scenario(faults.wind, seed=args.seed)
+    except WindScenarioError as exc:
+        raise UserError(f"wind: {exc}") from None
+    if params.arm is None:
+        raise UserError(
+            f"--vehicle {args.vehicle}: the emulator drives vehicles with a moving-mass arm "
+            "(Setpoint carries thrust_gf, delta_x_mm, delta_y_mm); try rgblimp-q"
+        )
+    try:
+        firmware_config = FirmwareConfig(
+            device_id=args.device_id,
+            thrust_range_gf=params.arm.thrust_range_gf,
+            delta_limit_mm=params.arm.delta_limit_mm,
+            telemetry_period_us=round(1e6 / args.telemetry_hz) if args.telemetry_hz > 0 else 0,
+        )
+    except ValueError as exc:
+        raise UserError(
+            f"--device-id {args.device_id} / --telemetry-hz {args.telemetry_hz}: {exc}"
+        ) from None
+    m = faults.mocap
+    mocap_config = MocapEmulatorConfig(
+        latency_s=m.latency_ms / 1000,
+        jitter_s=m.jitter_ms / 1000,
+        dropout_probability=m.burst_start_probability,
+        dropout_burst_frames=m.dropout_burst_frames,
+    )
+    world = World(params, wind=wind, mocap=mocap_config, seed=args.seed)
+
+    stopping = []
+    links: list[Link] = []
+    previous = {
+        s: signal.signal(s, lambda *_: stopping.append(1)) for s in (signal.SIGINT, signal.SIGTERM)
+    }
+    try:
+        gate = LinkGate(key)
+        device = _open(args.listen, "--listen", codec=gate, queue_size=256)
+        links.append(device)
+        mocap = _open(args.mocap, "--mocap") if args.mocap else None
+        truth = _open(args.truth, "--truth") if args.truth else None
+        links += [link for link in (mocap, truth) if link is not None]
+        emulator = Emulator(
+            world=world, firmware_config=firmware_config, key=key, faults=faults, seed=args.seed,
+            device_link=device, gate=gate, mocap_link=mocap, truth_link=truth,
+        )  # fmt: skip
+        _print({
+            "ready": True,
+            "mode": "lockstep" if args.lockstep else "realtime",
+            "listen": _bound_uri(device),
+            "udp_port": getattr(device, "local_address", (None, None))[1],
+            "device_id": args.device_id,
+            "boot_id": emulator.firmware.boot_id,
+            "vehicle": params.name,
+            "wind": faults.wind,
+        })  # fmt: skip
+        stop = lambda: bool(stopping)  # noqa: E731
+        if args.lockstep:
+            figures = run_lockstep(emulator, device, stop, sys.stdin, sys.stdout)
+        else:
+            figures = run_realtime(emulator, device, stop)
+        _print({"stopped": True, **emulator.summary(), **figures})
+    finally:
+        for link in links:
+            with contextlib.suppress(Exception):
+                link.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return 0
+
+
+def _bound_uri(link: Link) -> str:
+    address = getattr(link, "local_address", None)
+    if address is None:
+        return link.uri
+    scheme_rest = link.uri.split("://", 1)[1]
+    query = scheme_rest.partition("?")[2]
+    return f"udp://{address[0]}:{address[1]}" + (f"?{query}" if query else "")
+
+
+def _print(record: dict[str, Any]) -> None:
+    print(json.dumps(record), flush=True)
