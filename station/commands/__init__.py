@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from station.commands import (
     bench,
+    bench_emulator,
     bench_link,
     compare,
     device_emulator,
@@ -26,4 +27,5 @@ COMMANDS: list = [
     bench_link,
     compare,
     device_emulator,
+    bench_emulator,
 ]
