@@ -206,7 +206,9 @@ class Emulator:
             if t_us >= self._next_truth_us:
                 self._publish_truth()
                 self._next_truth_us += TRUTH_PERIOD_US
-        for frame in self.world.delivered(t_s):
+        # Event times are whole microseconds, rounded up from float seconds: the slack makes sure
+        # the frame that set this event is delivered by it (else the loop would not advance).
+        for frame in self.world.delivered(t_s + 1e-7):
             self._publish_mocap(frame)
         for data in self.downlink.pop_due(t_us):
             if _send(self.device_link, data):

@@ -6,6 +6,8 @@ timestamps, which must sit on their period grids whatever the machine's load.
 
 from __future__ import annotations
 
+import json
+import signal
 import subprocess
 import sys
 import time
@@ -82,3 +84,13 @@ def test_bad_arguments_are_user_errors(key_file, args, message):
     )  # fmt: skip
     assert result.returncode == 2, result.stderr
     assert message in result.stderr and "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_stops_the_emulator_cleanly_in_either_mode(emulator, key_file, sig):
+    for mode in ("--lockstep", "--realtime"):
+        emu = emulator("--listen", "udp://127.0.0.1:0", "--key", str(key_file), mode)
+        emu.proc.send_signal(sig)
+        out, err = emu.proc.communicate(timeout=20)
+        assert emu.proc.returncode == 0, err
+        assert json.loads(out.strip().splitlines()[-1])["stopped"] is True
