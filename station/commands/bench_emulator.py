@@ -7,6 +7,7 @@ The child's CPU time comes from /proc/<pid>/stat (utime + stime) over the measur
 the figure is the emulator's own use of one core, its link threads included.
 
 Figures (`--json` prints them as one object, the shape scripts rely on):
+    transport            the device link: udp or zenoh (`--transport`; mocap and truth are UDP)
     cpu_percent          emulator CPU over the window, % of one core
     idle_cpu_percent     the same while DISARMED with no traffic (the same run's baseline)
     telemetry_hz         telemetry frames received per second
@@ -24,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import socket
 import subprocess
 import sys
 import tempfile
@@ -54,6 +56,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--duration", type=float, default=20.0, help="measured window, s (default 20)")
     p.add_argument("--idle", type=float, default=3.0, help="idle baseline window, s (default 3)")
+    p.add_argument(
+        "--transport", choices=("udp", "zenoh"), default="udp", help="device link (default udp)"
+    )
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.set_defaults(run=run)
 
@@ -79,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
         key_path = Path(tmp) / "bench.key"
         key = generate_key()
         write_key(key_path, key)
-        figures = _bench(key, key_path, args.duration, args.idle)
+        figures = {"transport": args.transport}
+        figures.update(_bench(key, key_path, args.transport, args.duration, args.idle))
     if args.json:
         print(json.dumps(figures))
     else:
@@ -88,14 +94,34 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _bench(key: bytes, key_path: Path, duration_s: float, idle_s: float) -> dict[str, Any]:
+def _free_tcp_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def _device_uris(transport: str) -> tuple[str, str | None]:
+    """(emulator --listen URI, client URI or None when it follows from the bound UDP port)."""
+    if transport == "udp":
+        return "udp://127.0.0.1:0", None
+    port, base = _free_tcp_port(), f"bench{os.getpid()}/1"
+    return (
+        f"zenoh://?key={base}&role=device&listen=tcp/127.0.0.1:{port}",
+        f"zenoh://tcp/127.0.0.1:{port}?key={base}",
+    )
+
+
+def _bench(
+    key: bytes, key_path: Path, transport: str, duration_s: float, idle_s: float
+) -> dict[str, Any]:
     calibration = _calibration_ms()
+    listen, client_uri = _device_uris(transport)
     with open_link("udp://127.0.0.1:0", queue_size=4096) as mocap, open_link(
         "udp://127.0.0.1:0", queue_size=4096
     ) as truth:  # fmt: skip
         child = subprocess.Popen(
             [sys.executable, "-m", "station.cli", "device-emulator", "--realtime",
-             "--listen", "udp://127.0.0.1:0", "--key", str(key_path), "--telemetry-hz", "50",
+             "--listen", listen, "--key", str(key_path), "--telemetry-hz", "50",
              "--mocap", f"udp://127.0.0.1:0?peer=127.0.0.1:{mocap.local_address[1]}",
              "--truth", f"udp://127.0.0.1:0?peer=127.0.0.1:{truth.local_address[1]}"],
             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -104,7 +130,8 @@ def _bench(key: bytes, key_path: Path, duration_s: float, idle_s: float) -> dict
             ready = json.loads(child.stdout.readline() or "{}")
             if not ready.get("ready"):
                 raise UserError(f"the emulator did not start: {child.stderr.read()[-2000:]}")
-            figures = _drive(child, ready["udp_port"], key, duration_s, idle_s, mocap, truth)
+            client_uri = client_uri or f"udp://127.0.0.1:0?peer=127.0.0.1:{ready['udp_port']}"
+            figures = _drive(child, client_uri, key, duration_s, idle_s, mocap, truth)
         finally:
             if child.poll() is None:
                 child.terminate()
@@ -124,9 +151,11 @@ def _drain(link) -> int:
     return count
 
 
-def _drive(child, port: int, key: bytes, duration_s, idle_s, mocap, truth) -> dict[str, Any]:
+def _drive(child, uri: str, key: bytes, duration_s, idle_s, mocap, truth) -> dict[str, Any]:
     codec = Codec(0, key, first_sequence=station_first_sequence(time.time()))
-    with open_link(f"udp://127.0.0.1:0?peer=127.0.0.1:{port}", queue_size=4096) as link:
+    with open_link(uri, queue_size=4096) as link:
+        if hasattr(link, "wait_matched") and not link.wait_matched(10.0):
+            raise UserError(f"bench-emulator: the emulator's Zenoh session did not match on {uri}")
 
         def send(message) -> None:
             link.send(codec.encode(message, timestamp_us=time.time_ns() // 1000))
