@@ -6,6 +6,7 @@ scouting off, a key prefix of their own; every session is closed by the fixtures
 
 from __future__ import annotations
 
+import time
 import uuid
 from dataclasses import replace
 
@@ -61,6 +62,11 @@ def test_the_firmware_over_zenoh_arms_flies_and_times_out(emulator, key_file):
         ) as mocap,
     ):
         assert client.link.wait_matched(10.0)
+        deadline = time.monotonic() + 10.0
+        while mocap.read(timeout=0.02) is None:  # until the mocap route is up
+            assert time.monotonic() < deadline, "no mocap frame over Zenoh"
+            emu.step(client, 20)
+        mocap.poll()
         sequence = client.send(Arm())
         emu.step(client, 0)
         assert client.answer_to(sequence).reason is NackReason.NO_HEARTBEAT
@@ -82,7 +88,9 @@ def test_the_firmware_over_zenoh_arms_flies_and_times_out(emulator, key_file):
         flying = [f for f in telemetry if f.message.watchdog is WatchdogState.OK]
         cut = next(f for f in telemetry if f.message.watchdog is WatchdogState.SETPOINT_TIMEOUT)
         fly(emu, client, 0.2, replace(CRUISE, thrust_gf=5.0))
-        samples = mocap.poll()
+        samples = []
+        while (sample := mocap.read(timeout=0.5)) is not None:
+            samples.append(sample)
         station = MocapInput()
         for sample in samples:
             station.push(sample)
@@ -90,7 +98,7 @@ def test_the_firmware_over_zenoh_arms_flies_and_times_out(emulator, key_file):
     arrived_us = cut.header.timestamp_us - cut.message.setpoint_age_ms * 1000
     assert 225 <= (cut.header.timestamp_us - arrived_us) / 1000 <= 275
     # The mocap stream (60 Hz on the emulator's clock) carries the pose of the flying vehicle.
-    assert len(samples) >= 30  # of 66 frames in 1.1 s; the first may precede routing
     numbers = [s.frame_number for s in samples]
-    assert numbers == sorted(numbers)
+    assert numbers == list(range(numbers[0], numbers[0] + len(numbers)))  # none lost, in order
+    assert len(samples) >= 65  # 1.1 s of flight at 60 Hz
     assert station.pose_ned[2] < -1.0  # still in the air, NED z negative
