@@ -155,9 +155,10 @@ def _clip(value: float, low: float, high: float) -> float:
 
 
 def _age_ms(now_us: int, then_us: int | None) -> int:
+    """Milliseconds since `then_us`; AGE_UNKNOWN_MS for never, or 65.535 s and older."""
     if then_us is None:
         return AGE_UNKNOWN_MS
-    return min(AGE_UNKNOWN_MS - 1, max(0, now_us - then_us) // 1000)
+    return min(AGE_UNKNOWN_MS, max(0, now_us - then_us) // 1000)
 
 
 class Firmware:

@@ -273,3 +273,10 @@ def test_unsigned_firmware_refuses_signed_frames():
     signed = encode_frame(Arm(), sender_id=0, sequence=1, timestamp_us=1, key=KEY)
     firmware.receive(signed, 0)
     assert firmware.telemetry(0).rejected(Reject.BAD_TAG) == 1
+
+
+def test_ages_saturate_at_unknown_after_65_535_s(rig):
+    firmware, _, station = rig
+    station.send(Heartbeat(), 0)
+    assert firmware.telemetry(65_534_999).heartbeat_age_ms == 65_534
+    assert firmware.telemetry(65_535_000).heartbeat_age_ms == AGE_UNKNOWN_MS
