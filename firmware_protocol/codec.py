@@ -44,6 +44,7 @@ from firmware_protocol.schema import (
     PROTOCOL_VERSION,
     TAG_BYTES,
 )
+from firmware_protocol.wire import fast_constructor
 
 __all__ = [
     "MAX_FRAME_BYTES",
@@ -62,6 +63,25 @@ __all__ = [
 ]
 
 _CRC = struct.Struct("<I")
+_CRC_RESIDUE = 0x2144DF1C  # CRC-32/ISO-HDLC of any data followed by its own CRC
+_MAGIC_VERSION = MAGIC + bytes([PROTOCOL_VERSION])
+# Per message id: header + payload as one struct (encode's fast path).
+_FRAME_HEAD = {
+    msg_id: struct.Struct(HEADER.format + spec.layout.format.lstrip("<"))
+    for msg_id, spec in MESSAGES.items()
+}
+# (msg_id, flags, payload_len) -> (frame size, spec, signed, end of the CRC): decode's fast path,
+# for frames whose header and size are those of a known message; all else is checked in full.
+_FAST = {
+    (msg_id, flags, spec.size): (
+        HEADER_BYTES + spec.size + CRC_BYTES + (TAG_BYTES if flags else 0),
+        spec,
+        bool(flags),
+        HEADER_BYTES + spec.size + CRC_BYTES,
+    )
+    for msg_id, spec in MESSAGES.items()
+    for flags in (0, FLAG_SIGNED)
+}
 _SEQ_MOD = 1 << 32
 _SEQ_HALF = 1 << 31
 
@@ -85,6 +105,10 @@ class Header:
 class Frame:
     header: Header
     message: Any
+
+
+_new_header = fast_constructor(Header)
+_new_frame = fast_constructor(Frame)
 
 
 class DecodeError(Exception):
@@ -161,11 +185,34 @@ def _encode(
     message: Any, sender_id: int, sequence: int, timestamp_us: int, signer: _Signer | None
 ) -> bytes:
     spec = spec_of(message)
+    flags = FLAG_SIGNED if signer is not None else 0
+    body = None
+    values = spec.fast_values(message)
+    if values is not None:
+        # Header and payload in one struct call; any value struct refuses takes the checked path.
+        try:
+            body = _FRAME_HEAD[spec.msg_id].pack(
+                MAGIC, PROTOCOL_VERSION, flags, spec.msg_id, sender_id, spec.size, sequence,
+                timestamp_us, *values,
+            )  # fmt: skip
+        except (struct.error, OverflowError):
+            body = None
+    if body is None:
+        body = _encode_checked(spec, message, flags, sender_id, sequence, timestamp_us)
+    body += _CRC.pack(zlib.crc32(body, CRC_SEED))
+    if signer is not None:
+        body += signer.tag(body)
+    return body
+
+
+def _encode_checked(
+    spec: Any, message: Any, flags: int, sender_id: int, sequence: int, timestamp_us: int
+) -> bytes:
+    """Header + payload, checking every value and naming the field that does not fit."""
     try:
         payload = spec.pack(message)
     except ValueError as exc:
         raise EncodeError(str(exc)) from None
-    flags = FLAG_SIGNED if signer is not None else 0
     try:
         head = HEADER.pack(
             MAGIC, PROTOCOL_VERSION, flags, spec.msg_id, sender_id, len(payload), sequence,
@@ -176,11 +223,7 @@ def _encode(
             f"{spec.name} header: sender_id 0..255, sequence 0..2**32-1 and timestamp_us "
             f"0..2**64-1 expected, got {sender_id}, {sequence}, {timestamp_us} ({exc})"
         ) from None
-    body = head + payload
-    body += _CRC.pack(zlib.crc32(body, CRC_SEED))
-    if signer is not None:
-        body += signer.tag(body)
-    return body
+    return head + payload
 
 
 def decode_frame(data: bytes | bytearray | memoryview, *, key: bytes | None = None) -> Frame:
@@ -189,8 +232,68 @@ def decode_frame(data: bytes | bytearray | memoryview, *, key: bytes | None = No
 
 
 def _decode(data: bytes | bytearray | memoryview, signer: _Signer | None) -> Frame:
-    if not isinstance(data, bytes):
+    if type(data) is not bytes:
         data = bytes(memoryview(data))  # memoryview: an int or str is a TypeError, not zeros
+    if len(data) >= MIN_FRAME_BYTES:
+        # Keyed by (msg_id, flags, payload_len); the entry holds the size such a frame has.
+        fast = _FAST.get((data[4], data[3], data[6]))
+        if fast is not None and len(data) == fast[0] and data[:3] == _MAGIC_VERSION:
+            return _decode_fast(data, signer, fast[1:])
+    return _decode_checked(data, signer)
+
+
+def _decode_fast(data: bytes, signer: _Signer | None, fast: tuple) -> Frame:
+    """Decode a frame whose magic, version, flags, message id and size are already right.
+
+    What remains to check is what `_decode_checked` checks after those, in the same order:
+    CRC, signature, payload values, so both give the same result and the same reason.
+    """
+    spec, signed, tag_end = fast
+    body = data[:tag_end] if signed else data
+    # CRC-32 over data followed by its own CRC (little-endian) always gives the same residue.
+    if zlib.crc32(body, CRC_SEED) != _CRC_RESIDUE:
+        raise _crc_error()
+    return _authenticate_and_unpack(data, body, signer, spec, signed, tag_end)
+
+
+def _authenticate_and_unpack(
+    data: bytes, body: bytes, signer: _Signer | None, spec: Any, signed: bool, tag_end: int
+) -> Frame:
+    """The last checks of both paths: signature (`body` is the signed part), payload values."""
+    if signer is not None:
+        if not signed:
+            raise AuthenticationError(
+                Reject.UNSIGNED, f"unsigned {spec.name} refused: this side requires signed frames"
+            )
+        if not hmac.compare_digest(signer.tag(body), data[tag_end:]):
+            raise AuthenticationError(
+                Reject.BAD_TAG, f"{spec.name} tag does not verify: wrong key or altered frame"
+            )
+    elif signed:
+        raise AuthenticationError(
+            Reject.BAD_TAG, f"signed {spec.name} cannot be verified: this side has no key"
+        )
+    try:
+        message = spec.unpack(data, HEADER_BYTES)
+    except ValueError as exc:
+        raise PayloadError(Reject.BAD_PAYLOAD, f"invalid payload: {exc}") from None
+    _, version, flags, msg_id, sender_id, payload_len, sequence, timestamp_us = HEADER.unpack_from(
+        data
+    )
+    header = _new_header(version, msg_id, flags, sender_id, sequence, timestamp_us, payload_len)
+    return _new_frame(header, message)
+
+
+def _crc_error() -> IntegrityError:
+    return IntegrityError(
+        Reject.CRC_MISMATCH,
+        "CRC mismatch: the frame is corrupted, or the peer uses other message definitions "
+        f"(this side's schema seed is 0x{CRC_SEED:08x})",
+    )
+
+
+def _decode_checked(data: bytes, signer: _Signer | None) -> Frame:
+    """Every check in the documented order (any frame; `_decode_fast` covers the usual ones)."""
     size = len(data)
     if size < MIN_FRAME_BYTES:
         raise FramingError(
@@ -232,11 +335,7 @@ def _decode(data: bytes | bytearray | memoryview, signer: _Signer | None) -> Fra
     crc_end = HEADER_BYTES + payload_len
     (crc,) = _CRC.unpack_from(data, crc_end)
     if zlib.crc32(memoryview(data)[:crc_end], CRC_SEED) != crc:
-        raise IntegrityError(
-            Reject.CRC_MISMATCH,
-            "CRC mismatch: the frame is corrupted, or the peer uses other message definitions "
-            f"(this side's schema seed is 0x{CRC_SEED:08x})",
-        )
+        raise _crc_error()
     spec = MESSAGES.get(msg_id)
     if spec is None:
         raise UnknownMessageError(Reject.UNKNOWN_MESSAGE, f"unknown message id 0x{msg_id:02x}")
@@ -245,26 +344,8 @@ def _decode(data: bytes | bytearray | memoryview, signer: _Signer | None) -> Fra
             Reject.LENGTH_MISMATCH,
             f"{spec.name} payload is {spec.size} bytes, frame carries {payload_len}",
         )
-    if signer is not None:
-        if not signed:
-            raise AuthenticationError(
-                Reject.UNSIGNED, f"unsigned {spec.name} refused: this side requires signed frames"
-            )
-        tag_end = crc_end + CRC_BYTES
-        if not hmac.compare_digest(signer.tag(memoryview(data)[:tag_end]), data[tag_end:]):
-            raise AuthenticationError(
-                Reject.BAD_TAG, f"{spec.name} tag does not verify: wrong key or altered frame"
-            )
-    elif signed:
-        raise AuthenticationError(
-            Reject.BAD_TAG, f"signed {spec.name} cannot be verified: this side has no key"
-        )
-    try:
-        message = spec.unpack(memoryview(data)[HEADER_BYTES:crc_end])
-    except ValueError as exc:
-        raise PayloadError(Reject.BAD_PAYLOAD, f"invalid payload: {exc}") from None
-    header = Header(version, msg_id, flags, sender_id, sequence, timestamp_us, payload_len)
-    return Frame(header, message)
+    tag_end = crc_end + CRC_BYTES
+    return _authenticate_and_unpack(data, data[:tag_end], signer, spec, bool(signed), tag_end)
 
 
 def station_first_sequence(unix_time_s: float) -> int:

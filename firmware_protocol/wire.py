@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+import operator
 import struct
 from collections.abc import Callable
 from typing import Any
@@ -27,6 +28,7 @@ C_TYPES = {
     "q": "int64_t",
     "f": "float",
 }
+F32_MAX = 3.4028234663852886e38  # largest finite float32
 _INT_RANGES = {
     code: (
         (0, 2 ** (8 * struct.calcsize(code)) - 1)
@@ -116,44 +118,72 @@ class MessageSpec:
 
     def pack(self, message: Any) -> bytes:
         """Payload bytes of `message`; ValueError names the field when a value does not fit."""
-        flat: list[Any] = []
-        for f in self.fields:
-            value = getattr(message, f.name)
-            values = _as_tuple(f, value)
-            for v in values:
-                _check_value(self.name, f, v)
-            flat.extend(values)
+        values = self.fast_values(message)
+        if values is not None:
+            try:
+                return self.layout.pack(*values)
+            except (struct.error, OverflowError):
+                pass  # out of range: the checked path below names the field
+        flat = check_fields(self, message)
         try:
             return self.layout.pack(*flat)
         except struct.error as exc:  # pragma: no cover - _check_value catches these first
             raise ValueError(f"{self.name}: {exc}") from None
 
-    def unpack(self, payload: bytes | memoryview) -> Any:
-        """The message in `payload` (exactly `size` bytes); ValueError on an invalid value."""
-        raw = self.layout.unpack(payload)
+    def fast_values(self, message: Any) -> tuple | None:
+        """The struct values of `message` when a cheap check proves them well-typed, else None.
+
+        Well-typed: every field holds exactly its declared type (float, int, the enum class) and
+        every float is finite. Ranges are left to `struct`, which raises on an integer that does
+        not fit or a float beyond float32; `pack` then takes the checked path for the message.
+        None also for messages with arrays, and whenever in doubt (e.g. an int in a float field).
+        """
+        plan = self._plan
+        getter = plan.getter
+        if getter is None:
+            return () if not self.fields else None
+        values = getter(message)
+        if plan.single:
+            values = (values,)
+        if tuple(map(type, values)) != plan.types:
+            return None
+        for run in plan.float_runs:
+            # The sum of magnitudes bounds each one and is NaN/inf if any is, so this admits
+            # only what `_check_value` admits (in doubt, e.g. several values near the limit,
+            # the checked path decides).
+            if not sum(map(abs, values[run])) <= F32_MAX:
+                return None
+        return values
+
+    def unpack(self, payload: bytes | memoryview, offset: int | None = None) -> Any:
+        """The message in `payload` (exactly `size` bytes, or `size` bytes from `offset`).
+
+        ValueError on an invalid value (an enum value without a member, a non-finite float).
+        """
+        raw = (
+            self.layout.unpack(payload)
+            if offset is None
+            else self.layout.unpack_from(payload, offset)
+        )
         plan = self._plan
         for run in plan.float_runs:
             # A sum of float32 values cannot overflow a double: it is finite iff every term is.
             if not math.isfinite(sum(raw[run])):
                 self._raise_first_invalid(raw)
         if plan.simple:
-            return self.cls(*raw)
+            return plan.build(*raw)
         args = []
         for convert, start, stop in plan.converters:
             args.append(convert(raw[start] if stop is None else raw[start:stop]))
-        return self.cls(*args)
+        return plan.build(*args)
 
     def _raise_first_invalid(self, raw: tuple) -> None:
         for convert, start, stop in self._plan.converters:
             convert(raw[start] if stop is None else raw[start:stop])
 
-    @property
-    def _plan(self) -> _UnpackPlan:
-        plan = self.__dict__.get("_cached_plan")
-        if plan is None:
-            plan = _UnpackPlan.of(self)
-            object.__setattr__(self, "_cached_plan", plan)
-        return plan
+    def __post_init__(self) -> None:
+        # Derived once, not per frame; not a field, so equality and the schema ignore it.
+        object.__setattr__(self, "_plan", _UnpackPlan.of(self))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -164,6 +194,12 @@ class _UnpackPlan:
     float_runs: tuple[slice, ...]
     simple: bool
     converters: tuple[tuple[Callable[[Any], Any], int, int | None], ...]
+    # For packing (`fast_values`): one C-level getter of all fields (None when there are none or
+    # an array is among them), whether it returns a bare value, and the exact expected types.
+    getter: Callable[[Any], Any] | None
+    single: bool
+    types: tuple[type, ...]
+    build: Callable[..., Any]  # the message from its field values (see fast_constructor)
 
     @classmethod
     def of(cls, spec: MessageSpec) -> _UnpackPlan:
@@ -179,7 +215,29 @@ class _UnpackPlan:
                     runs.append([index, index + f.count])
             index += f.count
         simple = all(f.enum is None and f.count == 1 for f in spec.fields)
-        return cls(tuple(slice(a, b) for a, b in runs), simple, tuple(converters))
+        scalar = bool(spec.fields) and all(f.count == 1 for f in spec.fields)
+        getter = operator.attrgetter(*(f.name for f in spec.fields)) if scalar else None
+        types = tuple(f.enum or (float if f.code == "f" else int) for f in spec.fields)
+        return cls(
+            tuple(slice(a, b) for a, b in runs),
+            simple,
+            tuple(converters),
+            getter,
+            len(spec.fields) == 1,
+            types,
+            fast_constructor(spec.cls),
+        )
+
+
+def check_fields(spec: MessageSpec, message: Any) -> list[Any]:
+    """The struct values of `message`, each checked; ValueError names the first that is bad."""
+    flat: list[Any] = []
+    for f in spec.fields:
+        values = _as_tuple(f, getattr(message, f.name))
+        for v in values:
+            _check_value(spec.name, f, v)
+        flat.extend(values)
+    return flat
 
 
 def _as_tuple(f: WireField, value: Any) -> tuple:
@@ -196,7 +254,7 @@ def _check_value(message: str, f: WireField, value: Any) -> None:
     if f.code == "f":
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ValueError(f"{where}: expected a number, got {value!r}")
-        if not math.isfinite(value) or abs(value) > 3.4028234663852886e38:
+        if not math.isfinite(value) or abs(value) > F32_MAX:
             raise ValueError(f"{where}: {value!r} is not a finite float32")
         return
     if isinstance(value, bool) or not isinstance(value, int):
@@ -231,6 +289,28 @@ def _converter(message: str, f: WireField) -> Callable[[Any], Any]:
 
         return to_float
     return _identity
+
+
+def fast_constructor(cls: type) -> Callable[..., Any]:
+    """A function building an instance of the slotted dataclass `cls` from all its fields, in order.
+
+    A frozen dataclass's `__init__` sets each field with `object.__setattr__`, which costs about
+    twice what setting the slot directly does; the decoder builds a message, a Header and a Frame
+    per frame from values it has already checked, so it uses this instead. The function is
+    generated (as `dataclasses` generates `__init__`) so each slot is set by one call.
+    """
+    names = [f.name for f in dataclasses.fields(cls)]
+    if not names:
+        return cls
+    scope: dict[str, Any] = {"_new": object.__new__, "_cls": cls}
+    body = ["    obj = _new(_cls)"]
+    for i, name in enumerate(names):
+        scope[f"_set{i}"] = cls.__dict__[name].__set__  # the slot's own descriptor
+        body.append(f"    _set{i}(obj, {name})")
+    params = ", ".join(names)
+    source = f"def build_{cls.__name__}({params}):\n" + "\n".join(body) + "\n    return obj\n"
+    exec(source, scope)  # noqa: S102 - names come from dataclass fields, not from input
+    return scope[f"build_{cls.__name__}"]
 
 
 def _identity(value: Any) -> Any:

@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from firmware_protocol import codec as codec_module
 from firmware_protocol.codec import (
     Codec,
     DecodeError,
@@ -19,7 +20,7 @@ from firmware_protocol.codec import (
     encode_frame,
 )
 from firmware_protocol.messages import MESSAGES
-from firmware_protocol.wire import MessageSpec, WireField
+from firmware_protocol.wire import MessageSpec, WireField, check_fields
 
 KEY = bytes(range(100, 132))
 FAST = settings(max_examples=150, deadline=None)
@@ -115,3 +116,73 @@ def test_values_that_do_not_fit_raise_encode_error_naming_the_field(spec, data):
     broken = dataclasses.replace(message, **{f.name: bad})
     with pytest.raises(EncodeError, match=f.name):
         encode_frame(broken, sender_id=1, sequence=0, timestamp_us=0)
+
+
+def _outcome(decode, data: bytes, signer) -> object:
+    try:
+        return decode(data, signer)
+    except DecodeError as exc:
+        return (type(exc), exc.reason, str(exc))
+
+
+@FAST
+@given(
+    message=messages,
+    header=headers,
+    signed=st.booleans(),
+    edits=st.lists(st.tuples(st.integers(0, 400), st.integers(0, 255)), max_size=3),
+)
+def test_fast_decode_path_agrees_with_the_full_check(message, header, signed, edits):
+    """The decoder's shortcut for well-formed headers gives the same frame or the same refusal
+    (type, reason, text) as the check of every field in the documented order."""
+    frame = bytearray(encode_frame(message, key=KEY if signed else None, **header))
+    for position, value in edits:
+        frame[position % len(frame)] = value
+    data = bytes(frame)
+    for signer in (codec_module._Signer(KEY), codec_module._Signer(bytes(32)), None):
+        fast = _outcome(codec_module._decode, data, signer)
+        assert fast == _outcome(codec_module._decode_checked, data, signer)
+
+
+def _near_limit_floats() -> st.SearchStrategy:
+    limit = 3.4028234663852886e38
+    return st.one_of(
+        st.floats(allow_nan=True, allow_infinity=True),
+        st.sampled_from([limit, -limit, 3.4028235e38, 3.40282357e38, 1e-46, -0.0]),
+        st.integers(-(2**70), 2**70),
+    )
+
+
+@FAST
+@given(spec=st.sampled_from([s for s in MESSAGES.values() if s.fields]), data=st.data())
+def test_fast_pack_path_admits_exactly_what_the_field_checks_admit(spec, data):
+    """pack's shortcut never accepts a value the per-field checks refuse, and packs the same."""
+    values = {}
+    for f in spec.fields:
+        if f.code == "f":
+            value = data.draw(_near_limit_floats())
+        else:
+            value = data.draw(st.one_of(_values(f), st.integers(-(2**65), 2**65), st.booleans()))
+        values[f.name] = (value,) * f.count if f.count != 1 else value
+    message = object.__new__(spec.cls)
+    for name, value in values.items():
+        object.__setattr__(message, name, value)
+    flat = spec.fast_values(message)
+    try:
+        check_fields(spec, message)
+    except ValueError:
+        assert flat is None or _struct_refuses(spec, flat)
+        with pytest.raises(ValueError):
+            spec.pack(message)
+    else:
+        packed = spec.pack(message)
+        if flat is not None:
+            assert spec.layout.pack(*flat) == packed
+
+
+def _struct_refuses(spec: MessageSpec, flat: tuple) -> bool:
+    try:
+        spec.layout.pack(*flat)
+    except (struct.error, OverflowError):
+        return True
+    return False
