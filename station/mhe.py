@@ -8,8 +8,11 @@ for the problem and its units.
 Start-up: until N poses have arrived, the window's earlier slots carry measurement weight 0
 (only the dynamics and the arrival cost shape them); the first prior is the first pose at rest
 with the configured initial wind. A non-finite pose is a dropout: its slot gets weight 0, the
-window still advances. A failed solve (or an exception from the back end) returns the previous
-estimate propagated one sample through the model, with success=False and the reason.
+window still advances. So is a pose that jumps more than `pose_gate_m` / `pose_gate_rad` from the
+last accepted one (a mocap glitch); after more than N rejected poses in a row the estimator
+restarts from the new pose (the body really is there). A failed solve (or an exception from the
+back end) returns the previous estimate propagated one sample through the model, with
+success=False and the reason.
 """
 
 from __future__ import annotations
@@ -58,6 +61,8 @@ class Mhe:
         self._x_hat: np.ndarray | None = None
         self._last_u = np.zeros(NU)
         self._restart = True
+        self._last_pose: np.ndarray | None = None
+        self._rejected = 0
         if self.backend is not None:
             self.backend.reset()
 
@@ -73,6 +78,17 @@ class Mhe:
         measured = pose.shape == (POSE_SIZE,) and bool(np.all(np.isfinite(pose)))
         if not measured:
             notes.append("no measurement (non-finite pose)")
+        elif self._is_outlier(pose):
+            self._rejected += 1
+            if self._rejected > self.settings.horizon:
+                self.reset()
+                notes.append("restarted on a pose far from the estimate")
+            else:
+                measured = False
+                notes.append("pose rejected (jump from the last accepted pose)")
+        if measured:
+            self._rejected = 0
+            self._last_pose = pose
         if self._x_prior is None:
             if not measured:
                 return self._result(np.zeros(NX), start, 0, False, "; ".join(notes))
@@ -107,6 +123,15 @@ class Mhe:
         return self._result(self._x_hat, start, iterations, ok, text)
 
     # -- helpers -----------------------------------------------------------------------------
+    def _is_outlier(self, pose: np.ndarray) -> bool:
+        if self._last_pose is None:
+            return False
+        jump = np.abs(pose - self._last_pose)
+        return bool(
+            jump[:3].max() > self.settings.pose_gate_m
+            or jump[3:].max() > self.settings.pose_gate_rad
+        )
+
     def _poses_fill(self) -> np.ndarray:
         return self._poses[-1].copy() if self._poses else np.zeros(POSE_SIZE)
 

@@ -29,6 +29,7 @@ from station.vehicle import GF_TO_N, VehicleParams
 Backend = Literal["fast", "dompc"]
 ThrustMode = Literal["paper", "speed", "thrust"]
 WeightUnits = Literal["si", "gf-mm"]
+PoseWeightUnits = Literal["si", "milli"]
 
 BOUNDED_STATES = (6, 7, 8, 3, 4, 5)
 """Indices of the bounded states: forward, lateral, vertical speed and the three Euler angles."""
@@ -67,8 +68,17 @@ class MheSettings:
     wind_prior_weight: float = 50.0
     """Pw = this·1₃, per (m/s)² of wind."""
     pose_weight: float = 5.0
-    """Pu = this·1₆ on the mocap pose residual, per m² and rad²."""
+    """Pu = this·1₆ on the mocap pose residual, per unit² in `pose_weight_units`."""
+    pose_weight_units: PoseWeightUnits = "milli"
+    """"milli": Pu per mm² of position and per mrad² of attitude, i.e. 5e6 per m² and rad²
+    (a 1 m/s wind is recovered to 0.1 m/s in about 1.3 s); "si": per m² and rad², read
+    literally (the wind prior Pw = 50 then outweighs the pose by orders of magnitude: a
+    crosswind takes about 4 s, an along-track wind is not recovered at all)."""
     initial_wind_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    pose_gate_m: float = 0.5
+    """A pose whose position jumps more than this from the last accepted one is a glitch."""
+    pose_gate_rad: float = 0.5
+    """Same for any Euler angle."""
     solver: SolverSettings = SolverSettings()
 
 
@@ -118,6 +128,12 @@ def input_rate_weights_si(settings: MpcSettings, params: VehicleParams) -> np.nd
     else:
         scale = np.array([force_per_unit, force_per_unit, 1e-3])
     return q / scale**2
+
+
+def mhe_pose_weights(settings: MheSettings) -> np.ndarray:
+    """Pu (6,) in SI (per m², rad²), from the settings' units."""
+    scale = 1e6 if settings.pose_weight_units == "milli" else 1.0
+    return np.full(6, settings.pose_weight * scale)
 
 
 def mpc_reference(settings: MpcSettings) -> np.ndarray:

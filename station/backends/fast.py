@@ -88,6 +88,10 @@ class FastMpc:
             total_iters += iters
             if not ok:
                 break
+            if n_iter > 1:
+                # Iterating to convergence (not the real-time iteration): globalise the full
+                # Gauss-Newton step by backtracking on the true cost, as a line-search SQP.
+                u_new, x_pred = self._line_search(xs, x0, winds, u_prev, u_new, x_pred)
             change = float(np.max(np.abs(u_new - self._u)))
             self._u = u_new
             if change < _CONVERGED_STEP:
@@ -96,6 +100,29 @@ class FastMpc:
             self.reset()
             return MpcSolution(np.zeros((m, NU)), np.zeros((m + 1, NX)), total_iters, False, status)
         return MpcSolution(self._u.T.copy(), x_pred.T.copy(), total_iters, True, "ok")
+
+    def cost(self, xs: np.ndarray, u: np.ndarray, u_prev: np.ndarray) -> float:
+        """The MPC cost of a trajectory (without the constant term of x_0)."""
+        dev = xs[:, 1:] - self.r[:, None]
+        rate = np.diff(np.concatenate([u_prev[:, None], u], axis=1), axis=1).T.ravel()
+        u_flat = u.T.ravel()
+        return float(
+            np.sum(self.q[:, None] * dev**2)
+            + np.sum(self.rate * rate**2)
+            + np.sum(self.thrust * (u_flat - self.u_ref) ** 2)
+        )
+
+    def _line_search(self, xs, x0, winds, u_prev, u_new, x_pred):
+        current = self.cost(xs, self._u, u_prev)
+        step = u_new - self._u
+        t = 1.0
+        for _ in range(30):
+            trial = self._u + t * step
+            xs_t = self.rollout(x0, trial, winds)[0]
+            if self.cost(xs_t, trial, u_prev) <= current:
+                return trial, xs_t
+            t *= 0.5
+        return self._u.copy(), xs
 
     def _qp_step(self, xs, a, b, x0, wind, u_prev):
         """One Gauss-Newton step around (xs, U): returns (U_new, X_pred, iterations, ok, status)."""
@@ -140,6 +167,7 @@ class FastMhe:
         step = ocp.discrete_step(params, settings.dt_s, settings.rk4_substeps)
         self.rollout = Rollout(step, n, f"mhe_rollout_n{n}", use_codegen=settings.solver.codegen)
         self.soft = mhe_soft_solver(params, settings, step)
+        self.pu = ocp.mhe_pose_weights(settings)
         self.lb, self.ub = ocp.state_bounds(params)
 
     def reset(self) -> None:
@@ -150,7 +178,7 @@ class FastMhe:
         n = st.horizon
         theta = np.concatenate([window.x_prior, window.wind_prior])
         inputs = window.inputs.T
-        meas_w = st.pose_weight * window.weights
+        meas_w = window.weights
         n_iter = iterations or st.solver.sqp_iterations
         ok, status, x_lin, done = True, "ok", None, 0
         for _ in range(n_iter):
@@ -163,8 +191,8 @@ class FastMhe:
             full = initial_sensitivities(a, e)
             s = full[1:, :POSE_SIZE, :]  # (n, 6, 15)
             resid = xs[:POSE_SIZE, 1:].T - window.poses  # (n, 6)
-            h = np.einsum("k,kij,kil->jl", meas_w, s, s)
-            grad = np.einsum("k,kij,ki->j", meas_w, s, resid)
+            h = np.einsum("k,i,kij,kil->jl", meas_w, self.pu, s, s)
+            grad = np.einsum("k,i,kij,ki->j", meas_w, self.pu, s, resid)
             h[:NX, :NX] += st.arrival_state_weight * np.eye(NX)
             h[NX:, NX:] += st.wind_prior_weight * np.eye(NW)
             grad[:NX] += st.arrival_state_weight * (theta[:NX] - window.x_prior)
@@ -176,12 +204,35 @@ class FastMhe:
             x_lin = xs + np.einsum("kij,j->ik", full, delta)
             if _violates_bounds(x_lin.T, self.lb, self.ub):
                 return self._soft_step(xs, theta, window)
+            if n_iter > 1:  # iterating to convergence: backtrack on the true cost
+                delta, x_lin = self._line_search(theta, delta, window, xs, x_lin)
             theta = theta + delta
             if float(np.max(np.abs(delta))) < _CONVERGED_STEP:
                 break
         if not ok or x_lin is None:
             return MheSolution(np.zeros((n + 1, NX)), np.zeros(NW), done, False, status)
         return MheSolution(x_lin.T.copy(), theta[NX:].copy(), done, True, "ok")
+
+    def cost(self, theta: np.ndarray, xs: np.ndarray, window: MheWindow) -> float:
+        st = self.settings
+        resid = xs[:POSE_SIZE, 1:].T - window.poses
+        return float(
+            st.arrival_state_weight * np.sum((theta[:NX] - window.x_prior) ** 2)
+            + st.wind_prior_weight * np.sum((theta[NX:] - window.wind_prior) ** 2)
+            + np.sum(window.weights[:, None] * self.pu * resid**2)
+        )
+
+    def _line_search(self, theta, delta, window, xs, x_lin):
+        n = self.settings.horizon
+        current = self.cost(theta, xs, window)
+        t = 1.0
+        for _ in range(30):
+            trial = theta + t * delta
+            xs_t = self.rollout(trial[:NX], window.inputs.T, np.tile(trial[NX:, None], (1, n)))[0]
+            if self.cost(trial, xs_t, window) <= current:
+                return t * delta, xs_t
+            t *= 0.5
+        return 0.0 * delta, xs
 
     def _soft_step(self, xs: np.ndarray, theta: np.ndarray, window: MheWindow) -> MheSolution:
         n = self.settings.horizon

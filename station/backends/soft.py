@@ -57,6 +57,8 @@ def mhe_soft_solver(params: VehicleParams, settings: MheSettings, step: ca.Funct
     z, u, p = ca.SX.sym("z", NX + NW), ca.SX.sym("u", 0), ca.SX.sym("p", NU)
     dynamics = ca.Function("mhe_phi", [z, u, p], [ca.vertcat(step(z[:NX], p, z[NX:]), z[NX:])])
 
+    pu = ca.DM(ocp.mhe_pose_weights(settings))
+
     def cost(zs: list[ca.SX], _us: list[ca.SX], cp: ca.SX) -> ca.SX:
         x_prior, w_prior = cp[:NX], cp[NX : NX + NW]
         poses = ca.reshape(cp[NX + NW : NX + NW + POSE_SIZE * n], POSE_SIZE, n)
@@ -65,7 +67,7 @@ def mhe_soft_solver(params: VehicleParams, settings: MheSettings, step: ca.Funct
         total += settings.wind_prior_weight * ca.sumsqr(zs[0][NX:] - w_prior)
         for k in range(1, n + 1):
             r = poses[:, k - 1] - zs[k][:POSE_SIZE]
-            total += weights[k - 1] * settings.pose_weight * ca.sumsqr(r)
+            total += weights[k - 1] * ca.dot(pu * r, r)
         return total
 
     lb, ub = ocp.state_bounds(params)
