@@ -4,8 +4,8 @@
 |---|---|---|
 | `open-loop` | pose filter (station/pose_filter.py) | the paper's open loop, F = 10 gf, δ = 0 |
 | `pid` | pose filter | the cascade PID (station/pid.py) |
-| `mhe-mpc-fast` | MHE, fast back end | MPC, fast back end (station/mhe.py, station/mpc.py) |
-| `mhe-mpc-dompc` | MHE, do-mpc reference (IPOPT) | MPC, do-mpc reference |
+| `mhe-mpc-fast` | `mhe-fast` | `mpc-fast` (station/registry.py, the paper's settings) |
+| `mhe-mpc-dompc` | `mhe-dompc` (do-mpc + IPOPT) | `mpc-dompc` |
 
 The baselines do not use the wind, so they get the pose filter (pose as measured, rates from a
 windowed fit, wind estimate zero) rather than the MHE. Pairs are built but not set up: call
@@ -35,10 +35,8 @@ def make_pair(name: str, params: VehicleParams) -> tuple[Estimator, Controller]:
         )
         return PoseFilterEstimator(), controller
     if name in ("mhe-mpc-fast", "mhe-mpc-dompc"):
-        from station.mhe import Mhe
-        from station.mpc import Mpc
-        from station.ocp import MheSettings, MpcSettings, SolverSettings
+        from station.registry import make_controller, make_estimator
 
-        solver = SolverSettings(backend="fast" if name.endswith("fast") else "dompc")
-        return Mhe(params, MheSettings(solver=solver)), Mpc(params, MpcSettings(solver=solver))
+        backend = name.removeprefix("mhe-mpc-")
+        return make_estimator(f"mhe-{backend}", params), make_controller(f"mpc-{backend}", params)
     raise UserError(f"unknown controller {name!r} (known: {', '.join(PAIRS)})")
