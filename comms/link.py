@@ -136,7 +136,7 @@ class Link(ABC):
         """Send one datagram (already encoded). Raises `LinkClosedError` after `close`."""
         if self._closed.is_set():
             raise LinkClosedError(f"link {self.uri!r} is closed")
-        self._send(bytes(data))
+        self._send(data if type(data) is bytes else bytes(data))
         self.stats.note_sent()
 
     def recv(self, timeout: float | None = None) -> Any | None:
@@ -192,13 +192,19 @@ class Link(ABC):
         _OPEN_LINKS.add(self)
 
     def _deliver(self, data: bytes, sender: Any = None) -> bool:
-        """Decode and enqueue one datagram (receive thread). Returns whether it was accepted."""
-        if self._codec is None:
+        """Decode and enqueue one datagram (receive thread). Returns whether it was accepted.
+
+        The hand-over to the reader is the last thing done, so the receive thread goes straight
+        back to the transport (releasing the GIL) while the woken reader starts.
+        """
+        codec = self._codec
+        if codec is None:
             self.stats.note_received(sender)
+            self._accepted(sender)
             self._inbox.put(data)
             return True
         try:
-            frame = self._codec.decode(data)
+            frame = codec.decode(data)
         except ReplayError as exc:
             # Authentic but not newer: still tells whether the network reordered or duplicated.
             self.stats.note_rejected(exc.reason.name)
@@ -215,5 +221,10 @@ class Link(ABC):
             return False
         header = frame.header
         self.stats.note_received(header.sender_id, header.sequence)
+        self._accepted(sender)
         self._inbox.put(frame)
         return True
+
+    def _accepted(self, sender: Any) -> None:  # noqa: B027 - an optional hook, empty by default
+        """A datagram from `sender` was accepted, just before it is handed over (receive thread);
+        e.g. UDP learns its reply address here."""

@@ -5,6 +5,12 @@ the link's receive thread) and by the caller (heartbeat echoes via `note_echo`).
 `snapshot()` returns a frozen `LinkStatsSnapshot` whose `to_dict()` is plain JSON for the
 dashboard. The clock is injectable (monotonic seconds) so tests can drive time; it is called on
 whichever thread feeds or reads the stats, so it must be thread-safe (time.monotonic is).
+
+Cost: `note_sent`, `note_received` and `note_late` are on the latency path of every frame, so they
+only read the clock and append one entry to a log (a `deque`, whose append is atomic: no lock).
+The counting (rates, per-sender sequence tracking) happens when the log is folded in: by
+`snapshot()`, and by the feeding thread itself every `FOLD_EVERY` entries, which bounds the log
+(a link nobody reads costs one fold per `FOLD_EVERY` frames, each entry O(1)).
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ from dataclasses import asdict, dataclass, field
 # a very late frame (a rebooted device starts counting again).
 RESTART_GAP = 1024
 RTT_SAMPLES = 128
+FOLD_EVERY = 256  # log entries a feeding thread lets accumulate before folding them in itself
 
 
 class RateMeter:
@@ -148,34 +155,53 @@ class LinkStats:
         self._rejected: Counter[str] = Counter()
         self._rtt_ms: deque[float] = deque(maxlen=RTT_SAMPLES)
         self._rtt_count = 0
+        # Not yet counted (see the module docstring): send times; (time, sender, sequence), with
+        # time None for a `note_late` (tracked for reorder/duplicates, not received).
+        self._sent_log: deque[float] = deque()
+        self._rx_log: deque[tuple[float | None, Hashable | None, int | None]] = deque()
 
     def note_sent(self) -> None:
         """A frame left the link. Called on the thread that called `Link.send`."""
-        with self._lock:
-            self._sent += 1
-            self._sent_rate.add(self._clock())
+        log = self._sent_log
+        log.append(self._clock())
+        if len(log) >= FOLD_EVERY:
+            with self._lock:
+                self._fold()
 
     def note_received(self, sender: Hashable | None = None, sequence: int | None = None) -> None:
         """A frame was accepted; `sequence` (per `sender`) feeds loss/reorder/duplicate counts."""
-        with self._lock:
-            now = self._clock()
-            self._received += 1
-            self._recv_rate.add(now)
-            self._last_rx_s = now
+        log = self._rx_log
+        log.append((self._clock(), sender, sequence))
+        if len(log) >= FOLD_EVERY:
+            with self._lock:
+                self._fold()
+
+    def note_late(self, sender: Hashable, sequence: int) -> None:
+        """An authentic frame arrived but was refused as a replay: it still says whether the
+        network reordered or duplicated (it was not lost), without counting as received."""
+        log = self._rx_log
+        log.append((None, sender, sequence))
+        if len(log) >= FOLD_EVERY:
+            with self._lock:
+                self._fold()
+
+    def _fold(self) -> None:
+        """Count the logged events, oldest first (caller holds the lock; feeders keep appending)."""
+        sent_log, rx_log = self._sent_log, self._rx_log
+        for _ in range(len(sent_log)):
+            self._sent += 1
+            self._sent_rate.add(sent_log.popleft())
+        for _ in range(len(rx_log)):
+            now, sender, sequence = rx_log.popleft()
+            if now is not None:
+                self._received += 1
+                self._recv_rate.add(now)
+                self._last_rx_s = now
             if sequence is not None:
                 tracker = self._senders.get(sender)
                 if tracker is None:
                     tracker = self._senders[sender] = SequenceTracker(self._modulus)
                 tracker.note(sequence)
-
-    def note_late(self, sender: Hashable, sequence: int) -> None:
-        """An authentic frame arrived but was refused as a replay: it still says whether the
-        network reordered or duplicated (it was not lost), without counting as received."""
-        with self._lock:
-            tracker = self._senders.get(sender)
-            if tracker is None:
-                tracker = self._senders[sender] = SequenceTracker(self._modulus)
-            tracker.note(sequence)
 
     def note_rejected(self, reason: str) -> None:
         """A datagram failed to decode; `reason` is the codec's Reject name (e.g. CRC_MISMATCH)."""
@@ -213,6 +239,7 @@ class LinkStats:
 
     def snapshot(self) -> LinkStatsSnapshot:
         with self._lock:
+            self._fold()
             now = self._clock()
             trackers = list(self._senders.items())
             lost = sum(t.lost for _, t in trackers)

@@ -75,21 +75,23 @@ class UdpLink(Link):
             ) from exc
 
     def _receive_loop(self) -> None:
-        sock = self._sock
-        while not self._closed.is_set():
+        recvfrom, deliver, closed = self._sock.recvfrom, self._deliver, self._closed.is_set
+        while True:
             try:
-                data, sender = sock.recvfrom(RECV_BUFFER_BYTES)
+                data, sender = recvfrom(RECV_BUFFER_BYTES)
             except OSError as exc:
-                if not self._closed.is_set():
+                if not closed():
                     self.receive_error = exc  # visible to the caller; the link receives no more
                 return
-            if self._closed.is_set():
+            if closed():
                 return
             # An ICMP error or shutdown() wake-up yields an empty read with no sender.
-            if sender is None:
-                continue
-            if self._deliver(data) and not self._fixed_peer:
-                self._peer = sender
+            if sender is not None:
+                deliver(data, sender)
+
+    def _accepted(self, sender: Any) -> None:
+        if not self._fixed_peer:
+            self._peer = sender  # reply to the last valid sender
 
     def _shutdown(self) -> None:
         # Unconnected UDP sockets report ENOTCONN but a blocked recvfrom still wakes on Linux.

@@ -140,14 +140,15 @@ class ZenohLink(Link):
     def _receive_loop(self) -> None:
         if self._subscriber is None:
             return
-        channel = self._channel
-        while not self._closed.is_set():
+        recv, deliver, closed = self._channel.recv, self._deliver, self._closed.is_set
+        while not closed():
             try:
-                sample = channel.recv()
+                sample = recv()
             except zenoh.ZError:
                 # The channel closed: the subscriber was undeclared or the session closed.
                 return
-            self._deliver(sample.payload.to_bytes(), str(sample.key_expr))
+            # No sender: the key expression is fixed per link and frames name their sender.
+            deliver(sample.payload.to_bytes())
 
     def _shutdown(self) -> None:
         try:

@@ -136,3 +136,32 @@ def test_rejections_and_drops_by_reason_survive_json():
     assert snap.rejected == {"CRC_MISMATCH": 2, "BAD_TAG": 1}
     assert (snap.rejected_total, snap.dropped) == (3, 3)
     assert json.loads(json.dumps(snap.to_dict()))["rejected"]["BAD_TAG"] == 1
+
+
+def test_counting_is_deferred_but_bounded_and_exact_across_threads():
+    """Feeders only log; the log is folded by snapshot() or every FOLD_EVERY entries, so it
+    stays bounded with nobody reading, and concurrent feeders and readers lose no event."""
+    import threading
+
+    from comms.stats import FOLD_EVERY
+
+    stats = LinkStats()
+    per_thread = 3 * FOLD_EVERY + 7
+
+    def feed(sender: int) -> None:
+        for sequence in range(per_thread):
+            stats.note_received(sender, sequence)
+            stats.note_sent()
+
+    threads = [threading.Thread(target=feed, args=(sender,)) for sender in (1, 2)]
+    for thread in threads:
+        thread.start()
+    while any(thread.is_alive() for thread in threads):
+        stats.snapshot()
+        assert len(stats._rx_log) <= 2 * FOLD_EVERY + 2
+    for thread in threads:
+        thread.join()
+    snap = stats.snapshot()
+    assert (snap.frames_received, snap.frames_sent) == (2 * per_thread, 2 * per_thread)
+    assert (snap.lost, snap.reordered, snap.duplicates) == (0, 0, 0)
+    assert snap.per_sender["2"]["received"] == per_thread
