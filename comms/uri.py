@@ -35,6 +35,13 @@ Zenoh
                         never stalls; right for setpoints) or ``block`` (wait for room; Zenoh
                         takes the transport down after its wait_before_close, so still bounded)
     ring=N              capacity of the Zenoh receive ring (default 256; oldest dropped when full)
+    lowlatency=0        use Zenoh's standard transport (default 1: its LowLatency transport, which
+                        writes each message on the link from the sending thread instead of going
+                        through the transmit queue and its thread; it needs QoS off, so Zenoh
+                        priorities are not kept. A peer with lowlatency=0, e.g. a plain zenohd,
+                        still connects: the pair falls back to the standard transport)
+    shm=1               allow Zenoh shared memory (default off: our frames are far below its size
+                        threshold, and it adds a segment per process for nothing)
     ==================  ===========================================================================
 
     At least one endpoint is required unless multicast scouting is on: an isolated session would
@@ -74,6 +81,8 @@ _ZENOH_PARAMS = {
     "express",
     "ring",
     "congestion",
+    "lowlatency",
+    "shm",
 }
 # A Zenoh key chunk: no empty chunks and none of the characters Zenoh reserves.
 _KEY_CHUNK = re.compile(r"^[^/*$#?]+$")
@@ -106,6 +115,8 @@ class ZenohSpec:
     express: bool
     ring_capacity: int
     congestion: str = "drop"
+    lowlatency: bool = True
+    shared_memory: bool = False
 
 
 def parse_uri(uri: str) -> UdpSpec | ZenohSpec:
@@ -255,4 +266,6 @@ def _parse_zenoh(uri: str, rest: str) -> ZenohSpec:
         express=_flag(uri, params, "express", True),
         ring_capacity=_positive_int(uri, params, "ring", 256),
         congestion=congestion,
+        lowlatency=_flag(uri, params, "lowlatency", True),
+        shared_memory=_flag(uri, params, "shm", False),
     )

@@ -38,13 +38,25 @@ def session_config(
     multicast: bool = False,
     connect_timeout_ms: int = 2000,
     retry: bool = False,
+    lowlatency: bool = False,
+    shared_memory: bool = True,
 ) -> zenoh.Config:
-    """A Zenoh config with exactly these endpoints and no scouting surprises."""
+    """A Zenoh config with exactly these endpoints and no scouting surprises.
+
+    `lowlatency` selects Zenoh's LowLatency unicast transport (the sending thread writes to the
+    link; no transmit queue, no batching; requires QoS off); `shared_memory` False turns Zenoh's
+    shared-memory transport off. The defaults are Zenoh's own (what a router wants).
+    """
     config = zenoh.Config()
     config.insert_json5("mode", json.dumps(mode))
     config.insert_json5("listen/endpoints", json.dumps(list(listen)))
     config.insert_json5("connect/endpoints", json.dumps(list(connect)))
     config.insert_json5("scouting/multicast/enabled", json.dumps(multicast))
+    if lowlatency:
+        config.insert_json5("transport/unicast/lowlatency", "true")
+        config.insert_json5("transport/unicast/qos/enabled", "false")
+    if not shared_memory:
+        config.insert_json5("transport/shared_memory/enabled", "false")
     if connect and not retry:
         # Fail open() when no connect endpoint answers in time instead of retrying forever.
         config.insert_json5("connect/timeout_ms", json.dumps(connect_timeout_ms))
@@ -81,6 +93,8 @@ class ZenohLink(Link):
             multicast=spec.multicast,
             connect_timeout_ms=spec.connect_timeout_ms,
             retry=spec.retry,
+            lowlatency=spec.lowlatency,
+            shared_memory=spec.shared_memory,
         )
         self._session = open_session(config, f"link {spec.uri!r}")
         self._publisher = None

@@ -1,25 +1,36 @@
 """`rgblimp bench-link`: codec throughput and one-way setpoint latency over UDP and Zenoh.
 
-Measured in one run, so the figures compare on the same (possibly busy) machine:
-    * encode_per_s / decode_per_s: signed Setpoint frames through `firmware_protocol.Codec`.
-    * raw_udp: plain ``sendto``/``recvfrom`` of a payload as long as a signed Setpoint frame; the
-      baseline.
-    * udp / zenoh: a signed Setpoint encoded by the Codec, sent through a `comms` Link, decoded by
-      the receiving Link's thread and handed to the reader through its queue.
+What is measured, all in one run so the figures compare on the same (possibly busy) machine:
+    * encode_per_s / decode_per_s: signed Setpoint frames through `firmware_protocol.Codec` in a
+      tight loop (warm caches: the best case).
+    * encode_paced_p50_us / decode_paced_p50_us: one encode, one decode right after a sleep of
+      `--interval-us`, as on the latency path (cold caches; several times the tight-loop cost).
+    * raw_udp: the baseline: a plain ``sendto`` of a datagram as long as a signed Setpoint frame
+      (its first bytes: the send time and the frame number), read by a plain ``recv``.
+    * udp / zenoh: a signed Setpoint encoded by a Codec, sent through a `comms` Link, received
+      by the other Link's receive thread, which decodes it (CRC, tag, replay window) and hands
+      it over through the Link's queue to the reader's ``Link.recv``.
 
-One-way latency: the receiver is another process (`station.commands.bench_link_receiver`, started
-by this command). The
-sender puts CLOCK_MONOTONIC in microseconds in the frame (the header's timestamp_us; the first
-8 bytes for raw UDP) just before encoding; the receiver subtracts it from its own CLOCK_MONOTONIC
-when the reader gets the item. Both processes read the same clock on Linux. Frames are paced
-(`--interval-us`) so latency, not queueing, is measured; the first `--warmup` frames of each
-transport are not counted.
+One-way latency. The receiver is another process (`station.commands.bench_link_receiver`,
+started by this command) with its three receiving ends open at once and one reader thread per
+transport. The sender (this process) also has its three sending ends open at once, and sends
+one frame every `--interval-us` (sleeping in between, as a control loop does) in `--rounds`
+rounds, each a run of raw frames, then of udp, then of zenoh frames. So every transport has the
+same pacing and the same process layout (all ends are open throughout), and a change of load
+from other processes during the run hits all three alike. The send time is
+CLOCK_MONOTONIC in microseconds read just before the work the path needs (raw: packing the
+datagram; udp/zenoh: encoding), carried in the datagram (raw) or the header's timestamp_us;
+the receiver subtracts it from its own CLOCK_MONOTONIC read just after its reader's blocking
+call returns. Both processes read the same clock on Linux. The first `--warmup` frames of
+each transport (by frame number) are not counted. `--pin` puts the sender on CPU 0 and the
+receiver on CPU 1 (for runs on a quiet machine; on a busy one it can make things worse).
 
 JSON (`--json`, one document; keys may be added, never renamed):
     {"raw_udp": L, "udp": L, "zenoh": L, "encode_per_s": x, "decode_per_s": x, ...}
     L = {"p50_us", "p99_us", "n", "mean_us", "max_us", "lost"}
-    also: frame_bytes, interval_us, encode_paced_p50_us / decode_paced_p50_us (one call after a
-    sleep, as on the latency path), udp_added_p50_us / zenoh_added_p50_us (p50 minus raw_udp's)
+    also: frame_bytes, interval_us, encode_paced_p50_us / decode_paced_p50_us,
+    udp_added_p50_us / zenoh_added_p50_us (p50 minus raw_udp's), udp_p50_ratio /
+    zenoh_p50_ratio (p50 over raw_udp's), rounds, pinned, zenoh_params
 """
 
 from __future__ import annotations
@@ -45,7 +56,7 @@ TRANSPORTS = ("raw_udp", "udp", "zenoh")
 BENCH_KEY = bytes(range(32))  # a fixed bench-only key: the figures need a signed frame, not secrecy
 SETPOINT = Setpoint(thrust_gf=12.5, delta_x_mm=-3.25, delta_y_mm=4.5, valid_for_ms=250)
 STATION_ID, DEVICE_ID = 1, 2
-STAMP = struct.Struct("<Q")  # raw UDP: the send time in us, then padding
+STAMP = struct.Struct("<QI")  # raw UDP: the send time in us and the frame number, then padding
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -53,6 +64,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--count", type=int, default=2000, help="latency samples per transport")
     p.add_argument("--warmup", type=int, default=50, help="frames sent first and not counted")
     p.add_argument("--interval-us", type=int, default=500, help="pacing between frames")
+    p.add_argument(
+        "--rounds", type=int, default=5, help="each transport's frames are sent in this many runs"
+    )
+    p.add_argument("--pin", action="store_true", help="sender on CPU 0, receiver on CPU 1")
+    p.add_argument(
+        "--zenoh-params",
+        default="",
+        metavar="K=V&...",
+        help="extra zenoh:// URI parameters for both ends, e.g. lowlatency=0 (see comms.uri)",
+    )
     p.add_argument("--json", action="store_true", help="one JSON document on stdout")
     p.set_defaults(run=run)
 
@@ -105,7 +126,7 @@ def codec_paced_us(samples: int, interval_us: int) -> tuple[float, float]:
     encode_ns, decode_ns = [], []
     frame = b""
     # Encode and decode in alternate slots, so each call comes right after a sleep.
-    for i in _paced(2 * samples, interval_us):
+    for i in _paced(range(2 * samples), interval_us):
         start = time.perf_counter_ns()
         if i % 2 == 0:
             frame = encoder.encode(SETPOINT, timestamp_us=i)
@@ -152,67 +173,91 @@ class Receiver:
                 self.proc.wait()
 
 
-def _paced(total: int, interval_us: int):
-    """Yield once per slot, sleeping between slots (the sender stays idle like a 40 Hz loop)."""
+def _schedule(total: int, rounds: int) -> list[tuple[str, int]]:
+    """(transport, frame number) in sending order: `rounds` rounds, each giving every transport
+    its next run of frames in turn (so a change of machine load hits all transports alike)."""
+    order = []
+    for r in range(rounds):
+        start, stop = total * r // rounds, total * (r + 1) // rounds
+        for transport in TRANSPORTS:
+            order += [(transport, index) for index in range(start, stop)]
+    return order
+
+
+def _paced(items, interval_us: int):
+    """Yield the items one per slot, sleeping between slots (idle like a control loop)."""
     next_ns = time.monotonic_ns()
-    for i in range(total):
+    for item in items:
         delay_ns = next_ns - time.monotonic_ns()
         if delay_ns > 0:
             time.sleep(delay_ns / 1e9)
-        yield i
+        yield item
         next_ns += interval_us * 1000
 
 
-def _send_raw(port: int, total: int, interval_us: int, frame_bytes: int) -> None:
-    padding = bytes(frame_bytes - STAMP.size)
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        for _ in _paced(total, interval_us):
-            sock.sendto(STAMP.pack(now_us()) + padding, ("127.0.0.1", port))
+class Senders(contextlib.ExitStack):
+    """The three sending ends, open together (see the module docstring)."""
 
+    def __init__(self, ready: dict, frame_bytes: int, zenoh_params: str) -> None:
+        super().__init__()
+        self._raw = self.enter_context(socket.socket(socket.AF_INET, socket.SOCK_DGRAM))
+        self._raw_to = ("127.0.0.1", ready["raw_udp"])
+        self._padding = bytes(frame_bytes - STAMP.size)
+        uris = {
+            "udp": f"udp://127.0.0.1:0?peer=127.0.0.1:{ready['udp']}",
+            "zenoh": f"zenoh://tcp/127.0.0.1:{ready['zenoh']}?key={ready['key']}{zenoh_params}",
+        }
+        self._links = {}
+        for transport, uri in uris.items():
+            codec = Codec(STATION_ID, key=BENCH_KEY)
+            link = self.enter_context(open_link(uri, codec=codec))
+            wait_matched = getattr(link, "wait_matched", None)
+            if wait_matched is not None and not wait_matched(10.0):
+                raise UserError(f"bench-link: no subscriber matched on {uri} within 10 s")
+            self._links[transport] = (link.send, codec.encode)
 
-def _send_link(uri: str, total: int, interval_us: int) -> None:
-    codec = Codec(STATION_ID, key=BENCH_KEY)
-    with open_link(uri, codec=codec) as link:
-        wait_matched = getattr(link, "wait_matched", None)
-        if wait_matched is not None and not wait_matched(10.0):
-            raise UserError(f"bench-link: no subscriber matched on {uri} within 10 s")
-        for _ in _paced(total, interval_us):
-            link.send(codec.encode(SETPOINT, timestamp_us=now_us()))
+    def send(self, transport: str, index: int) -> None:
+        if transport == "raw_udp":
+            self._raw.sendto(STAMP.pack(now_us(), index) + self._padding, self._raw_to)
+        else:
+            send, encode = self._links[transport]
+            send(encode(SETPOINT, timestamp_us=now_us()))
 
 
 def measure(args: argparse.Namespace, frame_bytes: int) -> dict[str, dict[str, Any]]:
     total = args.warmup + args.count
-    deadline_s = 10.0 + total * args.interval_us / 1e6 * 2
-    results: dict[str, dict[str, Any]] = {}
+    deadline_s = 10.0 + len(TRANSPORTS) * total * args.interval_us / 1e6 * 2
     receiver = Receiver()
     try:
-        for transport in TRANSPORTS:
-            request = {"op": transport, "warmup": args.warmup, "count": args.count,
-                       "deadline_s": deadline_s}  # fmt: skip
-            ready = receiver.ask(request, 30.0)
-            port = ready["port"]
-            if transport == "raw_udp":
-                _send_raw(port, total, args.interval_us, frame_bytes)
-            elif transport == "udp":
-                _send_link(f"udp://127.0.0.1:0?peer=127.0.0.1:{port}", total, args.interval_us)
-            else:
-                key = ready["key"]
-                _send_link(f"zenoh://tcp/127.0.0.1:{port}?key={key}", total, args.interval_us)
+        zenoh_params = f"&{args.zenoh_params}" if args.zenoh_params else ""
+        request = {"op": "open", "cpu": 1 if args.pin else None, "zenoh_params": zenoh_params}
+        ready = receiver.ask(request, 30.0)
+        with Senders(ready, frame_bytes, zenoh_params) as senders:
+            receiver.ask({"op": "collect", "total": total, "deadline_s": deadline_s}, 10.0)
+            for transport, index in _paced(_schedule(total, args.rounds), args.interval_us):
+                senders.send(transport, index)
             done = receiver.ask({"op": "result"}, deadline_s + 10.0)
-            results[transport] = summarize(done["latencies_us"], args.count)
     except LinkError as exc:
         raise UserError(f"bench-link: {exc}") from None
     finally:
         receiver.close()
+    results = {}
+    for transport in TRANSPORTS:
+        kept = [latency for index, latency in done["samples"][transport] if index >= args.warmup]
+        results[transport] = summarize(kept, args.count)
     return results
 
 
 def run(args: argparse.Namespace) -> int:
-    for name in ("count", "interval_us"):
+    for name in ("count", "interval_us", "rounds"):
         if getattr(args, name) < 1:
             raise UserError(f"bench-link: --{name.replace('_', '-')} must be at least 1")
     if args.warmup < 0:
         raise UserError("bench-link: --warmup must not be negative")
+    if args.pin:
+        if len(os.sched_getaffinity(0)) < 2:
+            raise UserError("bench-link: --pin needs at least 2 CPUs")
+        os.sched_setaffinity(0, {0})
     encode_per_s, decode_per_s, frame_bytes = codec_rates(max(2000, 10 * args.count))
     encode_paced_us, decode_paced_us = codec_paced_us(min(args.count, 500), args.interval_us)
     report: dict[str, Any] = measure(args, frame_bytes)
@@ -223,12 +268,16 @@ def run(args: argparse.Namespace) -> int:
         decode_paced_p50_us=decode_paced_us,
         frame_bytes=frame_bytes,
         interval_us=args.interval_us,
+        pinned=args.pin,
+        rounds=args.rounds,
+        zenoh_params=args.zenoh_params,
     )
     raw_p50 = report["raw_udp"]["p50_us"]
     for transport in ("udp", "zenoh"):
         p50 = report[transport]["p50_us"]
         if p50 is not None and raw_p50 is not None:
             report[f"{transport}_added_p50_us"] = p50 - raw_p50
+            report[f"{transport}_p50_ratio"] = p50 / raw_p50
     if args.json:
         print(json.dumps(report))
     else:
@@ -247,7 +296,7 @@ def _print_table(report: dict[str, Any]) -> None:
         f"one encode / decode at the pacing below: {report['encode_paced_p50_us']:.1f} / "
         f"{report['decode_paced_p50_us']:.1f} us p50"
     )
-    print(f"one-way latency on loopback, paced every {report['interval_us']} us:")
+    print(f"one-way latency on loopback, transports taking turns every {report['interval_us']} us:")
     print(
         f"{'transport':10} {'p50 us':>9} {'p99 us':>9} {'mean us':>9} {'max us':>9} {'n':>6} lost"
     )
@@ -260,4 +309,5 @@ def _print_table(report: dict[str, Any]) -> None:
     for transport in ("udp", "zenoh"):
         added = report.get(f"{transport}_added_p50_us")
         if added is not None:
-            print(f"{transport} adds {added:.1f} us p50 over raw UDP")
+            ratio = report[f"{transport}_p50_ratio"]
+            print(f"{transport} adds {added:.1f} us p50 over raw UDP ({ratio:.2f} x raw)")

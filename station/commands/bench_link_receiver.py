@@ -1,11 +1,20 @@
 """The receiving process of `rgblimp bench-link` (not a subcommand; started by bench_link).
 
-Protocol over stdin/stdout, one JSON object per line: the parent sends ``{"op": TRANSPORT,
-"warmup": w, "count": n, "deadline_s": s}``; this process opens its receiving end, answers
-``{"port": p, "key": k}``, collects one-way latencies (its CLOCK_MONOTONIC minus the sender's
-timestamp) until w + n frames arrived, 2 s passed without one, or the deadline; it then waits for
-``{"op": "result"}`` and answers ``{"latencies_us": [...]}`` without the first w. ``{"op":
-"quit"}`` ends it. Errors are answered as ``{"error": "..."}``.
+Protocol over stdin/stdout, one JSON object per line. ``{"op": "open", "cpu": c,
+"zenoh_params": "&k=v..."}`` opens the three receiving ends (a raw UDP socket, a UDP Link and a
+Zenoh Link with those extra URI parameters, each Link with a Codec; the process is pinned to CPU
+c when c is not null) and answers ``{"raw_udp": port, "udp": port,
+"zenoh": port, "key": k}``. ``{"op": "collect", "total": n, "deadline_s": s}`` answers
+``{"collecting": true}`` at once, then one reader thread per transport collects until it has n
+frames, 2 s passed without one (after the first), or the deadline. ``{"op": "result"}`` waits for
+the readers and answers ``{"samples": {transport: [[index, latency_us], ...]}}`` where index is
+the sender's frame number (the header sequence; the second STAMP field for raw UDP) and latency
+is this process's CLOCK_MONOTONIC when the reader got the item minus the sender's timestamp.
+``{"op": "quit"}`` ends it. Errors are answered as ``{"error": "..."}``.
+
+Every reader is a thread of its own, blocked in the same kind of call a station's control loop
+would block in (``recv`` on the socket, ``Link.recv`` on a link), and takes its timestamp right
+after that call returns, so the raw and the protocol figures are taken at the same point.
 """
 
 from __future__ import annotations
@@ -16,15 +25,18 @@ import os
 import socket
 import struct
 import sys
+import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 from comms import LinkError, open_link
 from firmware_protocol.codec import Codec
-from station.commands.bench_link import BENCH_KEY, DEVICE_ID, STAMP
+from station.commands.bench_link import BENCH_KEY, DEVICE_ID, STAMP, TRANSPORTS
 
 IDLE_LIMIT_S = 2.0
 POLL_S = 0.2
+
+Sample = tuple[int, float]
 
 
 def _reply(answer: dict) -> None:
@@ -38,91 +50,117 @@ def _free_tcp_port() -> int:
         return probe.getsockname()[1]
 
 
-@contextlib.contextmanager
-def _raw_udp() -> Iterator[tuple[dict, Callable[[], float | None]]]:
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    # A kernel receive timeout keeps recvfrom a single blocking syscall, like a tight C loop.
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, struct.pack("ll", 0, int(POLL_S * 1e6)))
-    sock.bind(("127.0.0.1", 0))
+def _now_us() -> float:
+    return time.monotonic_ns() / 1000
 
-    def one() -> float | None:
+
+def _raw_reader(sock: socket.socket) -> Callable[[], Sample | None]:
+    def one() -> Sample | None:
         try:
             data = sock.recv(2048)
-        except BlockingIOError:
+        except (BlockingIOError, TimeoutError):
             return None
-        return time.monotonic_ns() / 1000 - STAMP.unpack_from(data)[0]
-
-    try:
-        yield {"port": sock.getsockname()[1]}, one
-    finally:
-        sock.close()
-
-
-def _link_receiver(link) -> Callable[[], float | None]:
-    def one() -> float | None:
-        frame = link.recv(timeout=POLL_S)
-        if frame is None:
-            return None
-        return time.monotonic_ns() / 1000 - frame.header.timestamp_us
+        stamp_us, index = STAMP.unpack_from(data)
+        return index, _now_us() - stamp_us
 
     return one
 
 
-@contextlib.contextmanager
-def _udp_link() -> Iterator[tuple[dict, Callable[[], float | None]]]:
-    with open_link("udp://127.0.0.1:0", codec=Codec(DEVICE_ID, key=BENCH_KEY)) as link:
-        yield {"port": link.local_address[1]}, _link_receiver(link)
+def _link_reader(link) -> Callable[[], Sample | None]:
+    def one() -> Sample | None:
+        frame = link.recv(timeout=POLL_S)
+        if frame is None:
+            return None
+        return frame.header.sequence, _now_us() - frame.header.timestamp_us
+
+    return one
 
 
-@contextlib.contextmanager
-def _zenoh_link() -> Iterator[tuple[dict, Callable[[], float | None]]]:
-    key = f"bench{os.getpid()}/1"
-    for attempt in range(5):
-        port = _free_tcp_port()
-        uri = f"zenoh://?key={key}&role=device&listen=tcp/127.0.0.1:{port}"
-        try:
-            link = open_link(uri, codec=Codec(DEVICE_ID, key=BENCH_KEY), queue_size=1024)
-            break
-        except LinkError:
-            if attempt == 4:
-                raise
-    with link:
-        yield {"port": port, "key": key}, _link_receiver(link)
+class Ends(contextlib.ExitStack):
+    """The three receiving ends, open together so every transport sees the same process."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.readers: dict[str, Callable[[], Sample | None]] = {}
+        self.ready: dict[str, object] = {}
+
+    def open(self, zenoh_params: str) -> None:
+        sock = self.enter_context(socket.socket(socket.AF_INET, socket.SOCK_DGRAM))
+        # A kernel receive timeout keeps recv a single blocking syscall, like a tight C loop.
+        timeout = struct.pack("ll", 0, int(POLL_S * 1e6))
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, timeout)
+        sock.bind(("127.0.0.1", 0))
+        self.readers["raw_udp"] = _raw_reader(sock)
+        self.ready["raw_udp"] = sock.getsockname()[1]
+        udp = self.enter_context(
+            open_link("udp://127.0.0.1:0", codec=Codec(DEVICE_ID, key=BENCH_KEY), queue_size=1024)
+        )
+        self.readers["udp"] = _link_reader(udp)
+        self.ready["udp"] = udp.local_address[1]
+        key = f"bench{os.getpid()}/1"
+        for attempt in range(5):
+            port = _free_tcp_port()
+            uri = f"zenoh://?key={key}&role=device&listen=tcp/127.0.0.1:{port}{zenoh_params}"
+            try:
+                link = open_link(uri, codec=Codec(DEVICE_ID, key=BENCH_KEY), queue_size=1024)
+                break
+            except LinkError:
+                if attempt == 4:
+                    raise
+        self.enter_context(link)
+        self.readers["zenoh"] = _link_reader(link)
+        self.ready.update(zenoh=port, key=key)
 
 
-PHASES = {"raw_udp": _raw_udp, "udp": _udp_link, "zenoh": _zenoh_link}
-
-
-def _collect(one: Callable[[], float | None], total: int, deadline_s: float) -> list[float]:
-    samples: list[float] = []
-    end = time.monotonic() + deadline_s
+def _collect(one: Callable[[], Sample | None], total: int, end_s: float, out: list) -> None:
     last = None
-    while len(samples) < total and time.monotonic() < end:
-        latency = one()
-        if latency is not None:
-            samples.append(latency)
+    while len(out) < total and time.monotonic() < end_s:
+        sample = one()
+        if sample is not None:
+            out.append(sample)
             last = time.monotonic()
         elif last is not None and time.monotonic() - last > IDLE_LIMIT_S:
             break
-    return samples
 
 
 def serve() -> int:
-    for line in sys.stdin:
-        request = json.loads(line)
-        if request["op"] == "quit":
-            _reply({"ok": True})
-            return 0
-        try:
-            with PHASES[request["op"]]() as (ready, one):
-                _reply(ready)
-                warmup = request["warmup"]
-                samples = _collect(one, warmup + request["count"], request["deadline_s"])
-                if json.loads(sys.stdin.readline())["op"] != "result":
-                    raise ValueError("expected the result request")
-                _reply({"latencies_us": samples[warmup:]})
-        except (LinkError, KeyError, ValueError) as exc:
-            _reply({"error": f"{request.get('op')}: {exc}"})
+    with Ends() as ends:
+        threads: list[threading.Thread] = []
+        samples: dict[str, list[Sample]] = {}
+        for line in sys.stdin:
+            request = json.loads(line)
+            op = request.get("op")
+            try:
+                if op == "quit":
+                    _reply({"ok": True})
+                    return 0
+                if op == "open":
+                    if request.get("cpu") is not None:
+                        os.sched_setaffinity(0, {request["cpu"]})
+                    ends.open(request.get("zenoh_params", ""))
+                    _reply(ends.ready)
+                elif op == "collect":
+                    end_s = time.monotonic() + request["deadline_s"]
+                    samples = {transport: [] for transport in TRANSPORTS}
+                    threads = [
+                        threading.Thread(
+                            target=_collect,
+                            args=(ends.readers[t], request["total"], end_s, samples[t]),
+                            name=f"bench-reader {t}",
+                        )
+                        for t in TRANSPORTS
+                    ]
+                    for thread in threads:
+                        thread.start()
+                    _reply({"collecting": True})
+                elif op == "result":
+                    for thread in threads:
+                        thread.join()
+                    _reply({"samples": samples})
+                else:
+                    raise ValueError(f"unknown op {op!r}")
+            except (LinkError, KeyError, ValueError, OSError) as exc:
+                _reply({"error": f"{op}: {exc}"})
     return 0
 
 

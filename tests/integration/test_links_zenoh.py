@@ -135,3 +135,15 @@ def test_closing_a_zenoh_link_is_idempotent_and_prompt():
     assert link.session.is_closed()
     assert link.recv(timeout=None) is None
     assert os.getpid()
+
+
+def test_session_config_applies_the_latency_settings():
+    """lowlatency selects Zenoh's LowLatency transport (which needs QoS off); shm can be off."""
+    from comms.zenoh_link import session_config
+
+    fast = session_config("peer", ["tcp/127.0.0.1:0"], [], lowlatency=True, shared_memory=False)
+    assert fast.get_json("transport/unicast/lowlatency") == "true"
+    assert fast.get_json("transport/unicast/qos/enabled") == "false"
+    assert fast.get_json("transport/shared_memory/enabled") == "false"
+    plain = session_config("router", ["tcp/127.0.0.1:0"], [])
+    assert plain.get_json("transport/unicast/lowlatency") == "false"
