@@ -4,9 +4,13 @@ Frame layout and the CRC are described in `schema.py`. Decoding checks, in this 
 (TOO_SHORT / TOO_LONG), magic, version, flags, total length against payload_len, CRC (seeded with
 the schema hash), known message id, payload size for that id, signature (UNSIGNED when a key is
 configured and the frame is not signed, BAD_TAG when the tag is wrong or cannot be checked),
-payload values (enum members, finite floats), then freshness: per sender, the sequence must be
-newer than the last accepted one (serial-number arithmetic on 32 bits, so the counter may wrap:
-a frame is newer when it is 1..2**31-1 ahead) and the timestamp must not go backwards.
+payload values (enum members, finite floats), then (Codec.decode only) the sender: a frame
+carrying the decoder's own sender id is REFLECTED (our own frame echoed back, e.g. by a
+misconfigured relay or an attacker replaying what we sent: it is authentic, so only the id tells),
+a sender not yet known while `max_peers` senders are tracked is TOO_MANY_SENDERS (forgetting one
+instead would make its recorded frames fresh again), then freshness: per sender, the sequence
+must be newer than the last accepted one (serial-number arithmetic on 32 bits, so the counter may
+wrap: a frame is newer when it is 1..2**31-1 ahead) and the timestamp must not go backwards.
 
 `decode` raises only `DecodeError` subclasses; each has `.reason` (a `Reject`) and a message a
 person can read. `ReplayError.frame` is the authenticated frame that was only too old, so a
@@ -47,6 +51,7 @@ from firmware_protocol.schema import (
 from firmware_protocol.wire import fast_constructor
 
 __all__ = [
+    "DEVICE_MAX_PEERS",
     "MAX_FRAME_BYTES",
     "Codec",
     "DecodeError",
@@ -54,6 +59,8 @@ __all__ = [
     "Frame",
     "Header",
     "Reject",
+    "ReplayError",
+    "SenderError",
     "decode_frame",
     "encode_frame",
     "generate_key",
@@ -63,6 +70,9 @@ __all__ = [
 ]
 
 _CRC = struct.Struct("<I")
+# Senders whose replay state a device keeps (the C codec's default RGB_MAX_PEERS): an emulated
+# device passes it as Codec(max_peers=...) so it refuses what the firmware refuses.
+DEVICE_MAX_PEERS = 4
 _CRC_RESIDUE = 0x2144DF1C  # CRC-32/ISO-HDLC of any data followed by its own CRC
 _MAGIC_VERSION = MAGIC + bytes([PROTOCOL_VERSION])
 # Per message id: header + payload as one struct (encode's fast path).
@@ -139,6 +149,11 @@ class AuthenticationError(DecodeError):
 
 class PayloadError(DecodeError):
     """An authentic frame whose payload holds an invalid value (enum, non-finite float)."""
+
+
+class SenderError(DecodeError):
+    """An authentic frame from a sender this decoder will not take: itself (REFLECTED), or a new
+    sender while its replay table is full (TOO_MANY_SENDERS)."""
 
 
 class ReplayError(DecodeError):
@@ -362,14 +377,26 @@ class Codec:
 
     `key` (32 bytes) signs every frame sent and makes unsigned frames refused. `first_sequence`
     lets a restarted station continue above its previous run (e.g. derived from Unix time in ms),
-    since a peer keeps refusing sequences it has already seen from this sender id.
+    since a peer keeps refusing sequences it has already seen from this sender id. `max_peers`
+    bounds how many senders' replay state is kept (None: all 256 ids); a new sender beyond it is
+    refused (TOO_MANY_SENDERS) until `reset_peer` frees a place, never admitted by forgetting one.
     """
 
-    def __init__(self, sender_id: int, key: bytes | None = None, *, first_sequence: int = 0):
+    def __init__(
+        self,
+        sender_id: int,
+        key: bytes | None = None,
+        *,
+        first_sequence: int = 0,
+        max_peers: int | None = None,
+    ):
         if not 0 <= sender_id <= 255:
             raise ValueError(f"sender_id {sender_id} outside 0..255")
         if not 0 <= first_sequence < _SEQ_MOD:
             raise ValueError(f"first_sequence {first_sequence} outside 0..2**32-1")
+        if max_peers is not None and max_peers < 1:
+            raise ValueError(f"max_peers {max_peers}; expected at least 1 (or None)")
+        self.max_peers = max_peers
         self.sender_id = sender_id
         self._signer = _Signer(key) if key is not None else None
         self._next_sequence = first_sequence
@@ -395,9 +422,23 @@ class Codec:
         """The checked frame; raises a DecodeError subclass (never anything else) on refusal."""
         frame = _decode(data, self._signer)
         header = frame.header
+        if header.sender_id == self.sender_id:
+            raise SenderError(
+                Reject.REFLECTED,
+                f"{type(frame.message).__name__} carries this side's own sender id "
+                f"{header.sender_id}: a reflected (echoed) frame",
+            )
         with self._lock:
             last = self._peers.get(header.sender_id)
-            if last is not None:
+            if last is None:
+                if self.max_peers is not None and len(self._peers) >= self.max_peers:
+                    raise SenderError(
+                        Reject.TOO_MANY_SENDERS,
+                        f"{type(frame.message).__name__} from new sender {header.sender_id} "
+                        f"refused: the replay state of {self.max_peers} senders is kept and "
+                        "none is forgotten (reset_peer frees a place)",
+                    )
+            else:
                 last_sequence, last_timestamp_us = last
                 ahead = (header.sequence - last_sequence) % _SEQ_MOD
                 if ahead == 0 or ahead >= _SEQ_HALF:

@@ -2,8 +2,10 @@
 
 `python -m firmware_protocol.gen_vectors` writes the file; `--check` exits 1 when the committed
 file differs from what the current definitions produce. Each vector is a short sequence of frames
-fed, in order, to a fresh decoder (with the test key when `receiver_has_key`), each with the
-expected outcome: "OK" with header and fields, or the Reject name. The key is for tests only.
+fed, in order, to a fresh decoder (with the test key when `receiver_has_key`; its own sender id
+is `receiver_id` and it keeps the replay state of at most `receiver_max_peers` senders), each
+with the expected outcome: "OK" with header and fields, or the Reject name. The key is for tests
+only.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from firmware_protocol import schema
-from firmware_protocol.codec import encode_frame
+from firmware_protocol.codec import DEVICE_MAX_PEERS, encode_frame
 from firmware_protocol.messages import (
     MESSAGES,
     Abort,
@@ -47,6 +49,8 @@ TEST_KEY = bytes(range(32))  # published in the file: never use it on a vehicle
 OTHER_KEY = bytes(range(32, 64))
 STATION_ID = 1
 DEVICE_ID = 42
+RECEIVER_ID = 200  # the sender id of the decoder every vector is fed to
+RECEIVER_MAX_PEERS = DEVICE_MAX_PEERS  # the C codec's default RGB_MAX_PEERS
 
 SAMPLES: tuple[Any, ...] = (
     Hello(nonce=0xC0FFEE01),
@@ -194,6 +198,9 @@ def invalid_vectors() -> list[dict]:
     far = _encode(Arm(), 5 + 2**31, 3000, None)
     first = _encode(Arm(), 5, 2000, None)
     other_sender = _encode(Arm(), 1, 10, None, sender=7)
+    reflected = _encode(Arm(), 1, 10, k, sender=RECEIVER_ID)
+    first_signed = _encode(Arm(), 2, 20, k, sender=STATION_ID)
+    crowd = [_encode(Arm(), 1, 10, None, sender=10 + i) for i in range(RECEIVER_MAX_PEERS + 1)]
     return [
         _vector("too_short", False, [_bad(b"RG\x01\x00", Reject.TOO_SHORT)], "below 23 bytes"),
         _vector(
@@ -298,6 +305,21 @@ def invalid_vectors() -> list[dict]:
             [_ok(first, Arm()), _ok(other_sender, Arm())],
             "another sender starts its own window",
         ),  # fmt: skip
+        _vector(
+            "reflected_own_sender_id",
+            True,
+            [_bad(reflected, Reject.REFLECTED), _ok(first_signed, Arm())],
+            f"a signed frame carrying the receiver's own id {RECEIVER_ID} (our frame echoed "
+            "back); refused, and another sender is still accepted",
+        ),  # fmt: skip
+        _vector(
+            "too_many_senders",
+            False,
+            [_ok(f, Arm()) for f in crowd[:-1]]
+            + [_bad(crowd[-1], Reject.TOO_MANY_SENDERS), _bad(crowd[0], Reject.REPLAY)],
+            f"{RECEIVER_MAX_PEERS} senders fill the replay table; a new one is refused, and no "
+            "known sender was forgotten (its old frame is still a replay)",
+        ),  # fmt: skip
     ]
 
 
@@ -310,6 +332,8 @@ def build() -> dict[str, Any]:
         "crc_seed": schema.CRC_SEED,
         "max_frame_bytes": schema.MAX_FRAME_BYTES,
         "test_key_hex": TEST_KEY.hex(),
+        "receiver_id": RECEIVER_ID,
+        "receiver_max_peers": RECEIVER_MAX_PEERS,
         "messages": {
             spec.name: {"id": spec.msg_id, "size": spec.size} for spec in MESSAGES.values()
         },

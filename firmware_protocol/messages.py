@@ -89,6 +89,8 @@ class Reject(enum.IntEnum):
     REPLAY = 10
     BAD_PAYLOAD = 11
     BAD_FLAGS = 12
+    REFLECTED = 13  # carries the receiver's own sender id: our own frame echoed back
+    TOO_MANY_SENDERS = 14  # a new sender while the receiver's replay table is full
 
 
 ENUMS: tuple[type[enum.IntEnum], ...] = (

@@ -277,6 +277,8 @@ const char *rgb_reject_name(int reason)
     case RGB_REJECT_REPLAY: return "REPLAY";
     case RGB_REJECT_BAD_PAYLOAD: return "BAD_PAYLOAD";
     case RGB_REJECT_BAD_FLAGS: return "BAD_FLAGS";
+    case RGB_REJECT_REFLECTED: return "REFLECTED";
+    case RGB_REJECT_TOO_MANY_SENDERS: return "TOO_MANY_SENDERS";
     default: return "UNKNOWN_STATUS";
     }
 }
@@ -382,6 +384,8 @@ static int rgb_pack_payload(const rgb_message_t *m, uint8_t *out)
         rgb_put_u16(out + 68, p->rejected_counts[9]);
         rgb_put_u16(out + 70, p->rejected_counts[10]);
         rgb_put_u16(out + 72, p->rejected_counts[11]);
+        rgb_put_u16(out + 74, p->rejected_counts[12]);
+        rgb_put_u16(out + 76, p->rejected_counts[13]);
         return RGB_MSG_TELEMETRY_SIZE;
     }
     case RGB_MSG_ACK: {
@@ -497,6 +501,8 @@ static int rgb_unpack_payload(uint8_t msg_id, const uint8_t *in, rgb_message_t *
         p->rejected_counts[9] = rgb_get_u16(in + 68);
         p->rejected_counts[10] = rgb_get_u16(in + 70);
         p->rejected_counts[11] = rgb_get_u16(in + 72);
+        p->rejected_counts[12] = rgb_get_u16(in + 74);
+        p->rejected_counts[13] = rgb_get_u16(in + 76);
         if ((p->state != 0u && p->state != 1u && p->state != 2u && p->state != 3u)
             || (p->watchdog != 0u && p->watchdog != 1u && p->watchdog != 2u)
             || !rgb_f32_is_finite(p->thrust_gf)
@@ -671,6 +677,8 @@ int rgb_decode(rgb_codec_t *codec, const uint8_t *data, size_t len, rgb_header_t
     int status = rgb_decode_frame(codec, data, len, header, m);
     if (status != RGB_OK)
         return status;
+    if (header->sender_id == codec->sender_id)
+        return RGB_REJECT_REFLECTED; /* our own (authentic) frame, echoed back */
     peer = rgb_find_peer(codec, header->sender_id);
     if (peer != NULL) {
         uint32_t ahead = header->sequence - peer->last_sequence; /* modulo 2^32 */
@@ -679,22 +687,19 @@ int rgb_decode(rgb_codec_t *codec, const uint8_t *data, size_t len, rgb_header_t
         if (header->timestamp_us < peer->last_timestamp_us)
             return RGB_REJECT_REPLAY;
     } else {
+        /* A new sender takes a free place. With none free it is refused: forgetting another
+           sender instead would make that sender's recorded frames fresh again. */
         size_t i;
-        peer = &codec->peers[0];
-        for (i = 0; i < RGB_MAX_PEERS; i++) {
-            if (!codec->peers[i].in_use) {
-                peer = &codec->peers[i];
-                break;
-            }
-            if (codec->peers[i].last_heard - peer->last_heard >= 0x80000000u)
-                peer = &codec->peers[i]; /* heard longer ago (counter may wrap) */
-        }
+        for (i = 0; i < RGB_MAX_PEERS && codec->peers[i].in_use; i++)
+            ;
+        if (i == RGB_MAX_PEERS)
+            return RGB_REJECT_TOO_MANY_SENDERS;
+        peer = &codec->peers[i];
         peer->in_use = 1;
         peer->sender_id = header->sender_id;
     }
     peer->last_sequence = header->sequence;
     peer->last_timestamp_us = header->timestamp_us;
-    peer->last_heard = ++codec->heard_counter;
     return RGB_OK;
 }
 

@@ -36,8 +36,8 @@ extern "C" {
 #define RGB_MIN_FRAME_BYTES 23
 #define RGB_MAX_FRAME_BYTES 167
 /* CRC-32 start value: first 4 bytes (little-endian) of SHA-256 of the schema text. */
-#define RGB_SCHEMA_CRC_SEED 0x5286d3f4u
-#define RGB_SCHEMA_HASH_HEX "f4d386528fdc67b916595a4e0b71f1216e3675b3f4f54335bc26ebc16de191b0"
+#define RGB_SCHEMA_CRC_SEED 0x19616e3bu
+#define RGB_SCHEMA_HASH_HEX "3b6e61196bb2dedf778ca4bcbd3a32f01cbb33465a9367703135cb7993ec0a4c"
 
 /* Timing rules (FIRMWARE.md): sender periods and receiver timeouts. */
 #define RGB_STATION_HEARTBEAT_PERIOD_MS 100
@@ -100,8 +100,10 @@ typedef enum {
     RGB_REJECT_REPLAY = 10,
     RGB_REJECT_BAD_PAYLOAD = 11,
     RGB_REJECT_BAD_FLAGS = 12,
+    RGB_REJECT_REFLECTED = 13,
+    RGB_REJECT_TOO_MANY_SENDERS = 14,
 } rgb_reject_t;
-#define RGB_REJECT_COUNT 12
+#define RGB_REJECT_COUNT 14
 
 /* Message ids and payload sizes in bytes. */
 #define RGB_MSG_HELLO 0x01u
@@ -123,7 +125,7 @@ typedef enum {
 #define RGB_MSG_IDENTITY 0x20u
 #define RGB_MSG_IDENTITY_SIZE 21
 #define RGB_MSG_TELEMETRY 0x21u
-#define RGB_MSG_TELEMETRY_SIZE 74
+#define RGB_MSG_TELEMETRY_SIZE 78
 #define RGB_MSG_ACK 0x22u
 #define RGB_MSG_ACK_SIZE 5
 #define RGB_MSG_NACK 0x23u
@@ -182,7 +184,7 @@ typedef struct {
     uint32_t last_setpoint_seq;
     uint16_t setpoint_age_ms;
     uint16_t heartbeat_age_ms;
-    uint16_t rejected_counts[12];
+    uint16_t rejected_counts[14];
 } rgb_telemetry_t;
 
 /* Ack (0x22): The command was carried out (or the device was already in the state it asks for). */
@@ -220,8 +222,10 @@ typedef struct {
 #define RGB_ERR_ARGUMENT 100 /* NULL pointer, unknown msg_id or output buffer too small */
 #define RGB_ERR_VALUE 101    /* a field may not go on the wire (non-finite float, bad enum) */
 
-/* How many senders' replay state a codec keeps; the least recently heard is forgotten first.
-   Make it at least the number of stations that talk to this vehicle. */
+/* How many senders' replay state a codec keeps. A sender is never forgotten (its recorded
+   frames would be fresh again): once RGB_MAX_PEERS senders were heard, a frame from another one
+   is refused with RGB_REJECT_TOO_MANY_SENDERS until rgb_reset_peer frees a place or the device
+   reboots. Make it at least the number of stations (and sender ids) that talk to this vehicle. */
 #ifndef RGB_MAX_PEERS
 #define RGB_MAX_PEERS 4
 #endif
@@ -248,14 +252,12 @@ typedef struct {
     uint8_t sender_id;
     uint32_t last_sequence;
     uint64_t last_timestamp_us;
-    uint32_t last_heard; /* codec-local counter for least-recently-heard eviction */
 } rgb_peer_t;
 
 typedef struct {
     uint8_t sender_id;
     uint8_t has_key;
     uint32_t next_sequence;
-    uint32_t heard_counter;
     rgb_sha256_t hmac_inner; /* SHA-256 state after the key's ipad block */
     rgb_sha256_t hmac_outer; /* ... and after the opad block */
     rgb_peer_t peers[RGB_MAX_PEERS];
@@ -276,10 +278,12 @@ int rgb_encode_frame(const rgb_codec_t *codec, const rgb_message_t *m, uint32_t 
                      uint64_t timestamp_us, uint8_t *out, size_t out_cap, size_t *out_len);
 
 /* Check and decode one frame: sizes, magic, version, flags, length, CRC, message id, payload
-   size, signature, payload values, then freshness (per sender the sequence must be 1..2^31-1
+   size, signature, payload values, then the sender (RGB_REJECT_REFLECTED when it is this
+   codec's own sender id: our frame echoed back; RGB_REJECT_TOO_MANY_SENDERS for a new sender
+   while RGB_MAX_PEERS are tracked), then freshness (per sender the sequence must be 1..2^31-1
    ahead of the last accepted, the timestamp must not go backwards). Returns RGB_OK or an
-   rgb_reject_t reason. header and m are filled on RGB_OK and on RGB_REJECT_REPLAY (an authentic
-   frame that is only too old); header also when the header could be read. */
+   rgb_reject_t reason. header and m are filled on RGB_OK and on the sender and replay refusals
+   (authentic frames); header also when the header could be read. */
 int rgb_decode(rgb_codec_t *codec, const uint8_t *data, size_t len, rgb_header_t *header,
                rgb_message_t *m);
 
@@ -287,7 +291,8 @@ int rgb_decode(rgb_codec_t *codec, const uint8_t *data, size_t len, rgb_header_t
 int rgb_decode_frame(const rgb_codec_t *codec, const uint8_t *data, size_t len,
                      rgb_header_t *header, rgb_message_t *m);
 
-/* Forget the replay state of one sender (e.g. the station restarted, proven out of band). */
+/* Forget the replay state of one sender (e.g. the station restarted, proven out of band); this
+   also frees its place in the table. */
 void rgb_reset_peer(rgb_codec_t *codec, uint8_t sender_id);
 
 const char *rgb_reject_name(int status); /* "OK", "CRC_MISMATCH", ... */

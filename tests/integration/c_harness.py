@@ -14,7 +14,7 @@ from pathlib import Path
 
 from firmware_protocol import schema
 from firmware_protocol.gen_c import C_DIR, c_name
-from firmware_protocol.gen_vectors import OTHER_KEY, TEST_KEY, raw_frame
+from firmware_protocol.gen_vectors import OTHER_KEY, RECEIVER_ID, TEST_KEY, raw_frame
 from firmware_protocol.messages import MESSAGES
 from firmware_protocol.timing import TIMING
 
@@ -61,10 +61,10 @@ static int run_text(const uint8_t *key, FILE *in)
     static char line[70000];
     static uint8_t data[33000], data2[33000];
     rgb_codec_t codec;
-    rgb_codec_init(&codec, 200, NULL);
+    rgb_codec_init(&codec, RECEIVER_ID, NULL);
     while (fgets(line, sizeof line, in)) {
         if (line[0] == 'V') {
-            rgb_codec_init(&codec, 200, line[2] == '1' ? key : NULL);
+            rgb_codec_init(&codec, RECEIVER_ID, line[2] == '1' ? key : NULL);
         } else if (line[0] == 'F') {
             rgb_header_t h;
             rgb_message_t m;
@@ -122,8 +122,8 @@ static int run_corpus(const uint8_t *key, FILE *in, FILE *out)
     static uint8_t data[70000], again[RGB_MAX_FRAME_BYTES];
     rgb_codec_t keyed, open;
     int lo, hi, pass;
-    rgb_codec_init(&keyed, 200, key);
-    rgb_codec_init(&open, 200, NULL);
+    rgb_codec_init(&keyed, RECEIVER_ID, key);
+    rgb_codec_init(&open, RECEIVER_ID, NULL);
     while ((lo = fgetc(in)) != EOF && (hi = fgetc(in)) != EOF) {
         size_t n = (size_t)lo | ((size_t)hi << 8);
         /* decode from an exact-size heap copy so ASan sees any read past the frame */
@@ -181,6 +181,7 @@ int main(void)
     printf("version %d\n", RGB_PROTOCOL_VERSION);
     printf("max_frame %d\n", RGB_MAX_FRAME_BYTES);
     printf("reject_count %d\n", RGB_REJECT_COUNT);
+    printf("max_peers %d\n", RGB_MAX_PEERS);
 MESSAGE_LINES    return 0;
 }
 """
@@ -274,7 +275,9 @@ def compile_program(
 
 
 def harness_source() -> str:
-    return HARNESS.replace("PRINT_MESSAGE", print_message_source())
+    """The harness; its decoders have the vectors' receiver id and the default RGB_MAX_PEERS."""
+    source = HARNESS.replace("PRINT_MESSAGE", print_message_source())
+    return source.replace("RECEIVER_ID", str(RECEIVER_ID))
 
 
 def fuzz_corpus(count: int, seed: int) -> list[bytes]:
@@ -292,7 +295,9 @@ def fuzz_corpus(count: int, seed: int) -> list[bytes]:
         key = rng.choice((None, TEST_KEY, TEST_KEY, OTHER_KEY))
         monotone = rng.random() < 0.7
         fields = dict(
-            sender_id=rng.randrange(1, 4),
+            # Mostly three senders; sometimes the decoder's own id (REFLECTED) or any id, so
+            # the decoders' tables fill and new senders meet TOO_MANY_SENDERS.
+            sender_id=rng.choice((1, 2, 3) * 6 + (RECEIVER_ID, rng.randrange(256))),
             sequence=i if monotone else rng.randrange(2**32),
             timestamp_us=10 * i if monotone else rng.randrange(2**64),
         )

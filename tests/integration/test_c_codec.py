@@ -16,7 +16,7 @@ import subprocess
 import pytest
 
 from firmware_protocol import gen_vectors, schema
-from firmware_protocol.codec import Codec, DecodeError
+from firmware_protocol.codec import DEVICE_MAX_PEERS, Codec, DecodeError
 from firmware_protocol.messages import MESSAGES, Reject
 from firmware_protocol.timing import TIMING
 from tests.integration import c_harness
@@ -76,6 +76,7 @@ def test_c_header_constants_match_python(tmp_path):
         f"version {schema.PROTOCOL_VERSION}",
         f"max_frame {schema.MAX_FRAME_BYTES}",
         f"reject_count {len(Reject)}",
+        f"max_peers {DEVICE_MAX_PEERS}",
     ]
     expected += [f"timing {name} {value}" for name, value in TIMING.items()]
     expected += [f"message {s.name} {s.msg_id} {s.size} 1" for s in MESSAGES.values()]
@@ -83,7 +84,9 @@ def test_c_header_constants_match_python(tmp_path):
 
 
 def _python_verdicts(corpus: list[bytes]) -> bytes:
-    keyed, open_ = Codec(200, bytes.fromhex(KEY_HEX)), Codec(200)
+    receiver, peers = VECTORS["receiver_id"], VECTORS["receiver_max_peers"]
+    keyed = Codec(receiver, bytes.fromhex(KEY_HEX), max_peers=peers)
+    open_ = Codec(receiver, max_peers=peers)
     verdicts = bytearray()
     for frame in corpus:
         for codec in (keyed, open_):
@@ -116,6 +119,7 @@ def test_c_decoder_survives_and_agrees_with_python_on_a_fuzz_corpus(harness, tmp
     print(f"\nfuzz corpus: {len(corpus)} frames, verdicts seen: {sorted(seen)}, "
           f"sanitizers: {c_harness.sanitizers_work()}")  # fmt: skip
     assert 0 in seen and len(seen) >= 10  # the corpus reaches deep checks, not only the magic
+    assert {Reject.REFLECTED.value, Reject.TOO_MANY_SENDERS.value} <= seen  # the sender checks
 
 
 def test_the_firmware_example_in_firmware_md_builds_and_follows_the_rules(tmp_path):

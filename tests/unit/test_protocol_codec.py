@@ -135,6 +135,30 @@ def test_replay_window():
     assert rx.decode(other_sender).header.sender_id == 7
 
 
+def test_a_frame_with_our_own_sender_id_is_refused_as_reflected():
+    station = Codec(1, KEY)
+    echoed = station.encode(Arm(), timestamp_us=10)  # authentic: signed with the link's key
+    assert _reason(echoed, station) is Reject.REFLECTED
+    assert station.last_accepted(1) is None  # no replay state was taken from it
+    assert Codec(2, KEY).decode(echoed).header.sender_id == 1  # the peer accepts it
+
+
+def test_a_full_sender_table_refuses_new_senders_and_forgets_none():
+    device = Codec(42, max_peers=2)
+    a, b, c = (Codec(sender) for sender in (1, 2, 3))
+    recorded = a.encode(Arm(), timestamp_us=1)
+    device.decode(recorded)
+    device.decode(b.encode(Arm(), timestamp_us=1))
+    assert _reason(c.encode(Arm(), timestamp_us=1), device) is Reject.TOO_MANY_SENDERS
+    assert _reason(recorded, device) is Reject.REPLAY  # sender 1 was not forgotten
+    assert device.last_accepted(3) is None
+    device.reset_peer(2)  # a place is freed only on purpose
+    assert device.decode(c.encode(Arm(), timestamp_us=2)).header.sender_id == 3
+    assert Codec(42).max_peers is None  # unbounded by default: 256 ids at most
+    with pytest.raises(ValueError, match="max_peers"):
+        Codec(42, max_peers=0)
+
+
 def test_sequence_wraps_at_32_bits():
     tx, rx = Codec(1, first_sequence=2**32 - 2), Codec(2)
     sequences = [rx.decode(tx.encode(Arm(), timestamp_us=t)).header.sequence for t in range(4)]
@@ -187,7 +211,7 @@ def test_telemetry_counts_rejections_by_reason():
     counts = tuple(range(1, len(Reject) + 1))
     telemetry = Telemetry(**_telemetry(rejected_counts=counts))
     assert telemetry.rejected(Reject.BAD_MAGIC) == 1
-    assert telemetry.rejected_by_reason()["BAD_FLAGS"] == len(Reject)
+    assert telemetry.rejected_by_reason()[list(Reject)[-1].name] == len(Reject)
     frame = Codec(2).decode(Codec(1).encode(telemetry, timestamp_us=0))
     assert frame.message.rejected_counts == counts
     assert frame.message.state is DeviceState.ARMED

@@ -20,7 +20,11 @@ KEY = bytes.fromhex(VECTORS["test_key_hex"])
 
 
 def _outcomes(vector: dict) -> list[dict]:
-    codec = Codec(200, KEY if vector["receiver_has_key"] else None)
+    codec = Codec(
+        VECTORS["receiver_id"],
+        KEY if vector["receiver_has_key"] else None,
+        max_peers=VECTORS["receiver_max_peers"],
+    )
     results = []
     for frame in vector["frames"]:
         try:
