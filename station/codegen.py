@@ -102,9 +102,11 @@ class BufferedCall:
         self._outs = []
         for i in range(function.n_out()):
             sp = function.sparsity_out(i)
-            arr = np.zeros(sp.nnz()) if not sp.is_dense() else np.zeros((sp.size2(), sp.size1()))
+            if not sp.is_dense():
+                raise ValueError(f"{function.name()}: output {i} must be dense")
+            arr = np.zeros((sp.size2(), sp.size1()))
             self._buf.set_res(i, memoryview(arr))
-            self._outs.append(arr if not sp.is_dense() else arr.T)
+            self._outs.append(arr.T)
 
     def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
         for dst, src in zip(self._args, args, strict=True):

@@ -35,7 +35,10 @@ class Mhe:
         self.params = params
         self.settings = settings or MheSettings()
         self.backend = None
-        self._step_fn = ocp.discrete_step(params, self.settings.dt_s, self.settings.rk4_substeps)
+        st = self.settings
+        self._step_fn = ocp.discrete_step(
+            params, st.dt_s, st.rk4_substeps, saturate=st.saturate_aero
+        )
         self.reset()
 
     def setup(self) -> None:

@@ -75,6 +75,10 @@ class MheSettings:
     literally (the wind prior Pw = 50 then outweighs the pose by orders of magnitude: a
     crosswind takes about 4 s, an along-track wind is not recovered at all)."""
     initial_wind_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    saturate_aero: bool = False
+    """Use the controller model's α/β saturation. Off for the estimator: beyond the fits'
+    range the saturated model has no sensitivity to the wind (a strong crosswind would be
+    unobservable) and its kinks (fmin/fmax) stall IPOPT (3000 iterations, measured)."""
     pose_gate_m: float = 0.5
     """A pose whose position jumps more than this from the last accepted one is a glitch."""
     pose_gate_rad: float = 0.5
@@ -97,6 +101,8 @@ class MpcSettings:
     """"si": Qu per N² and m² (free to act); "gf-mm": per gf² and mm² (freezes the controller)."""
     altitude_m: float = 1.5
     """x_des: p_z = −altitude_m (NED), p_y = 0, ψ = 0, ω = 0."""
+    saturate_aero: bool = True
+    """Saturate α/β to the fits' range in the prediction model (station.model's default)."""
     thrust_mode: ThrustMode = "speed"
     """"paper": the cost as written (nothing rewards thrust); "speed": add a reference on the
     forward speed; "thrust": add a reference on the thrust."""

@@ -77,7 +77,9 @@ class DompcMpc:
     def __init__(self, params: VehicleParams, settings: MpcSettings):
         do_mpc = _import_do_mpc()
         self.settings = settings
-        step = ocp.discrete_step(params, settings.dt_s, settings.rk4_substeps)
+        step = ocp.discrete_step(
+            params, settings.dt_s, settings.rk4_substeps, saturate=settings.saturate_aero
+        )
         model = do_mpc.model.Model("discrete", "SX")
         x = model.set_variable("_x", "x", (NX, 1))
         u = model.set_variable("_u", "u", (NU, 1))
@@ -141,7 +143,9 @@ class DompcMhe:
         do_mpc = _import_do_mpc()
         self.settings = settings
         n = settings.horizon
-        step = ocp.discrete_step(params, settings.dt_s, settings.rk4_substeps)
+        step = ocp.discrete_step(
+            params, settings.dt_s, settings.rk4_substeps, saturate=settings.saturate_aero
+        )
         model = do_mpc.model.Model("discrete", "SX")
         x = model.set_variable("_x", "x", (NX, 1))
         u = model.set_variable("_u", "u", (NU, 1))

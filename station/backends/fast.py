@@ -41,7 +41,9 @@ class FastMpc:
     def __init__(self, params: VehicleParams, settings: MpcSettings):
         self.settings = settings
         m = settings.horizon
-        step = ocp.discrete_step(params, settings.dt_s, settings.rk4_substeps)
+        step = ocp.discrete_step(
+            params, settings.dt_s, settings.rk4_substeps, saturate=settings.saturate_aero
+        )
         self.rollout = Rollout(step, m, f"mpc_rollout_n{m}", use_codegen=settings.solver.codegen)
         self.soft = mpc_soft_solver(params, settings, step)
         lo, hi = (np.array(b) for b in params.input_bounds_si())
@@ -164,7 +166,9 @@ class FastMhe:
     def __init__(self, params: VehicleParams, settings: MheSettings):
         self.settings = settings
         n = settings.horizon
-        step = ocp.discrete_step(params, settings.dt_s, settings.rk4_substeps)
+        step = ocp.discrete_step(
+            params, settings.dt_s, settings.rk4_substeps, saturate=settings.saturate_aero
+        )
         self.rollout = Rollout(step, n, f"mhe_rollout_n{n}", use_codegen=settings.solver.codegen)
         self.soft = mhe_soft_solver(params, settings, step)
         self.pu = ocp.mhe_pose_weights(settings)
