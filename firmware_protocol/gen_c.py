@@ -268,8 +268,10 @@ def doc_region() -> str:
     for enum_type in ENUMS:
         members = ", ".join(f"{m.name} = {int(m.value)}" for m in enum_type)
         lines.append(f"- `{enum_type.__name__}`: {members}")
-    lines += ["", "### Timing constants", "", "| name | value |", "|---|---|"]
-    lines += [f"| `RGB_{name}` | {value} |" for name, value in TIMING.items()]
+    lines += ["", "### Timing constants", "", "| name | value | rate |", "|---|---|---|"]
+    for name, value in TIMING.items():
+        rate = f"{1000 / value:g} Hz" if name.endswith("_PERIOD_MS") else ""
+        lines.append(f"| `RGB_{name}` | {value} | {rate} |")
     return "\n".join(lines)
 
 

@@ -173,7 +173,7 @@ class Identity:
 
 @message(0x21)
 class Telemetry:
-    """Device state at 40 Hz: state machine, applied actuators, battery, IMU, watchdog, link."""
+    """Device state at 50 Hz: state machine, applied actuators, battery, IMU, watchdog, link."""
 
     state: DeviceState = enum_u8(DeviceState, doc="DeviceState")
     watchdog: WatchdogState = enum_u8(WatchdogState, doc="WatchdogState: why output is overridden")

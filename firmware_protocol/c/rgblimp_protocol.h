@@ -43,7 +43,7 @@ extern "C" {
 #define RGB_STATION_HEARTBEAT_PERIOD_MS 100
 #define RGB_DEVICE_HEARTBEAT_PERIOD_MS 100
 #define RGB_SETPOINT_PERIOD_MS 25
-#define RGB_TELEMETRY_PERIOD_MS 25
+#define RGB_TELEMETRY_PERIOD_MS 20
 #define RGB_SETPOINT_TIMEOUT_MS 250
 #define RGB_LINK_LOST_MS 1000
 #define RGB_COMMAND_RETRY_MS 200
@@ -167,7 +167,7 @@ typedef struct {
     uint32_t hello_nonce;
 } rgb_identity_t;
 
-/* Telemetry (0x21): Device state at 40 Hz: state machine, applied actuators, battery, IMU, watchdog, link. */
+/* Telemetry (0x21): Device state at 50 Hz: state machine, applied actuators, battery, IMU, watchdog, link. */
 typedef struct {
     uint8_t state; /* rgb_device_state_t */
     uint8_t watchdog; /* rgb_watchdog_state_t */

@@ -84,3 +84,33 @@ def test_a_changed_definition_changes_the_schema_seed(monkeypatch):
 def test_generators_check_mode_reports_fresh_files(capsys):
     assert gen_c.main(["--check"]) == 0
     assert gen_vectors.main(["--check"]) == 0
+
+
+def test_every_stated_rate_agrees_with_the_timing_constants():
+    """'Telemetry at 50 Hz' and the like, in FIRMWARE.md, the C header, the timing module and the
+    message docstrings, must be 1000 / the period in firmware_protocol.timing."""
+    import re
+
+    from firmware_protocol import messages, timing
+
+    rates = {
+        "Telemetry": 1000 / timing.TELEMETRY_PERIOD_MS,
+        "Setpoint": 1000 / timing.SETPOINT_PERIOD_MS,
+        "Heartbeat": 1000 / timing.STATION_HEARTBEAT_PERIOD_MS,
+    }
+    assert timing.DEVICE_HEARTBEAT_PERIOD_MS == timing.STATION_HEARTBEAT_PERIOD_MS
+    root = gen_vectors.VECTORS_PATH.parent
+    texts = {
+        path.name: path.read_text()
+        for path in (root / "FIRMWARE.md", root / "c" / "rgblimp_protocol.h", root / "timing.py")
+    }
+    for word in rates:
+        texts[f"{word} docstring"] = f"{word}: {getattr(messages, word).__doc__}"
+    for word, rate in rates.items():
+        stated = [
+            (name, float(match.group(1)))
+            for name, text in texts.items()
+            for match in re.finditer(rf"\b{word}s?\b[^.\n|]{{0,40}}?\b(\d+) Hz", text)
+        ]
+        assert len(stated) >= 3, (word, stated)  # the docs, the header comment, the docstring
+        assert all(value == rate for _, value in stated), (word, rate, stated)
