@@ -109,12 +109,19 @@ def _build(backend: str, params: Any) -> tuple[Any, Any]:
     return make_pair(BASELINE if backend == BASELINE else f"mhe-mpc-{backend}", params)
 
 
-def bench_backend(backend: str, params: Any, flight: FlightSettings) -> dict[str, Any]:
+def setup_backend(backend: str, params: Any) -> tuple[Any, Any, float]:
+    """Build and set up one back end's pair; returns it with the setup time in seconds."""
     estimator, controller = _build(backend, params)
     t0 = time.perf_counter()
     estimator.setup()
     controller.setup()
-    setup_s = time.perf_counter() - t0
+    return estimator, controller, time.perf_counter() - t0
+
+
+def bench_backend(
+    pair: tuple[Any, Any, float], params: Any, flight: FlightSettings
+) -> dict[str, Any]:
+    estimator, controller, setup_s = pair
     t0 = time.perf_counter()
     result = run_flight(params, estimator, controller, flight)
     wall_s = time.perf_counter() - t0
@@ -165,8 +172,11 @@ def run(args: argparse.Namespace) -> int:
         "backends": {},
         "flight": {"duration_s": duration, "wind": args.wind, "seed": args.seed},
     }
-    for backend in backends:
-        report["backends"][backend] = bench_backend(backend, params, flight)
+    # Every back end is built before any flies, so all flights run on the same code and the
+    # solvers' compile/load time stays out of the flights.
+    pairs = {backend: setup_backend(backend, params) for backend in backends}
+    for backend, pair in pairs.items():
+        report["backends"][backend] = bench_backend(pair, params, flight)
     ref, fast = report["backends"].get(REFERENCE), report["backends"].get(FAST)
     if ref and fast:
         report["ratio_fast_over_reference"] = {

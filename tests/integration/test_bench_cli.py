@@ -42,6 +42,20 @@ def test_bench_json_quick_shape_with_the_baseline():
     print(json.dumps(report["backends"]["pid"]["total"]))
 
 
+def test_bench_json_quick_shape_with_the_fast_back_end_and_the_baseline():
+    # The do-mpc reference is left out here: it takes minutes per flight (see the report).
+    done = _bench("--json", "--quick", "--backends", "fast,pid")
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    _check_shape(report, ["fast", "pid"])
+    assert report["fast"] == "fast" and report["reference"] == "dompc"
+    fast = report["backends"]["fast"]
+    # 1.5 s: the MHE from the first frame (tick 1) to the end, the MPC from 1 s to the last tick.
+    assert fast["mhe"]["ticks"] == 60 and fast["mpc"]["ticks"] == 20
+    assert fast["mhe"]["iterations_mean"] > 0 and fast["mpc"]["iterations_mean"] > 0
+    print(json.dumps(fast["total"]))
+
+
 def test_bench_refuses_unknown_back_ends_and_winds_without_a_traceback():
     done = _bench("--quick", "--backends", "nonsense")
     assert done.returncode == 2
