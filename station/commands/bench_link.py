@@ -22,8 +22,8 @@ CLOCK_MONOTONIC in microseconds read just before the work the path needs (raw: p
 datagram; udp/zenoh: encoding), carried in the datagram (raw) or the header's timestamp_us;
 the receiver subtracts it from its own CLOCK_MONOTONIC read just after its reader's blocking
 call returns. Both processes read the same clock on Linux. The first `--warmup` frames of
-each transport (by frame number) are not counted. `--pin` puts the sender on CPU 0 and the
-receiver on CPU 1 (for runs on a quiet machine; on a busy one it can make things worse).
+each transport (by frame number) are not counted. `--pin` puts the sender on the first CPU it may
+use and the receiver (its receive threads and readers together) on the second.
 
 JSON (`--json`, one document; keys may be added, never renamed):
     {"raw_udp": L, "udp": L, "zenoh": L, "encode_per_s": x, "decode_per_s": x, ...}
@@ -67,7 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--rounds", type=int, default=5, help="each transport's frames are sent in this many runs"
     )
-    p.add_argument("--pin", action="store_true", help="sender on CPU 0, receiver on CPU 1")
+    p.add_argument("--pin", action="store_true", help="sender on one CPU, receiver on another")
     p.add_argument(
         "--zenoh-params",
         default="",
@@ -224,13 +224,15 @@ class Senders(contextlib.ExitStack):
             send(encode(SETPOINT, timestamp_us=now_us()))
 
 
-def measure(args: argparse.Namespace, frame_bytes: int) -> dict[str, dict[str, Any]]:
+def measure(
+    args: argparse.Namespace, frame_bytes: int, receiver_cpu: int | None = None
+) -> dict[str, dict[str, Any]]:
     total = args.warmup + args.count
     deadline_s = 10.0 + len(TRANSPORTS) * total * args.interval_us / 1e6 * 2
     receiver = Receiver()
     try:
         zenoh_params = f"&{args.zenoh_params}" if args.zenoh_params else ""
-        request = {"op": "open", "cpu": 1 if args.pin else None, "zenoh_params": zenoh_params}
+        request = {"op": "open", "cpu": receiver_cpu, "zenoh_params": zenoh_params}
         ready = receiver.ask(request, 30.0)
         with Senders(ready, frame_bytes, zenoh_params) as senders:
             receiver.ask({"op": "collect", "total": total, "deadline_s": deadline_s}, 10.0)
@@ -254,13 +256,16 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"bench-link: --{name.replace('_', '-')} must be at least 1")
     if args.warmup < 0:
         raise UserError("bench-link: --warmup must not be negative")
+    cpus = sorted(os.sched_getaffinity(0))
+    receiver_cpu = None
     if args.pin:
-        if len(os.sched_getaffinity(0)) < 2:
+        if len(cpus) < 2:
             raise UserError("bench-link: --pin needs at least 2 CPUs")
-        os.sched_setaffinity(0, {0})
+        os.sched_setaffinity(0, {cpus[0]})
+        receiver_cpu = cpus[1]
     encode_per_s, decode_per_s, frame_bytes = codec_rates(max(2000, 10 * args.count))
     encode_paced_us, decode_paced_us = codec_paced_us(min(args.count, 500), args.interval_us)
-    report: dict[str, Any] = measure(args, frame_bytes)
+    report: dict[str, Any] = measure(args, frame_bytes, receiver_cpu)
     report.update(
         encode_per_s=encode_per_s,
         decode_per_s=decode_per_s,

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+
+import pytest
 
 from tests.integration.conftest import ROOT
 
@@ -13,7 +16,7 @@ def test_bench_link_json_has_the_documented_shape():
     count = 40
     result = subprocess.run(
         [sys.executable, "-m", "station.cli", "bench-link", "--json",
-         "--count", str(count), "--warmup", "10", "--interval-us", "200"],
+         "--count", str(count), "--warmup", "10", "--interval-us", "200", "--rounds", "2"],
         capture_output=True, text=True, timeout=120, cwd=ROOT,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
@@ -23,12 +26,27 @@ def test_bench_link_json_has_the_documented_shape():
         assert figures["n"] == count, (transport, figures)
         assert 0 < figures["p50_us"] <= figures["p99_us"], (transport, figures)
     assert report["encode_per_s"] > 0 and report["decode_per_s"] > 0
+    assert report["udp_p50_ratio"] == report["udp"]["p50_us"] / report["raw_udp"]["p50_us"]
 
 
-def test_bench_link_refuses_a_bad_count():
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="--pin needs two CPUs")
+def test_bench_link_pinned_and_with_zenoh_parameters():
     result = subprocess.run(
-        [sys.executable, "-m", "station.cli", "bench-link", "--count", "0"],
+        [sys.executable, "-m", "station.cli", "bench-link", "--json", "--count", "20",
+         "--warmup", "5", "--pin", "--zenoh-params", "lowlatency=0&ring=64"],
+        capture_output=True, text=True, timeout=120, cwd=ROOT,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["pinned"] is True and report["zenoh_params"] == "lowlatency=0&ring=64"
+    assert all(report[t]["n"] == 20 for t in ("raw_udp", "udp", "zenoh")), report
+
+
+@pytest.mark.parametrize("option", ["--count", "--rounds"])
+def test_bench_link_refuses_a_bad_count(option):
+    result = subprocess.run(
+        [sys.executable, "-m", "station.cli", "bench-link", option, "0"],
         capture_output=True, text=True, timeout=60, cwd=ROOT,
     )  # fmt: skip
     assert result.returncode == 2
-    assert "--count must be at least 1" in result.stderr
+    assert f"{option} must be at least 1" in result.stderr
