@@ -16,14 +16,16 @@ reaches the floor, or at the time limit.
 
 At each tick the estimator gets the newest pose delivered since the last tick (stale by the mocap
 latency and the frame's age), or a NaN pose when none arrived (a dropout: the convention of the
-estimators), and the command sent at the previous tick (the one that acted since then).
+estimators), and what acted since the last tick: by default the mean of the actuator states
+the device's telemetry reports (firmware_protocol Telemetry: thrust_gf, delta_x_mm, delta_y_mm
+applied) at the interval's two ends, or the command sent (`estimator_input = "command"`).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -54,6 +56,10 @@ class FlightSettings:
     lateral_limit_m: float = 2.0
     seed: int = 0
     """Seeds the wind turbulence and the mocap noise."""
+    estimator_input: Literal["command", "telemetry"] = "telemetry"
+    """What the estimator is told was applied over the last interval: the command sent
+    ("command"), or the mean of the actuator states the device reports in its telemetry at the
+    interval's two ends ("telemetry"; the actuators lag the command)."""
     mocap: MocapEmulatorConfig = field(default_factory=MocapEmulatorConfig)
     actuators: ActuatorParams = field(default_factory=ActuatorParams)
 
@@ -174,6 +180,7 @@ def run_flight(
     est_stats: list[SolveStats | None] = []
     ctl_stats: list[SolveStats | None] = []
     u_prev = u_takeoff.copy()
+    applied_prev = plant.applied_inputs
     nan12, nan3 = np.full(12, np.nan), np.full(3, np.nan)
     exit_reason = "time-limit"
     k = 0
@@ -198,7 +205,11 @@ def run_flight(
 
         estimate: StateEstimate | None = None
         if pose is not None:
-            estimate = estimator.step(pose, u_prev, t_tick)
+            applied_now = plant.applied_inputs
+            u_estimator = (
+                u_prev if s.estimator_input == "command" else 0.5 * (applied_prev + applied_now)
+            )
+            estimate = estimator.step(pose, u_estimator, t_tick)
         # The last tick is recorded for its state and estimate: its command is never applied.
         u, out_stats, is_controlled = u_takeoff, None, False
         if reason is not None:
@@ -221,6 +232,7 @@ def run_flight(
             break
         plant.command(u)
         u_prev = u
+        applied_prev = plant.applied_inputs
         k += 1
 
     x_true_arr = np.array(xs)

@@ -108,8 +108,8 @@ def test_mhe_mpc_beats_pid_and_open_loop_in_a_crosswind(crosswind_flights):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 5 target not met yet by the fast MHE-MPC on the plant: max |ψ| 7.8°, "
-    "final |y| 0.76 m (measured 2026-12-13); remove this marker when it passes",
+    reason="issue 5 target not met yet by the fast MHE-MPC on the plant: max |ψ| 8.3°, "
+    "final |y| 0.64 m (measured 2026-12-13); remove this marker when it passes",
 )
 def test_mhe_mpc_holds_heading_within_5_deg_and_ends_within_0p35_m(crosswind_flights):
     mpc = crosswind_flights["mhe-mpc-fast"].metrics
@@ -117,11 +117,6 @@ def test_mhe_mpc_holds_heading_within_5_deg_and_ends_within_0p35_m(crosswind_fli
     assert abs(mpc.final_y_m) < 0.35
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 5 target not met yet: the MHE's wind error is still 0.2-0.6 m/s 2 s after "
-    "a 1 m/s wind starts (measured 2026-12-13); remove this marker when it passes",
-)
 @pytest.mark.parametrize("direction_deg", [0, 90, 225])
 def test_mhe_wind_estimate_within_0p1_mps_2_s_after_a_constant_wind_starts(direction_deg):
     from station.pairs import make_pair
@@ -139,6 +134,7 @@ def test_mhe_wind_estimate_within_0p1_mps_2_s_after_a_constant_wind_starts(direc
     )
     result = run_flight(PARAMS, estimator, controller, settings)
     assert result.exit_reason == "time-limit"
+    assert settings.estimator_input == "telemetry"  # the actuators' reported state, not the command
     error = np.linalg.norm(result.wind_hat_ned_mps - result.wind_true_ned_mps, axis=1)
     settled = result.t_s >= settings.wind_start_s + 2.0
     assert error[settled].max() < 0.1
