@@ -22,8 +22,11 @@ CLOCK_MONOTONIC in microseconds read just before the work the path needs (raw: p
 datagram; udp/zenoh: encoding), carried in the datagram (raw) or the header's timestamp_us;
 the receiver subtracts it from its own CLOCK_MONOTONIC read just after its reader's blocking
 call returns. Both processes read the same clock on Linux. The first `--warmup` frames of
-each transport (by frame number) are not counted. `--pin` puts the sender on the first CPU it may
-use and the receiver (its receive threads and readers together) on the second.
+each transport (by frame number) are not counted. `--pin` puts the whole receiving process (its
+receive threads, Zenoh's threads and the readers) on one CPU, the second this process may use,
+as a station would pin its control process: the receive thread then hands each frame to a
+reader on the CPU it has just left idle. On a busy machine that trades a slower raw baseline
+(its reader can no longer move to a free CPU) for faster, steadier link paths.
 
 JSON (`--json`, one document; keys may be added, never renamed):
     {"raw_udp": L, "udp": L, "zenoh": L, "encode_per_s": x, "decode_per_s": x, ...}
@@ -67,7 +70,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--rounds", type=int, default=5, help="each transport's frames are sent in this many runs"
     )
-    p.add_argument("--pin", action="store_true", help="sender on one CPU, receiver on another")
+    p.add_argument(
+        "--pin", action="store_true", help="receiving process on one CPU (see the module docstring)"
+    )
     p.add_argument(
         "--zenoh-params",
         default="",
@@ -260,8 +265,7 @@ def run(args: argparse.Namespace) -> int:
     receiver_cpu = None
     if args.pin:
         if len(cpus) < 2:
-            raise UserError("bench-link: --pin needs at least 2 CPUs")
-        os.sched_setaffinity(0, {cpus[0]})
+            raise UserError("bench-link: --pin needs at least 2 CPUs (one left to the sender)")
         receiver_cpu = cpus[1]
     encode_per_s, decode_per_s, frame_bytes = codec_rates(max(2000, 10 * args.count))
     encode_paced_us, decode_paced_us = codec_paced_us(min(args.count, 500), args.interval_us)
