@@ -106,7 +106,8 @@ class BufferedCall:
                 raise ValueError(f"{function.name()}: output {i} must be dense")
             arr = np.zeros((sp.size2(), sp.size1()))
             self._buf.set_res(i, memoryview(arr))
-            self._outs.append(arr.T)
+            # Column vectors come back 1-D, matrices as (rows, cols) views of the buffer.
+            self._outs.append(arr.reshape(-1) if sp.size2() == 1 else arr.T)
 
     def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
         for dst, src in zip(self._args, args, strict=True):

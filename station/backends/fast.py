@@ -15,12 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 from station import ocp
-from station.backends.shooting import (
-    Rollout,
-    box_qp,
-    initial_sensitivities,
-    input_sensitivities,
-)
+from station.backends.condensed import mhe_trajectory, mpc_trajectory
+from station.backends.shooting import box_qp
 from station.backends.soft import mhe_soft_solver, mpc_soft_solver
 from station.backends.types import MheSolution, MheWindow, MpcSolution
 from station.model import NU, NW, NX, POSE_SIZE
@@ -29,12 +25,17 @@ from station.vehicle import GF_TO_N, VehicleParams
 
 _BOUND_TOL = 1e-9
 _CONVERGED_STEP = 1e-9
+_BACKTRACKS = 30
 
 
 def _violates_bounds(x: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> bool:
     """x (n, 12): does any of x_1..x_n leave the state bounds?"""
     sel = x[1:, BOUNDED_STATES]
     return bool(np.any(sel < lb - _BOUND_TOL) or np.any(sel > ub + _BOUND_TOL))
+
+
+def _finite(*arrays: np.ndarray) -> bool:
+    return all(bool(np.isfinite(a).all()) for a in arrays)
 
 
 class FastMpc:
@@ -44,30 +45,47 @@ class FastMpc:
         step = ocp.discrete_step(
             params, settings.dt_s, settings.rk4_substeps, saturate=settings.saturate_aero
         )
-        self.rollout = Rollout(step, m, f"mpc_rollout_n{m}", use_codegen=settings.solver.codegen)
         self.soft = mpc_soft_solver(params, settings, step)
         lo, hi = (np.array(b) for b in params.input_bounds_si())
         self.u_lo, self.u_hi = lo, hi
         self.lb, self.ub = ocp.state_bounds(params)
         self.q = ocp.mpc_state_weights(settings)
         self.r = ocp.mpc_reference(settings)
-        rate = np.tile(ocp.input_rate_weights_si(settings, params), m)
-        diff = np.eye(NU * m) - np.eye(NU * m, k=-NU)
-        self.diff = diff
-        self.rate = rate
-        thrust = np.zeros(NU * m)
-        u_ref = np.zeros(NU * m)
+        self.rate = np.tile(ocp.input_rate_weights_si(settings, params), m)
+        self.thrust = np.zeros(NU * m)
+        self.u_ref = np.zeros(NU * m)
         if settings.thrust_mode == "thrust":
-            thrust[0::NU] = settings.thrust_weight
-            u_ref[0::NU] = settings.thrust_ref_gf * GF_TO_N
-        self.thrust, self.u_ref = thrust, u_ref
-        self.h_inputs = 2.0 * (diff.T @ (rate[:, None] * diff) + np.diag(thrust))
+            self.thrust[0::NU] = settings.thrust_weight
+            self.u_ref[0::NU] = settings.thrust_ref_gf * GF_TO_N
+        self.diff = np.eye(NU * m) - np.eye(NU * m, k=-NU)
+        self.h_inputs = 2.0 * (
+            self.diff.T @ (self.rate[:, None] * self.diff) + np.diag(self.thrust)
+        )
+        q_all = np.tile(self.q, m)
+        self._rows = np.flatnonzero(q_all)  # unweighted states do not enter H or f
+        self._q_rows = q_all[self._rows]
+        self.trajectory = mpc_trajectory(step, m, use_codegen=settings.solver.codegen)
         self._u: np.ndarray | None = None
         self._active: np.ndarray | None = None
 
     def reset(self) -> None:
         self._u = None
         self._active = None
+
+    @np.errstate(over="ignore", invalid="ignore")  # non-finite results are checked by the caller
+    def qp(self, x0, u, winds, u_prev):
+        """X̄, H, f, G of the Gauss-Newton QP in δU around the guess U."""
+        xs, g = self.trajectory(x0, u, winds)
+        gq = g[self._rows]
+        dev = (xs[:, 1:] - self.r[:, None]).T.ravel()[self._rows]
+        u_flat = u.T.ravel()
+        shift = np.zeros_like(u_flat)
+        shift[:NU] = u_prev
+        h = 2.0 * (gq.T @ (self._q_rows[:, None] * gq)) + self.h_inputs
+        f = 2.0 * (gq.T @ (self._q_rows * dev))
+        f += 2.0 * (self.diff.T @ (self.rate * (self.diff @ u_flat - shift)))
+        f += 2.0 * self.thrust * (u_flat - self.u_ref)
+        return xs, h, f, g
 
     def solve(
         self, x0: np.ndarray, wind: np.ndarray, u_prev: np.ndarray, iterations: int | None = None
@@ -79,14 +97,14 @@ class FastMpc:
             self._u = np.concatenate([self._u[:, 1:], self._u[:, -1:]], axis=1)
         winds = np.tile(np.asarray(wind, float)[:, None], (1, m))
         n_iter = iterations or self.settings.solver.sqp_iterations
-        total_iters, ok, status = 0, True, "ok"
-        x_pred = None
+        total_iters, ok, status, x_pred = 0, True, "ok", None
         for _ in range(n_iter):
-            xs, a, b, _e = self.rollout(x0, self._u, winds)
-            if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+            xs, h, f, g = self.qp(x0, self._u, winds, u_prev)
+            xs = xs.copy()  # the buffer is reused by the line search's evaluations
+            if not _finite(xs, h, f, g):
                 ok, status = False, "non-finite model evaluation"
                 break
-            u_new, x_pred, iters, ok, status = self._qp_step(xs, a, b, x0, wind, u_prev)
+            u_new, x_pred, iters, ok, status = self._qp_step(xs, h, f, g, x0, wind, u_prev)
             total_iters += iters
             if not ok:
                 break
@@ -101,7 +119,7 @@ class FastMpc:
         if not ok or x_pred is None:
             self.reset()
             return MpcSolution(np.zeros((m, NU)), np.zeros((m + 1, NX)), total_iters, False, status)
-        return MpcSolution(self._u.T.copy(), x_pred.T.copy(), total_iters, True, "ok")
+        return MpcSolution(self._u.T.copy(), x_pred.T.copy(), total_iters, True, status)
 
     def cost(self, xs: np.ndarray, u: np.ndarray, u_prev: np.ndarray) -> float:
         """The MPC cost of a trajectory (without the constant term of x_0)."""
@@ -118,31 +136,22 @@ class FastMpc:
         current = self.cost(xs, self._u, u_prev)
         step = u_new - self._u
         t = 1.0
-        for _ in range(30):
+        for _ in range(_BACKTRACKS):
             trial = self._u + t * step
-            xs_t = self.rollout(x0, trial, winds)[0]
+            xs_t = self.trajectory(x0, trial, winds)[0].copy()
             if self.cost(xs_t, trial, u_prev) <= current:
                 return trial, xs_t
             t *= 0.5
         return self._u.copy(), xs
 
-    def _qp_step(self, xs, a, b, x0, wind, u_prev):
+    def _qp_step(self, xs, h, f, g, x0, wind, u_prev):
         """One Gauss-Newton step around (xs, U): returns (U_new, X_pred, iterations, ok, status)."""
         m = self.settings.horizon
-        g = input_sensitivities(a, b)[1:].reshape(m * NX, NU * m)
-        q = np.tile(self.q, m)
-        dev = (xs[:, 1:] - self.r[:, None]).T.ravel()
         u_flat = self._u.T.ravel()
-        shift = np.zeros(NU * m)
-        shift[:NU] = u_prev
-        h = 2.0 * (g.T @ (q[:, None] * g)) + self.h_inputs
-        f = 2.0 * (g.T @ (q * dev))
-        f += 2.0 * (self.diff.T @ (self.rate * (self.diff @ u_flat - shift)))
-        f += 2.0 * self.thrust * (u_flat - self.u_ref)
         lo = np.tile(self.u_lo, m) - u_flat
         hi = np.tile(self.u_hi, m) - u_flat
         res = box_qp(h, f, lo, hi, self._active)
-        if not res.converged or not np.all(np.isfinite(res.x)):
+        if not res.converged or not _finite(res.x):
             return None, None, res.iterations, False, "box QP did not converge"
         self._active = res.active
         x_lin = xs.copy()
@@ -169,47 +178,50 @@ class FastMhe:
         step = ocp.discrete_step(
             params, settings.dt_s, settings.rk4_substeps, saturate=settings.saturate_aero
         )
-        self.rollout = Rollout(step, n, f"mhe_rollout_n{n}", use_codegen=settings.solver.codegen)
         self.soft = mhe_soft_solver(params, settings, step)
         self.pu = ocp.mhe_pose_weights(settings)
         self.lb, self.ub = ocp.state_bounds(params)
+        self.prior_w = np.r_[
+            [settings.arrival_state_weight] * NX, [settings.wind_prior_weight] * NW
+        ]
+        self.trajectory = mhe_trajectory(step, n, use_codegen=settings.solver.codegen)
 
     def reset(self) -> None:
         """Stateless between ticks: the window's priors carry everything."""
 
+    @np.errstate(over="ignore", invalid="ignore")  # non-finite results are checked by the caller
+    def qp(self, theta: np.ndarray, window: MheWindow):
+        """X̄, H, g, S of the Gauss-Newton step in θ (H, g: half the Hessian and gradient)."""
+        n = self.settings.horizon
+        xs, s = self.trajectory(theta, window.inputs.T)
+        s_pose = s.reshape(n + 1, NX, NX + NW)[1:, :POSE_SIZE, :]
+        resid = xs[:POSE_SIZE, 1:].T - window.poses
+        w = window.weights[:, None] * self.pu
+        h = np.einsum("ki,kij,kil->jl", w, s_pose, s_pose) + np.diag(self.prior_w)
+        g = np.einsum("ki,kij,ki->j", w, s_pose, resid)
+        g += self.prior_w * (theta - np.concatenate([window.x_prior, window.wind_prior]))
+        return xs, h, g, s
+
     def solve(self, window: MheWindow, iterations: int | None = None) -> MheSolution:
-        st = self.settings
-        n = st.horizon
+        n = self.settings.horizon
         theta = np.concatenate([window.x_prior, window.wind_prior])
-        inputs = window.inputs.T
-        meas_w = window.weights
-        n_iter = iterations or st.solver.sqp_iterations
+        n_iter = iterations or self.settings.solver.sqp_iterations
         ok, status, x_lin, done = True, "ok", None, 0
         for _ in range(n_iter):
             done += 1
-            winds = np.tile(theta[NX:, None], (1, n))
-            xs, a, _b, e = self.rollout(theta[:NX], inputs, winds)
-            if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(a)) and np.all(np.isfinite(e))):
+            xs, h, grad, s = self.qp(theta, window)
+            if not _finite(xs, h, grad, s):
                 ok, status = False, "non-finite model evaluation"
                 break
-            full = initial_sensitivities(a, e)
-            s = full[1:, :POSE_SIZE, :]  # (n, 6, 15)
-            resid = xs[:POSE_SIZE, 1:].T - window.poses  # (n, 6)
-            h = np.einsum("k,i,kij,kil->jl", meas_w, self.pu, s, s)
-            grad = np.einsum("k,i,kij,ki->j", meas_w, self.pu, s, resid)
-            h[:NX, :NX] += st.arrival_state_weight * np.eye(NX)
-            h[NX:, NX:] += st.wind_prior_weight * np.eye(NW)
-            grad[:NX] += st.arrival_state_weight * (theta[:NX] - window.x_prior)
-            grad[NX:] += st.wind_prior_weight * (theta[NX:] - window.wind_prior)
             delta = np.linalg.solve(h, -grad)
-            if not np.all(np.isfinite(delta)):
+            if not _finite(delta):
                 ok, status = False, "non-finite step"
                 break
-            x_lin = xs + np.einsum("kij,j->ik", full, delta)
+            x_lin = xs + (s @ delta).reshape(n + 1, NX).T
             if _violates_bounds(x_lin.T, self.lb, self.ub):
-                return self._soft_step(xs, theta, window)
+                return self._soft_step(xs.copy(), theta, window)
             if n_iter > 1:  # iterating to convergence: backtrack on the true cost
-                delta, x_lin = self._line_search(theta, delta, window, xs, x_lin)
+                delta, x_lin = self._line_search(theta, delta, window, xs.copy(), x_lin)
             theta = theta + delta
             if float(np.max(np.abs(delta))) < _CONVERGED_STEP:
                 break
@@ -227,12 +239,11 @@ class FastMhe:
         )
 
     def _line_search(self, theta, delta, window, xs, x_lin):
-        n = self.settings.horizon
         current = self.cost(theta, xs, window)
         t = 1.0
-        for _ in range(30):
+        for _ in range(_BACKTRACKS):
             trial = theta + t * delta
-            xs_t = self.rollout(trial[:NX], window.inputs.T, np.tile(trial[NX:, None], (1, n)))[0]
+            xs_t = self.trajectory(trial, window.inputs.T)[0].copy()
             if self.cost(trial, xs_t, window) <= current:
                 return t * delta, xs_t
             t *= 0.5

@@ -1,75 +1,14 @@
-"""Single-shooting pieces of the fast back ends: one compiled rollout, condensing, a box QP.
+"""The dense box-constrained QP of the fast MPC (its 60 inputs): a primal active-set method.
 
-`Rollout` simulates the RK4 model along a horizon and returns, in the same call, the stage
-Jacobians A_k = ∂F/∂x, B_k = ∂F/∂u, E_k = ∂F/∂w (one generated-C function, `mapaccum` over the
-stages). Chaining them gives the sensitivities of the trajectory to the decision variables, so
-the Gauss-Newton QP of the MPC (60 inputs) and of the MHE (x_0 and the wind: 15 unknowns) are
-small dense problems. Those are solved here in numpy: the MHE's by one linear solve, the MPC's
-by a primal active-set method for box constraints, warm-started from the previous active set.
+Warm-started from the previous tick's active set, it usually finishes in one or two equality
+solves (numpy); it returns the exact solution of the QP, not an approximation.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
-
-from station import codegen
-from station.model import NU, NW, NX
-
-
-class Rollout:
-    """X, A, B, E = rollout(x0, U (3×n), W (3×n)); X is (12, n+1), A (12, 12n), B/E (12, 3n)."""
-
-    def __init__(self, step: ca.Function, horizon: int, name: str, *, use_codegen: bool):
-        x, u, w = ca.SX.sym("x", NX), ca.SX.sym("u", NU), ca.SX.sym("w", NW)
-        xn = step(x, u, w)
-        stage = ca.Function(
-            f"{name}_stage",
-            [x, u, w],
-            [xn, ca.densify(ca.jacobian(xn, x)), ca.densify(ca.jacobian(xn, u)),
-             ca.densify(ca.jacobian(xn, w))],
-        )  # fmt: skip
-        acc = stage.mapaccum(horizon)
-        x0 = ca.MX.sym("x0", NX)
-        us, ws = ca.MX.sym("U", NU, horizon), ca.MX.sym("W", NW, horizon)
-        xs, a, b, e = acc(x0, us, ws)
-        fn = ca.Function(name, [x0, us, ws], [ca.horzcat(x0, xs), a, b, e])
-        self.horizon = horizon
-        self._fn = codegen.BufferedCall(codegen.compiled(fn) if use_codegen else fn)
-
-    def __call__(
-        self, x0: np.ndarray, u: np.ndarray, w: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        n = self.horizon
-        xs, a, b, e = self._fn(x0, u, w)
-        # (12, 12n) column blocks -> (n, 12, 12)
-        a = a.reshape(NX, n, NX).transpose(1, 0, 2)
-        b = b.reshape(NX, n, NU).transpose(1, 0, 2)
-        e = e.reshape(NX, n, NW).transpose(1, 0, 2)
-        return xs.copy(), a.copy(), b.copy(), e.copy()
-
-
-def input_sensitivities(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """G (n+1, 12, 3n): ∂x_k/∂(u_0..u_{n−1}) for x_0 fixed."""
-    n = a.shape[0]
-    g = np.zeros((n + 1, NX, NU * n))
-    for k in range(n):
-        g[k + 1] = a[k] @ g[k]
-        g[k + 1][:, NU * k : NU * (k + 1)] += b[k]
-    return g
-
-
-def initial_sensitivities(a: np.ndarray, e: np.ndarray) -> np.ndarray:
-    """S (n+1, 12, 15): ∂x_k/∂(x_0, w) with w held constant along the horizon."""
-    n = a.shape[0]
-    s = np.zeros((n + 1, NX, NX + NW))
-    s[0][:, :NX] = np.eye(NX)
-    for k in range(n):
-        s[k + 1] = a[k] @ s[k]
-        s[k + 1][:, NX:] += e[k]
-    return s
 
 
 @dataclass

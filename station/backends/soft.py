@@ -4,6 +4,9 @@ Used when the condensed Gauss-Newton step (without state bounds) would leave a s
 multiple-shooting QP here carries the bounds as soft constraints (L1 + L2 slack penalty) so it is
 always feasible. MPC: stage state z = [x, u_{k−1}] keeps the input-rate cost inside a stage;
 MHE: z = [x, v_w] with v_w' = v_w, the applied inputs as stage parameters.
+
+Evaluated in CasADi's virtual machine, not compiled: it runs only on the rare ticks where a bound
+would be left, and compiling it would double the first build.
 """
 
 from __future__ import annotations
@@ -49,7 +52,7 @@ def mpc_soft_solver(params: VehicleParams, settings: MpcSettings, step: ca.Funct
         soft_l1=s.soft_bound_l1,
         soft_l2=s.soft_bound_l2,
     )
-    return RtiSolver(problem, use_codegen=s.codegen, qp_max_iter=s.qp_max_iter)
+    return RtiSolver(problem, use_codegen=False, qp_max_iter=s.qp_max_iter)
 
 
 def mhe_soft_solver(params: VehicleParams, settings: MheSettings, step: ca.Function) -> RtiSolver:
@@ -89,4 +92,4 @@ def mhe_soft_solver(params: VehicleParams, settings: MheSettings, step: ca.Funct
         soft_l1=s.soft_bound_l1,
         soft_l2=s.soft_bound_l2,
     )
-    return RtiSolver(problem, use_codegen=s.codegen, qp_max_iter=s.qp_max_iter)
+    return RtiSolver(problem, use_codegen=False, qp_max_iter=s.qp_max_iter)
