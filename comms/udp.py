@@ -15,6 +15,7 @@ from typing import Any
 from comms.errors import LinkOpenError, LinkSendError, NoPeerError
 from comms.link import Link
 from comms.uri import UdpSpec
+from firmware_protocol.codec import MAX_FRAME_BYTES, Codec
 
 RECV_BUFFER_BYTES = 65535
 JOIN_TIMEOUT_S = 1.0
@@ -49,6 +50,11 @@ class UdpLink(Link):
             self._sock.close()
             raise LinkOpenError(f"link {spec.uri!r}: cannot bind {bind_address}: {exc}") from exc
         self._fixed_peer = spec.peer is not None
+        # With a Codec no valid frame is longer than MAX_FRAME_BYTES: reading one byte more is
+        # enough to refuse longer datagrams (TOO_LONG) and spares a 64 KiB buffer per datagram.
+        self._recv_bytes = (
+            MAX_FRAME_BYTES + 1 if isinstance(options.get("codec"), Codec) else RECV_BUFFER_BYTES
+        )
         self._start()
 
     @property
@@ -76,9 +82,10 @@ class UdpLink(Link):
 
     def _receive_loop(self) -> None:
         recvfrom, deliver, closed = self._sock.recvfrom, self._deliver, self._closed.is_set
+        size = self._recv_bytes
         while True:
             try:
-                data, sender = recvfrom(RECV_BUFFER_BYTES)
+                data, sender = recvfrom(size)
             except OSError as exc:
                 if not closed():
                     self.receive_error = exc  # visible to the caller; the link receives no more

@@ -116,3 +116,22 @@ def test_signed_frames_over_zenoh_between_two_sessions():
         frame = station.recv(timeout=5.0)
         assert (frame.message, frame.header.sender_id) == (Arm(), 7)
         assert station.stats.snapshot().rejected == {"UNSIGNED": 1}
+
+
+def test_an_oversized_datagram_is_refused_as_too_long_not_truncated_into_a_frame():
+    """The link reads at most MAX_FRAME_BYTES + 1 bytes when it decodes; a longer datagram that
+    begins with a valid frame must still be refused (TOO_LONG), never accepted as that frame."""
+    from firmware_protocol.codec import MAX_FRAME_BYTES
+
+    with open_link("udp://127.0.0.1:0", codec=Codec(9, key=KEY)) as device:
+        port = device.local_address[1]
+        sender = Codec(1, key=KEY)
+        good = sender.encode(SETPOINT, timestamp_us=10)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+            for size in (MAX_FRAME_BYTES + 1, 4000):
+                tx.sendto(good + bytes(size - len(good)), ("127.0.0.1", port))
+            _wait(lambda: device.stats.snapshot().rejected_total == 2)
+            tx.sendto(good, ("127.0.0.1", port))
+            frame = device.recv(timeout=5.0)
+    assert frame is not None and frame.header.sequence == 0
+    assert device.stats.snapshot().rejected == {"TOO_LONG": 2}
