@@ -305,7 +305,10 @@ def _print_table(report: dict[str, Any]) -> None:
         f"one encode / decode at the pacing below: {report['encode_paced_p50_us']:.1f} / "
         f"{report['decode_paced_p50_us']:.1f} us p50"
     )
-    print(f"one-way latency on loopback, transports taking turns every {report['interval_us']} us:")
+    print(
+        f"one-way latency on loopback, one frame every {report['interval_us']} us, "
+        f"{report['rounds']} rounds per transport{', receiver pinned' if report['pinned'] else ''}:"
+    )
     print(
         f"{'transport':10} {'p50 us':>9} {'p99 us':>9} {'mean us':>9} {'max us':>9} {'n':>6} lost"
     )
