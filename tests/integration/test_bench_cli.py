@@ -63,3 +63,22 @@ def test_bench_refuses_unknown_back_ends_and_winds_without_a_traceback():
     done = _bench("--quick", "--backends", "pid", "--wind", "gale")
     assert done.returncode == 2
     assert "gale" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_compare_json_gives_one_row_per_controller_and_wind():
+    done = subprocess.run(
+        [sys.executable, "-m", "station.cli", "compare", "--json", "--controllers",
+         "open-loop,pid", "--winds", "calm,crosswind-1.0", "--time-limit", "4"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    flights = json.loads(done.stdout)["flights"]
+    assert [(f["controller"], f["wind"]) for f in flights] == [
+        ("open-loop", "calm"), ("open-loop", "crosswind-1.0"),
+        ("pid", "calm"), ("pid", "crosswind-1.0"),
+    ]  # fmt: skip
+    for f in flights:
+        assert {"final_y_m", "rmse_y_m", "rmse_psi_deg", "crmse_y_m", "closed_loop_cost"} <= set(
+            f["metrics"]
+        )
+        assert f["exit_reasons"] == ["time-limit"]
