@@ -5,7 +5,7 @@
 due by then, in time order:
 
 * control ticks every `control_period_us` (5 ms): world integrated to the tick, firmware tick
-  (watchdog, actuators, heartbeat 10 Hz, telemetry 40 Hz); a ground-truth record every 10 ms;
+  (watchdog, actuators, heartbeat 10 Hz, telemetry 50 Hz); a ground-truth record every 10 ms;
 * mocap exposures (60 Hz: the world integrates to the exact capture time) and their deliveries
   (after latency and jitter) as mocap datagrams;
 * uplink frames leaving the fault channel (the world is integrated to their arrival before the

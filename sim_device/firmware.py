@@ -46,7 +46,7 @@ frame and every `tick` (the caller's control period bounds its resolution):
     OK                otherwise
 
 Periodic output from `tick`: Heartbeat every 100 ms (echoing the station's last heartbeat) and
-Telemetry every `telemetry_period_us` (25 ms, 40 Hz, by default), on the device clock. A new
+Telemetry every `telemetry_period_us` (20 ms, 50 Hz, by default), on the device clock. A new
 Firmware object is a fresh boot: new boot id, sequence from 0, rejection counts zero, DISARMED;
 `boot_frames` is its boot Identity.
 """
@@ -56,7 +56,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
-from firmware_protocol.codec import Codec, DecodeError, Frame
+from firmware_protocol.codec import DEVICE_MAX_PEERS, Codec, DecodeError, Frame
 from firmware_protocol.messages import (
     AGE_UNKNOWN_MS,
     Abort,
@@ -175,7 +175,8 @@ class Firmware:
         self.config = config
         self.hardware = hardware
         self.boot_id = boot_id & 0xFFFFFFFF
-        self._codec = Codec(config.device_id, key)
+        # The ESP32's replay table holds DEVICE_MAX_PEERS senders; refuse what it refuses.
+        self._codec = Codec(config.device_id, key, max_peers=DEVICE_MAX_PEERS)
         self.capabilities = config.capabilities | (int(Capability.SIGNING) if key else 0)
         self.state = DeviceState.DISARMED
         self.watchdog = WatchdogState.LINK_LOST

@@ -16,6 +16,7 @@ import pytest
 
 from firmware_protocol.keys import load_key
 from firmware_protocol.messages import Arm, DeviceState, Heartbeat, Release, Setpoint
+from firmware_protocol.timing import TELEMETRY_PERIOD_MS
 from station.mocap_input import MocapInput
 from station.mocap_stream import MocapStream
 from tests.integration.device_client import ROOT, DeviceClient
@@ -52,7 +53,7 @@ def test_realtime_flight_with_mocap_and_a_clean_sigterm(emulator, key_file):
     telemetry = [f for f in client.telemetry() if f.message.state is DeviceState.RELEASED]
     assert telemetry and max(f.message.thrust_gf for f in telemetry) == 9.0
     stamps = [f.header.timestamp_us for f in client.telemetry()]
-    assert stamps == sorted(stamps) and all(t % 25_000 == 0 for t in stamps)
+    assert stamps == sorted(stamps) and all(t % (TELEMETRY_PERIOD_MS * 1000) == 0 for t in stamps)
     assert samples, "no mocap frames"
     numbers = [s.frame_number for s in samples]
     assert numbers == sorted(numbers)

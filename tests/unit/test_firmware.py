@@ -6,7 +6,7 @@ import random
 
 import pytest
 
-from firmware_protocol.codec import Codec, encode_frame
+from firmware_protocol.codec import DEVICE_MAX_PEERS, Codec, encode_frame
 from firmware_protocol.messages import (
     AGE_UNKNOWN_MS,
     Abort,
@@ -26,6 +26,7 @@ from firmware_protocol.messages import (
     Telemetry,
     WatchdogState,
 )
+from firmware_protocol.timing import TELEMETRY_PERIOD_MS
 from sim_device.firmware import Firmware, FirmwareConfig
 
 KEY = bytes(range(32))
@@ -255,7 +256,7 @@ def test_random_bytes_never_crash_the_firmware(rig):
     assert sum(firmware.rejected) > 2500
 
 
-def test_periodic_output_heartbeat_10hz_telemetry_40hz(rig):
+def test_periodic_output_heartbeat_10hz_telemetry_50hz(rig):
     firmware, _, station = rig
     station.send(Heartbeat(), 0)
     messages = []
@@ -263,9 +264,12 @@ def test_periodic_output_heartbeat_10hz_telemetry_40hz(rig):
         messages += station.decode(firmware.tick(t_ms * MS))
     telemetry = [m for m in messages if isinstance(m, Telemetry)]
     heartbeats = [m for m in messages if isinstance(m, Heartbeat)]
-    assert len(telemetry) == 40 and len(heartbeats) == 10
+    assert len(telemetry) == 1000 // TELEMETRY_PERIOD_MS == 50 and len(heartbeats) == 10
     assert heartbeats[1].echo_delay_us == 100 * MS  # held the station's heartbeat for 100 ms
-    assert telemetry[0].setpoint_age_ms == AGE_UNKNOWN_MS and telemetry[4].heartbeat_age_ms == 100
+    assert (
+        telemetry[0].setpoint_age_ms == AGE_UNKNOWN_MS
+        and telemetry[100 // TELEMETRY_PERIOD_MS].heartbeat_age_ms == 100
+    )
 
 
 def test_unsigned_firmware_refuses_signed_frames():
@@ -280,3 +284,11 @@ def test_ages_saturate_at_unknown_after_65_535_s(rig):
     station.send(Heartbeat(), 0)
     assert firmware.telemetry(65_534_999).heartbeat_age_ms == 65_534
     assert firmware.telemetry(65_535_000).heartbeat_age_ms == AGE_UNKNOWN_MS
+
+
+def test_a_full_sender_table_refuses_new_senders_as_the_esp32_does(rig):
+    firmware, _, _ = rig
+    for sender_id in range(10, 10 + DEVICE_MAX_PEERS + 1):
+        codec = Codec(sender_id, KEY)
+        firmware.receive(codec.encode(Heartbeat(), timestamp_us=1_000), 0)
+    assert firmware.telemetry(0).rejected(Reject.TOO_MANY_SENDERS) == 1
