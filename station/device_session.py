@@ -1,0 +1,206 @@
+"""The station's end of the device link: handshake, reboots, heartbeats, commands with retries.
+
+The link is opened raw (no codec on the receive thread, which then only enqueues bytes) and
+frames are decoded here, on the control loop's thread, because a rebooted device's frames look
+replayed: on a ReplayError the session sends `Hello(nonce)` and accepts the rebooted device's
+Identity answering it (`Codec.accept_reboot`), as FIRMWARE.md describes.
+
+Discrete commands (Arm, Release, Abort, ResetAbort, Disarm) are resent every COMMAND_RETRY_MS
+up to COMMAND_ATTEMPTS times until an Ack or Nack for one of their frames arrives (the device
+acknowledges a repeated command for the state it is already in). Clock: `now_s` is the caller's
+monotonic clock, passed in; timestamps on the wire are station wall-clock microseconds.
+
+Threads: everything here runs on the caller's (control loop) thread.
+"""
+
+from __future__ import annotations
+
+import secrets
+import time
+from collections import Counter
+from dataclasses import dataclass
+
+from comms import Link, LinkError, open_link
+from firmware_protocol.codec import (
+    Codec,
+    DecodeError,
+    EncodeError,
+    Frame,
+    ReplayError,
+    station_first_sequence,
+)
+from firmware_protocol.messages import Ack, Heartbeat, Hello, Identity, Nack
+from firmware_protocol.timing import COMMAND_ATTEMPTS, COMMAND_RETRY_MS
+
+STATION_SENDER_ID = 0
+HELLO_RETRY_S = 0.5
+
+
+@dataclass
+class PendingCommand:
+    message: object
+    sequences: list[int]
+    next_send_s: float
+    attempts: int = 0
+
+
+@dataclass(frozen=True)
+class CommandOutcome:
+    """A command's end: acked, nacked (reason name) or unanswered after every attempt."""
+
+    name: str
+    accepted: bool
+    detail: str
+
+
+class DeviceSession:
+    """See the module docstring."""
+
+    def __init__(self, uri: str, key: bytes | None, queue_size: int = 1024) -> None:
+        self.codec = Codec(
+            STATION_SENDER_ID, key, first_sequence=station_first_sequence(time.time())
+        )
+        self.link: Link = open_link(uri, queue_size=queue_size)
+        self.identity: Identity | None = None
+        self.refused: Counter[str] = Counter()
+        self.nacks: Counter[str] = Counter()
+        self.last_rx_s: float | None = None
+        self._nonce = 0
+        self._next_hello_s = 0.0
+        self._pending: list[PendingCommand] = []
+        self._last_peer_heartbeat: tuple[int, int, float] | None = None
+
+    def close(self) -> None:
+        self.link.close()
+
+    # -- sending ---------------------------------------------------------------------------------
+    def send(self, message: object) -> int | None:
+        """Encode and send; returns the sequence, or None when the link refused the datagram."""
+        sequence = self.codec.next_sequence
+        data = self.codec.encode(message, timestamp_us=time.time_ns() // 1000)
+        try:
+            self.link.send(data)
+        except LinkError as exc:
+            self.refused[f"send failed: {type(exc).__name__}"] += 1
+            return None
+        return sequence
+
+    def hello(self, now_s: float) -> None:
+        self._nonce = secrets.randbits(32) or 1
+        self._next_hello_s = now_s + HELLO_RETRY_S
+        self.send(Hello(nonce=self._nonce))
+
+    def heartbeat(self, now_s: float) -> None:
+        """Heartbeat echoing the device's last one (so the device can measure the RTT too)."""
+        echo = self._last_peer_heartbeat
+        if echo is None:
+            self.send(Heartbeat())
+            return
+        sequence, timestamp_us, received_s = echo
+        held_us = max(0, round((now_s - received_s) * 1e6))
+        self.send(
+            Heartbeat(echo_sequence=sequence, echo_timestamp_us=timestamp_us, echo_delay_us=held_us)
+        )
+
+    def command(self, message: object, now_s: float) -> None:
+        """Send a discrete command with retries (replaces a pending command of the same type)."""
+        self._pending = [p for p in self._pending if type(p.message) is not type(message)]
+        self._pending.append(PendingCommand(message, [], now_s))
+        self.retry(now_s)
+
+    def has_pending(self, message_type: type) -> bool:
+        return any(type(p.message) is message_type for p in self._pending)
+
+    def retry(self, now_s: float) -> list[CommandOutcome]:
+        """(Re)send due commands; returns the ones that ran out of attempts."""
+        expired = []
+        for pending in list(self._pending):
+            if now_s < pending.next_send_s:
+                continue
+            if pending.attempts >= COMMAND_ATTEMPTS:
+                self._pending.remove(pending)
+                name = type(pending.message).__name__
+                detail = f"{name} unanswered after {COMMAND_ATTEMPTS} attempts"
+                expired.append(CommandOutcome(name, False, detail))
+                continue
+            sequence = self.send(pending.message)
+            if sequence is not None:
+                pending.sequences.append(sequence)
+            pending.attempts += 1
+            pending.next_send_s = now_s + COMMAND_RETRY_MS / 1000
+
+        if self.identity is None and now_s >= self._next_hello_s:
+            self.hello(now_s)
+        return expired
+
+    def send_setpoint(self, setpoint: object) -> None:
+        try:
+            self.send(setpoint)
+        except EncodeError as exc:  # the safety supervisor keeps values finite; say so if not
+            self.refused[f"setpoint not encodable: {exc}"] += 1
+
+    # -- receiving -------------------------------------------------------------------------------
+    def receive(self, now_s: float) -> tuple[list[Frame], list[CommandOutcome]]:
+        """Decode everything waiting; (frames, outcomes of commands answered by them)."""
+        frames, outcomes = [], []
+        data = self.link.recv(timeout=0)
+        while data is not None:
+            frame = self._decode(data, now_s)
+            if frame is not None:
+                self.last_rx_s = now_s
+                frames.append(frame)
+                message = frame.message
+                if isinstance(message, Identity):
+                    self.identity = message
+                elif isinstance(message, Heartbeat):
+                    h = frame.header
+                    self._last_peer_heartbeat = (h.sequence, h.timestamp_us, now_s)
+                    self._note_rtt(message)
+                elif isinstance(message, Ack | Nack):
+                    outcome = self._answered(message)
+                    if outcome is not None:
+                        outcomes.append(outcome)
+            data = self.link.recv(timeout=0)
+        return frames, outcomes
+
+    def _note_rtt(self, heartbeat: Heartbeat) -> None:
+        try:
+            self.link.stats.note_heartbeat(heartbeat, time.time_ns() // 1000)
+        except ValueError:
+            self.refused["heartbeat echo from the future"] += 1
+
+    def _answered(self, answer: Ack | Nack) -> CommandOutcome | None:
+        for pending in self._pending:
+            if answer.command_seq in pending.sequences:
+                self._pending.remove(pending)
+                name = type(pending.message).__name__
+                if isinstance(answer, Ack):
+                    return CommandOutcome(name, True, f"{name} acknowledged")
+                self.nacks[answer.reason.name] += 1
+                return CommandOutcome(
+                    name, False, f"{name} refused by the device: {answer.reason.name}"
+                )
+        if isinstance(answer, Nack):
+            self.nacks[answer.reason.name] += 1
+            return CommandOutcome("?", False, f"device refused a frame: {answer.reason.name}")
+        return None
+
+    def _decode(self, data: bytes, now_s: float) -> Frame | None:
+        try:
+            return self.codec.decode(data)
+        except ReplayError as exc:
+            frame = self.codec.accept_reboot(exc, self._nonce)
+            if frame is not None:
+                return frame
+            self._count(exc)
+            # Replayed-looking authentic frames: the device may have rebooted. Ask who it is.
+            if now_s >= self._next_hello_s:
+                self.hello(now_s)
+            return None
+        except DecodeError as exc:
+            self._count(exc)
+            return None
+
+    def _count(self, exc: DecodeError) -> None:
+        self.refused[exc.reason.name] += 1
+        self.link.stats.note_rejected(exc.reason.name)

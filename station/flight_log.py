@@ -1,0 +1,99 @@
+"""The flight log: every sample of a real-time flight, written as it happens, in MCAP.
+
+MCAP (mcap.dev; Foxglove and the `mcap` Python package read it) with one JSON-encoded channel per
+kind of record: /mocap (every pose received), /estimate, /command (every setpoint sent, with the
+controller's proposal and the safety verdict), /telemetry (every device frame), /truth (ground
+truth when an emulator publishes it), /events (state changes, refusals, Nacks, vetoes in words).
+
+Chunking is off and the file is flushed after every control tick (`flush`), so an abort, a
+crash or a killed process loses at most the records of the current tick: a log cut short still
+reads with `mcap.reader.make_reader(...).iter_messages()` (the summary at the end is written by
+`close`, which the runtime calls on every exit path). Log times are station wall-clock
+nanoseconds (time.time_ns) so a log lines up with other recordings of the same day.
+
+Threads: one writer (the control loop's thread).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+from mcap.writer import Writer
+
+TOPICS = ("/mocap", "/estimate", "/command", "/telemetry", "/truth", "/events")
+
+
+def _clean(value: Any) -> Any:
+    """JSON-ready: numpy arrays to lists, non-finite floats to None (JSON has no NaN)."""
+    if hasattr(value, "tolist"):
+        value = value.tolist()
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    return value
+
+
+class FlightLog:
+    """An open MCAP file with the channels of TOPICS; `write(topic, record)` appends one record."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self._file = open(self.path, "wb")  # noqa: SIM115 - closed by close(), on every exit path
+        self._writer = Writer(self._file, use_chunking=False)
+        self._writer.start(profile="", library="rgblimp-station")
+        schema = self._writer.register_schema(name="json", encoding="jsonschema", data=b"{}")
+        self._channels = {
+            topic: self._writer.register_channel(
+                topic=topic, message_encoding="json", schema_id=schema
+            )
+            for topic in TOPICS
+        }
+        self.counts: Counter[str] = Counter()
+        self.closed = False
+
+    def write(self, topic: str, record: dict[str, Any]) -> None:
+        if self.closed:
+            return
+        now_ns = time.time_ns()
+        data = json.dumps(_clean(record), separators=(",", ":")).encode()
+        self._writer.add_message(
+            self._channels[topic],
+            log_time=now_ns,
+            data=data,
+            publish_time=now_ns,
+            sequence=self.counts[topic],
+        )
+        self.counts[topic] += 1
+
+    def flush(self) -> None:
+        if not self.closed:
+            self._file.flush()
+
+    def close(self) -> None:
+        """Write the summary and close the file (idempotent)."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self._writer.finish()
+        finally:
+            self._file.close()
+
+
+def read_log(path: str | Path) -> dict[str, list[dict[str, Any]]]:
+    """Every record of a flight log by topic, in order (for tests and post-flight scripts)."""
+    from mcap.reader import make_reader
+
+    records: dict[str, list[dict[str, Any]]] = {topic: [] for topic in TOPICS}
+    with open(path, "rb") as handle:
+        for _schema, channel, message in make_reader(handle).iter_messages():
+            records.setdefault(channel.topic, []).append(json.loads(message.data))
+    return records

@@ -1,0 +1,241 @@
+"""The station's flight state machine: pure and clock-free (times are passed in, in seconds).
+
+    DISCONNECTED --Identity--> CONNECTED --rates in band--> READY --arm (device ARMED)--> ARMED
+    ARMED --release (device RELEASED)--> FLYING --flight over--> ENDED
+    every state --abort (operator, safety, device)--> ABORTED, latched until `reset_abort` while the
+    device is disarmed (DISARMED or ABORTED)
+
+CONNECTED is "connected but not ready": `readiness_reasons` says in words why (heartbeat,
+telemetry or mocap rate outside its band, link silent). Arming is refused unless READY, with
+the reason. The device's own state (from Telemetry) confirms ARMED and FLYING, and a device that
+reports ABORTED, disarms itself in flight or reboots in flight latches ABORTED here too.
+
+Operator intents (`Intent`) are plain values the dashboard or a script enqueues; the runtime
+applies them on its loop thread with `apply_intent`, which returns a `Decision` (accepted, and the
+reason when refused) and never touches a socket: the runtime sends what the decision asks for.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections import deque
+from dataclasses import dataclass
+
+from firmware_protocol.messages import DeviceState
+from firmware_protocol.timing import (
+    DEVICE_HEARTBEAT_PERIOD_MS,
+    LINK_LOST_MS,
+    TELEMETRY_PERIOD_MS,
+)
+
+MOCAP_RATE_HZ = 60.0
+
+
+class FlightState(enum.Enum):
+    DISCONNECTED = "DISCONNECTED"
+    CONNECTED = "CONNECTED"
+    READY = "READY"
+    ARMED = "ARMED"
+    FLYING = "FLYING"
+    ENDED = "ENDED"
+    ABORTED = "ABORTED"
+
+
+class IntentKind(enum.Enum):
+    ARM = "arm"
+    RELEASE = "release"
+    ABORT = "abort"
+    RESET_ABORT = "reset-abort"
+    MODE = "mode"
+
+
+@dataclass(frozen=True)
+class Intent:
+    """An operator's request; `value` is the controller name for MODE, the reason for ABORT."""
+
+    kind: IntentKind
+    value: str = ""
+
+
+@dataclass(frozen=True)
+class Decision:
+    accepted: bool
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class RateBand:
+    """Acceptable received rate of one stream, Hz (half to twice the nominal by default)."""
+
+    name: str
+    low_hz: float
+    high_hz: float
+
+    @classmethod
+    def around(cls, name: str, nominal_hz: float) -> RateBand:
+        return cls(name, 0.5 * nominal_hz, 2.0 * nominal_hz)
+
+
+DEFAULT_BANDS = (
+    RateBand.around("device heartbeat", 1000 / DEVICE_HEARTBEAT_PERIOD_MS),
+    RateBand.around("telemetry", 1000 / TELEMETRY_PERIOD_MS),
+    RateBand.around("mocap", MOCAP_RATE_HZ),
+)
+
+
+class RateWindow:
+    """Arrivals in the last `window_s` seconds, as a rate (Hz); times are the caller's."""
+
+    def __init__(self, window_s: float = 1.0) -> None:
+        self.window_s = window_s
+        self._times: deque[float] = deque()
+        self.started_s: float | None = None
+
+    def add(self, t_s: float) -> None:
+        if self.started_s is None:
+            self.started_s = t_s
+        self._times.append(t_s)
+
+    def rate_hz(self, t_s: float) -> float:
+        times = self._times
+        while times and times[0] <= t_s - self.window_s:
+            times.popleft()
+        return len(times) / self.window_s
+
+
+def readiness_reasons(rates_hz: dict[str, float], bands: tuple[RateBand, ...]) -> list[str]:
+    """Why the vehicle is not ready, in words; empty when every rate is inside its band."""
+    reasons = []
+    for band in bands:
+        rate = rates_hz.get(band.name, 0.0)
+        if rate <= 0.0:
+            reasons.append(f"no {band.name} received in the last second")
+        elif not band.low_hz <= rate <= band.high_hz:
+            reasons.append(
+                f"{band.name} at {rate:.0f} Hz, outside {band.low_hz:.0f}-{band.high_hz:.0f} Hz"
+            )
+    return reasons
+
+
+_DISARMED_ON_DEVICE = (DeviceState.DISARMED, DeviceState.ABORTED)
+
+
+class FlightStateMachine:
+    """See the module docstring. Call the `on_*` inputs and `apply_intent` from one thread."""
+
+    def __init__(self, bands: tuple[RateBand, ...] = DEFAULT_BANDS) -> None:
+        self.bands = bands
+        self.state = FlightState.DISCONNECTED
+        self.reasons: list[str] = ["no Identity from the device yet"]
+        self.abort_reason = ""
+        self.end_reason = ""
+        self.boot_id: int | None = None
+        self.device_state: DeviceState | None = None
+        self.mode = ""
+        self.events: list[tuple[float, str]] = []
+        """(t_s, what happened) in order; the runtime logs and shows them."""
+
+    # -- inputs ----------------------------------------------------------------------------------
+    def on_identity(self, boot_id: int, t_s: float) -> None:
+        if self.boot_id is not None and boot_id != self.boot_id:
+            self._event(t_s, f"device rebooted (boot id {self.boot_id} -> {boot_id})")
+            if self.state in (FlightState.ARMED, FlightState.FLYING):
+                self._abort(t_s, "the device rebooted during the flight")
+            elif self.state is not FlightState.ABORTED:
+                self._go(t_s, FlightState.CONNECTED)
+        elif self.state is FlightState.DISCONNECTED:
+            self._go(t_s, FlightState.CONNECTED)
+        self.boot_id = boot_id
+
+    def on_device_state(self, device_state: DeviceState, t_s: float) -> None:
+        """The state a Telemetry frame reports."""
+        self.device_state = device_state
+        s = self.state
+        if device_state is DeviceState.ABORTED and s is not FlightState.ABORTED:
+            self._abort(t_s, "the device reports ABORTED")
+        elif s is FlightState.READY and device_state is DeviceState.ARMED:
+            self._go(t_s, FlightState.ARMED)
+        elif s in (FlightState.READY, FlightState.ARMED) and device_state is DeviceState.RELEASED:
+            self._go(t_s, FlightState.FLYING)
+        elif s in (FlightState.ARMED, FlightState.FLYING) and device_state in _DISARMED_ON_DEVICE:
+            self._abort(t_s, "the device disarmed itself (watchdog: link or heartbeat lost)")
+
+    def on_rates(self, rates_hz: dict[str, float], link_age_s: float, t_s: float) -> None:
+        """Stream rates over the last second and the age of the newest device frame."""
+        reasons = readiness_reasons(rates_hz, self.bands)
+        if link_age_s * 1000 >= LINK_LOST_MS:
+            if math.isfinite(link_age_s):
+                reasons.insert(0, f"device link lost: nothing received for {link_age_s:.1f} s")
+            else:
+                reasons.insert(0, "nothing received from the device yet")
+            if self.state is FlightState.CONNECTED or self.state is FlightState.READY:
+                self._go(t_s, FlightState.DISCONNECTED)
+            elif self.state in (FlightState.ARMED, FlightState.FLYING):
+                self._abort(t_s, reasons[0])
+        self.reasons = reasons
+        if self.state is FlightState.CONNECTED and not reasons:
+            self._go(t_s, FlightState.READY)
+        elif self.state is FlightState.READY and reasons:
+            self._go(t_s, FlightState.CONNECTED)
+
+    def end_flight(self, reason: str, t_s: float) -> None:
+        if self.state is FlightState.FLYING:
+            self.end_reason = reason
+            self._go(t_s, FlightState.ENDED, reason)
+
+    def abort(self, reason: str, t_s: float) -> None:
+        """A safety abort (or any caller's): works from every state, latches."""
+        if self.state is not FlightState.ABORTED:
+            self._abort(t_s, reason)
+
+    # -- operator intents ------------------------------------------------------------------------
+    def apply_intent(self, intent: Intent, t_s: float) -> Decision:
+        kind, s = intent.kind, self.state
+        if kind is IntentKind.ABORT:
+            self.abort(intent.value or "operator abort", t_s)
+            return Decision(True)
+        if kind is IntentKind.ARM:
+            if s is not FlightState.READY:
+                why = "; ".join(self.reasons) or f"state is {s.value}"
+                if s is FlightState.ABORTED:
+                    why = f"abort latched ({self.abort_reason}); reset it first"
+                return self._refuse(t_s, f"arm refused: not READY ({why})")
+            return Decision(True)
+        if kind is IntentKind.RELEASE:
+            if s is not FlightState.ARMED:
+                return self._refuse(t_s, f"release refused: state is {s.value}, not ARMED")
+            return Decision(True)
+        if kind is IntentKind.RESET_ABORT:
+            if s is not FlightState.ABORTED:
+                return self._refuse(t_s, f"reset refused: nothing to reset (state {s.value})")
+            if self.device_state not in (None, *_DISARMED_ON_DEVICE):
+                return self._refuse(t_s, "reset refused: the device is not disarmed")
+            self.abort_reason = ""
+            connected = self.boot_id is not None
+            self._go(t_s, FlightState.CONNECTED if connected else FlightState.DISCONNECTED)
+            return Decision(True)
+        if kind is IntentKind.MODE:
+            if s in (FlightState.ARMED, FlightState.FLYING):
+                return self._refuse(t_s, f"mode change refused while {s.value}")
+            self.mode = intent.value
+            self._event(t_s, f"controller mode {intent.value}")
+            return Decision(True)
+        return self._refuse(t_s, f"unknown intent {intent}")
+
+    # -- internals -------------------------------------------------------------------------------
+    def _abort(self, t_s: float, reason: str) -> None:
+        self.abort_reason = reason
+        self._go(t_s, FlightState.ABORTED, reason)
+
+    def _go(self, t_s: float, state: FlightState, why: str = "") -> None:
+        if state is not self.state:
+            self._event(t_s, f"{self.state.value} -> {state.value}" + (f": {why}" if why else ""))
+            self.state = state
+
+    def _refuse(self, t_s: float, reason: str) -> Decision:
+        self._event(t_s, reason)
+        return Decision(False, reason)
+
+    def _event(self, t_s: float, text: str) -> None:
+        self.events.append((t_s, text))
