@@ -48,8 +48,10 @@ class SolverSettings:
     """fast back end: HPIPM interior-point iterations per QP."""
     soft_bound_l1: float = 1000.0
     """fast back end: exact (L1) penalty on state-bound violations, per unit of violation."""
-    soft_bound_l2: float = 1000.0
-    """fast back end: quadratic penalty on state-bound violations, per unit²."""
+    soft_bound_l2: float = 1e6
+    """fast back end: quadratic penalty on state-bound violations, per unit² (the MHE's only
+    penalty: a bound the poses contradict is then exceeded by about multiplier / 2e6, e.g.
+    0.03 m/s for the speed bound in a tailwind)."""
     ipopt_max_iter: int = 3000
     """reference back end: IPOPT iteration limit (IPOPT's default)."""
     ipopt_tol: float = 1e-8
@@ -79,6 +81,11 @@ class MheSettings:
     """Use the controller model's α/β saturation. Off for the estimator: beyond the fits'
     range the saturated model has no sensitivity to the wind (a strong crosswind would be
     unobservable) and its kinks (fmin/fmax) stall IPOPT (3000 iterations, measured)."""
+    bound_speed: bool = False
+    """Apply the paper's speed bounds (0 ≤ v_x ≤ 1.5, |v_y|, |v_z| ≤ 1.5) in the estimator too.
+    Off by default: v_b is ground-relative, so a tailwind over 0.5 m/s at 1 m/s airspeed
+    takes the truth past 1.5 m/s and a bounded estimator then misreads the wind (measured:
+    0.45 m/s error). The attitude bounds (|e| ≤ 90°) always apply."""
     pose_gate_m: float = 0.5
     """A pose whose position jumps more than this from the last accepted one is a glitch."""
     pose_gate_rad: float = 0.5
@@ -121,6 +128,14 @@ def state_bounds(params: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
     lo_v, hi_v = lim.forward_speed_range_mps
     s, e = lim.lateral_speed_limit_mps, lim.euler_limit_rad
     return np.array([lo_v, -s, -s, -e, -e, -e]), np.array([hi_v, s, s, e, e, e])
+
+
+def mhe_state_bounds(params: VehicleParams, settings: MheSettings) -> tuple[np.ndarray, np.ndarray]:
+    """The MHE's bounds of the `BOUNDED_STATES`: the attitude always, the speeds if asked."""
+    lb, ub = state_bounds(params)
+    if not settings.bound_speed:
+        lb[:3], ub[:3] = -np.inf, np.inf
+    return lb, ub
 
 
 def input_rate_weights_si(settings: MpcSettings, params: VehicleParams) -> np.ndarray:

@@ -45,9 +45,11 @@ def _ipopt_options(s: SolverSettings) -> dict:
     }
 
 
-def _state_bound_vectors(params: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
+def _state_bound_vectors(
+    params: VehicleParams, mhe: MheSettings | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     lb, ub = np.full(NX, -np.inf), np.full(NX, np.inf)
-    lo, hi = ocp.state_bounds(params)
+    lo, hi = ocp.state_bounds(params) if mhe is None else ocp.mhe_state_bounds(params, mhe)
     lb[list(BOUNDED_STATES)], ub[list(BOUNDED_STATES)] = lo, hi
     return lb, ub
 
@@ -167,7 +169,7 @@ class DompcMhe:
             P_v=p_v,
             P_p=settings.wind_prior_weight * np.eye(NW),
         )
-        lb, ub = _state_bound_vectors(params)
+        lb, ub = _state_bound_vectors(params, settings)
         mhe.bounds["lower", "_x", "x"] = lb
         mhe.bounds["upper", "_x", "x"] = ub
         self._window: MheWindow | None = None

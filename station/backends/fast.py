@@ -17,7 +17,7 @@ import numpy as np
 from station import ocp
 from station.backends.condensed import mhe_trajectory, mpc_trajectory
 from station.backends.shooting import box_qp
-from station.backends.soft import mhe_soft_solver, mpc_soft_solver
+from station.backends.soft import mpc_soft_solver
 from station.backends.types import MheSolution, MheWindow, MpcSolution
 from station.model import NU, NW, NX, POSE_SIZE
 from station.ocp import BOUNDED_STATES, MheSettings, MpcSettings
@@ -26,6 +26,7 @@ from station.vehicle import GF_TO_N, VehicleParams
 _BOUND_TOL = 1e-9
 _CONVERGED_STEP = 1e-9
 _BACKTRACKS = 30
+_PENALTY_ROUNDS = 10
 
 
 def _violates_bounds(x: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> bool:
@@ -178,9 +179,9 @@ class FastMhe:
         step = ocp.discrete_step(
             params, settings.dt_s, settings.rk4_substeps, saturate=settings.saturate_aero
         )
-        self.soft = mhe_soft_solver(params, settings, step)
+        self.penalty = settings.solver.soft_bound_l2
         self.pu = ocp.mhe_pose_weights(settings)
-        self.lb, self.ub = ocp.state_bounds(params)
+        self.lb, self.ub = ocp.mhe_state_bounds(params, settings)
         self.prior_w = np.r_[
             [settings.arrival_state_weight] * NX, [settings.wind_prior_weight] * NW
         ]
@@ -219,7 +220,7 @@ class FastMhe:
                 break
             x_lin = xs + (s @ delta).reshape(n + 1, NX).T
             if _violates_bounds(x_lin.T, self.lb, self.ub):
-                return self._soft_step(xs.copy(), theta, window)
+                delta, x_lin, status = self._penalised_step(xs, h, grad, s, delta, x_lin)
             if n_iter > 1:  # iterating to convergence: backtrack on the true cost
                 delta, x_lin = self._line_search(theta, delta, window, xs.copy(), x_lin)
             theta = theta + delta
@@ -227,7 +228,7 @@ class FastMhe:
                 break
         if not ok or x_lin is None:
             return MheSolution(np.zeros((n + 1, NX)), np.zeros(NW), done, False, status)
-        return MheSolution(x_lin.T.copy(), theta[NX:].copy(), done, True, "ok")
+        return MheSolution(x_lin.T.copy(), theta[NX:].copy(), done, True, status)
 
     def cost(self, theta: np.ndarray, xs: np.ndarray, window: MheWindow) -> float:
         st = self.settings
@@ -249,14 +250,30 @@ class FastMhe:
             t *= 0.5
         return 0.0 * delta, xs
 
-    def _soft_step(self, xs: np.ndarray, theta: np.ndarray, window: MheWindow) -> MheSolution:
+    def _penalised_step(self, xs, h, grad, s, delta, x_lin):
+        """The step with the violated state bounds as quadratic penalties (soft bounds).
+
+        Semismooth Newton on ½ρ Σ max(0, violation)²: re-solve with the rows that the current
+        step violates until that set stops changing (15 unknowns: each solve is tiny).
+        """
         n = self.settings.horizon
-        z = np.vstack([xs, np.tile(theta[NX:, None], (1, n + 1))])
-        cost_params = np.concatenate(
-            [window.x_prior, window.wind_prior, window.poses.ravel(), window.weights]
-        )
-        r = self.soft.step(z, np.zeros((0, n)), window.inputs.T, cost_params, z[:, 0])
-        status = "ok (state bound softened)" if r.success else f"soft QP failed: {r.status}"
-        return MheSolution(
-            r.z[:NX].T.copy(), r.z[NX:, -1].copy(), r.qp_iterations, r.success, status
-        )
+        cols = np.array(BOUNDED_STATES)
+        s3 = s.reshape(n + 1, NX, NX + NW)[1:, cols, :]  # (n, 6, 15) rows of x_1..x_n
+        active = None
+        for _ in range(_PENALTY_ROUNDS):
+            sel = x_lin[cols, 1:].T  # (n, 6)
+            upper, lower = sel > self.ub, sel < self.lb
+            now = np.concatenate([upper.ravel(), lower.ravel()])
+            if active is not None and np.array_equal(now, active):
+                break
+            active = now
+            rows_u, rows_l = s3[upper], s3[lower]
+            base_u = (xs[cols, 1:].T - self.ub)[upper]
+            base_l = (xs[cols, 1:].T - self.lb)[lower]
+            c = np.vstack([rows_u, rows_l])
+            d = np.concatenate([base_u, base_l])
+            h_pen = h + self.penalty * c.T @ c
+            g_pen = grad + self.penalty * c.T @ d
+            delta = np.linalg.solve(h_pen, -g_pen)
+            x_lin = xs + (s @ delta).reshape(n + 1, NX).T
+        return delta, x_lin, "ok (state bound softened)"

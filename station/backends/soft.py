@@ -1,9 +1,9 @@
-"""The MHE and MPC as `StagedProblem`s with soft state bounds: the fast back ends' fallback.
+"""The MPC as a `StagedProblem` with soft state bounds: the fast MPC's fallback.
 
 Used when the condensed Gauss-Newton step (without state bounds) would leave a state bound; the
 multiple-shooting QP here carries the bounds as soft constraints (L1 + L2 slack penalty) so it is
-always feasible. MPC: stage state z = [x, u_{k−1}] keeps the input-rate cost inside a stage;
-MHE: z = [x, v_w] with v_w' = v_w, the applied inputs as stage parameters.
+always feasible. Stage state z = [x, u_{k−1}] keeps the input-rate cost inside a stage. (The
+MHE, with 15 unknowns, softens its bounds in the condensed step itself.)
 
 Evaluated in CasADi's virtual machine, not compiled: it runs only on the rare ticks where a bound
 would be left, and compiling it would double the first build.
@@ -16,8 +16,8 @@ import numpy as np
 
 from station import ocp
 from station.backends.rti import RtiSolver, StagedProblem
-from station.model import NU, NW, NX, POSE_SIZE
-from station.ocp import MheSettings, MpcSettings
+from station.model import NU, NW, NX
+from station.ocp import MpcSettings
 from station.vehicle import VehicleParams
 
 
@@ -49,46 +49,6 @@ def mpc_soft_solver(params: VehicleParams, settings: MpcSettings, step: ca.Funct
         u_lo=u_lo,
         u_hi=u_hi,
         fix_first_state=True,
-        soft_l1=s.soft_bound_l1,
-        soft_l2=s.soft_bound_l2,
-    )
-    return RtiSolver(problem, use_codegen=False, qp_max_iter=s.qp_max_iter)
-
-
-def mhe_soft_solver(params: VehicleParams, settings: MheSettings, step: ca.Function) -> RtiSolver:
-    s, n = settings.solver, settings.horizon
-    z, u, p = ca.SX.sym("z", NX + NW), ca.SX.sym("u", 0), ca.SX.sym("p", NU)
-    dynamics = ca.Function("mhe_phi", [z, u, p], [ca.vertcat(step(z[:NX], p, z[NX:]), z[NX:])])
-
-    pu = ca.DM(ocp.mhe_pose_weights(settings))
-
-    def cost(zs: list[ca.SX], _us: list[ca.SX], cp: ca.SX) -> ca.SX:
-        x_prior, w_prior = cp[:NX], cp[NX : NX + NW]
-        poses = ca.reshape(cp[NX + NW : NX + NW + POSE_SIZE * n], POSE_SIZE, n)
-        weights = cp[NX + NW + POSE_SIZE * n :]
-        total = settings.arrival_state_weight * ca.sumsqr(zs[0][:NX] - x_prior)
-        total += settings.wind_prior_weight * ca.sumsqr(zs[0][NX:] - w_prior)
-        for k in range(1, n + 1):
-            r = poses[:, k - 1] - zs[k][:POSE_SIZE]
-            total += weights[k - 1] * ca.dot(pu * r, r)
-        return total
-
-    lb, ub = ocp.state_bounds(params)
-    problem = StagedProblem(
-        name=f"mhe_soft_n{n}",
-        horizon=n,
-        nz=NX + NW,
-        nu=0,
-        n_stage_param=NU,
-        n_cost_param=NX + NW + POSE_SIZE * n + n,
-        dynamics=dynamics,
-        cost=cost,
-        bounded=ocp.BOUNDED_STATES,
-        lb=lb,
-        ub=ub,
-        u_lo=np.zeros(0),
-        u_hi=np.zeros(0),
-        fix_first_state=False,
         soft_l1=s.soft_bound_l1,
         soft_l2=s.soft_bound_l2,
     )

@@ -87,3 +87,23 @@ def test_a_glitched_pose_is_rejected_and_a_real_jump_restarts(params, mhe):
     assert "restarted" in " ".join(r.stats.status for r in results)
     assert results[-1].stats.success
     assert abs(results[-1].x[0] - moved[0]) < 0.05
+
+
+def test_the_paper_speed_bound_is_softened_and_held(params):
+    # A 1 m/s tailwind takes the ground-relative forward speed to about 2 m/s: with the
+    # paper's bound v_x ≤ 1.5 switched on, the estimate is held near the bound (a quadratic
+    # penalty of 1e6: here about 0.03 m/s over it, against 5e6-weighted poses).
+    mhe = Mhe(params, MheSettings(bound_speed=True))
+    mhe.setup()
+    statuses = []
+    original = mhe.step
+
+    def step(*args):
+        est = original(*args)
+        statuses.append(est.stats.status)
+        return est
+
+    mhe.step = step
+    rec = fly(params, mhe, ConstantCommand(), ModelFlight(duration_s=3.0, wind_ned_mps=(1, 0, 0)))
+    assert any("softened" in s for s in statuses)
+    assert rec.x_hat[:, 6].max() < 1.55 and rec.x_true[:, 6].max() > 1.8

@@ -105,3 +105,13 @@ def test_absurd_state_gives_a_finite_command_within_bounds(params, mpc):
         out = mpc.step(_estimate(x), 0.0)
         assert np.all(np.isfinite(out.u))
         assert np.all(out.u >= lo) and np.all(out.u <= hi)
+
+
+def test_a_plan_that_would_leave_a_state_bound_is_softened(params, mpc):
+    # Pitching up at 2 rad/s from 80°: unconstrained, the plan would pass θ = 90°.
+    x = np.zeros(12)
+    x[2], x[4], x[6], x[10] = -1.5, 1.4, 1.0, 2.0
+    out = mpc.step(_estimate(x), 0.0)
+    assert out.stats.success and "softened" in out.stats.status
+    assert out.predicted_x is not None
+    assert out.predicted_x[:, 4].max() <= np.pi / 2 + 1e-3
