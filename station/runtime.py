@@ -82,6 +82,18 @@ class StationConfig:
     limits: SafetyLimits = field(default_factory=SafetyLimits)
 
 
+@dataclass(frozen=True)
+class FlightSample:
+    """One control tick of a released flight, for the flight's report and metrics."""
+
+    t_s: float
+    """Since the release."""
+    x: np.ndarray
+    """(12,) SI, NED: pose as measured by mocap, rates and velocities as estimated."""
+    u: np.ndarray
+    controlled: bool
+
+
 def controller_pair_name(name: str) -> str:
     return CONTROLLER_ALIASES.get(name, name)
 
@@ -116,7 +128,7 @@ class StationRuntime:
         self._building: tuple[str, threading.Thread, list] | None = None
         self.counters: Counter[str] = Counter()
         self.jitter_ms: deque[float] = deque(maxlen=20_000)
-        self.track: list[dict[str, float]] = []
+        self.track: list[FlightSample] = []
         self.exit_reason = ""
         self.loop_cpu_s = 0.0
         self.loop_wall_s = 0.0
@@ -139,6 +151,10 @@ class StationRuntime:
             raise
         self._thread = threading.Thread(target=self._run, name="station-loop", daemon=True)
         self._thread.start()
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
 
     def submit(self, intent: Intent) -> None:
         """Queue an operator intent (any thread; applied on the loop's next tick)."""
@@ -426,11 +442,11 @@ class StationRuntime:
         self._send_setpoint(u, record)
         p = self._input.pose_ned
         if p is not None:
+            x = np.array(estimate.x, dtype=float)
+            x[:6] = p  # positions and angles as measured, rates as estimated
             self.track.append(
-                {"t_s": t_flight, "x_m": p[0], "y_m": p[1], "altitude_m": -p[2],
-                 "heading_deg": math.degrees(p[5]),
-                 "speed_mps": float(np.linalg.norm(np.asarray(estimate.x)[6:9]))},
-            )  # fmt: skip
+                FlightSample(t_flight, x, np.array(u, dtype=float), record["phase"] == "control")
+            )
 
     def _send_setpoint(self, u: np.ndarray, record: dict[str, Any]) -> None:
         thrust_gf, dx_mm, dy_mm = to_setpoint_units(u)

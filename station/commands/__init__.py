@@ -14,6 +14,7 @@ from station.commands import (
     device_emulator,
     fly,
     keygen,
+    station,
     validate_model,
     zenoh_router,
 )
@@ -28,4 +29,5 @@ COMMANDS: list = [
     compare,
     device_emulator,
     bench_emulator,
+    station,
 ]

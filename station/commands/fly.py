@@ -1,8 +1,15 @@
 """`rgblimp fly`: fly the emulated blimp through the paper's experiment and say where it went.
 
-The flight runs in lockstep (station.lockstep): the plant with its actuator dynamics, the chosen
-wind, the mocap emulator, the station's estimator and controller. It prints the track once a
-second and the outcome; `--json` prints the same as one document.
+By default the flight is REAL-TIME, the product's main job end to end: a temporary key, the device
+emulator (`rgblimp device-emulator --realtime`, a child process on free loopback ports, with its
+mocap and ground-truth streams), the real-time station (station/runtime.py) against it over UDP
+and the live dashboard (ui/dashboard.py; its URL is printed). Once the vehicle is READY the
+station arms and releases it (`--manual`: wait for the operator's buttons), flies until |y| ≥ 2 m
+(a safety abort), x ≥ 6 m, the floor or `--duration`, prints the track, keeps the dashboard up for
+`--linger` seconds and shuts everything down (child ended, links closed, log flushed).
+
+`--lockstep` flies the same estimator and controller against the plant in simulated time
+(station.lockstep), far faster than real time, with the same printed track and JSON.
 """
 
 from __future__ import annotations
@@ -10,57 +17,74 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
+from dataclasses import replace
 
 import numpy as np
 
+from sim_device.wind import parse_wind_scenario
+from station.commands.station import add_live_arguments, start_live, summary, wait_live
+from station.emulated_vehicle import EmulatedVehicle
 from station.errors import UserError
-from station.lockstep import FlightResult, FlightSettings, run_flight
-from station.open_loop import OpenLoopController
-from station.pid import PidController
-from station.pose_filter import PoseFilterEstimator
+from station.flight_metrics import FlightMetrics, flight_metrics
+from station.lockstep import FlightSettings, run_flight
+from station.pairs import make_pair
+from station.runtime import StationConfig, controller_pair_name
 from station.vehicle import load_vehicle
 
-CONTROLLERS = ("open-loop", "pid")
+CONTROLLERS = ("open-loop", "pid", "mhe-mpc")
+START_ALTITUDE_M = 1.5
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "fly",
-        help="fly the emulated blimp along the arena and print where it went",
+        help="fly the emulated blimp in real time with the live dashboard; print where it went",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--vehicle", default="rgblimp-q", help="vehicle name or .toml (rgblimp-q)")
-    p.add_argument("--controller", choices=CONTROLLERS, default="open-loop")
+    p.add_argument(
+        "--lockstep", action="store_true", help="simulated time instead (no emulator, no dashboard)"
+    )
+    p.add_argument(
+        "--controller",
+        choices=CONTROLLERS,
+        default=None,
+        help="mhe-mpc (real-time default), pid, open-loop (lockstep default)",
+    )
     p.add_argument(
         "--wind", default="calm", help="calm, headwind-1.0, crosswind-0.5, uniform:vx,vy,vz"
     )
     p.add_argument("--duration", type=float, default=12.0, help="time limit, s (12)")
     p.add_argument("--seed", type=int, default=0, help="seeds turbulence and mocap noise")
     p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.add_argument(
+        "--manual", action="store_true", help="wait for the operator's Arm and Release buttons"
+    )
+    p.add_argument(
+        "--linger",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="keep the dashboard up S seconds after the flight (5; 0 to exit at once)",
+    )
+    add_live_arguments(p)
     p.set_defaults(run=run)
 
 
-def _build(name: str, params):
-    if name == "pid":
-        return PoseFilterEstimator(), PidController(params)
-    return PoseFilterEstimator(), OpenLoopController(params)
-
-
-def _track(result: FlightResult, every_s: float = 1.0) -> list[dict[str, float]]:
+def _track(t_s: np.ndarray, x: np.ndarray, every_s: float = 1.0) -> list[dict[str, float]]:
     rows, next_t = [], 0.0
-    last = len(result.t_s) - 1
-    for k, t in enumerate(result.t_s):
+    last = len(t_s) - 1
+    for k, t in enumerate(t_s):
         if t + 1e-9 >= next_t or k == last:
-            x = result.x_true[k]
             rows.append(
                 {
                     "t_s": round(float(t), 3),
-                    "x_m": float(x[0]),
-                    "y_m": float(x[1]),
-                    "altitude_m": float(-x[2]),
-                    "heading_deg": math.degrees(float(x[5])),
-                    "speed_mps": float(np.linalg.norm(x[6:9])),
+                    "x_m": float(x[k][0]),
+                    "y_m": float(x[k][1]),
+                    "altitude_m": float(-x[k][2]),
+                    "heading_deg": math.degrees(float(x[k][5])),
+                    "speed_mps": float(np.linalg.norm(x[k][6:9])),
                 }
             )
             next_t += every_s
@@ -70,41 +94,131 @@ def _track(result: FlightResult, every_s: float = 1.0) -> list[dict[str, float]]
 def run(args: argparse.Namespace) -> int:
     if not args.duration > 0:
         raise UserError(f"--duration must be positive, got {args.duration}")
+    if args.linger < 0:
+        raise UserError(f"--linger must be ≥ 0, got {args.linger}")
     params = load_vehicle(args.vehicle)
     if params.arm is None:
         raise UserError(f"vehicle {params.name!r} has no continuum arm; fly needs one (rgblimp-q)")
+    if args.lockstep:
+        args.controller = args.controller or "open-loop"
+        report = _fly_lockstep(args, params)
+    else:
+        args.controller = args.controller or "mhe-mpc"
+        try:  # worded here, before a child process starts
+            parse_wind_scenario(args.wind, seed=args.seed)
+        except ValueError as exc:
+            raise UserError(f"--wind: {exc}") from None
+        report = _fly_realtime(args)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        _print_report(report)
+    return 0
+
+
+def _fly_lockstep(args: argparse.Namespace, params) -> dict:
     try:
         settings = FlightSettings(wind=args.wind, time_limit_s=args.duration, seed=args.seed)
-        estimator, controller = _build(args.controller, params)
+        estimator, controller = make_pair(controller_pair_name(args.controller), params)
         estimator.setup()
         controller.setup()
         result = run_flight(params, estimator, controller, settings)
     except ValueError as exc:  # a bad wind scenario or setting, worded by its module
         raise UserError(str(exc)) from None
-    track = _track(result)
-    report = {
+    return {
         "vehicle": params.name,
         "controller": args.controller,
         "wind": args.wind,
         "exit_reason": result.exit_reason,
-        "track": track,
+        "track": _track(result.t_s, result.x_true),
         "metrics": result.metrics.as_dict(),
     }
-    if args.json:
-        print(json.dumps(report, indent=2))
-        return 0
-    print(f"{params.name}, {args.controller}, wind {args.wind}: released at x = 0, 1.5 m up")
+
+
+def _fly_realtime(args: argparse.Namespace) -> dict:
+    human = sys.stderr if args.json else sys.stdout
+    with EmulatedVehicle(wind=args.wind, seed=args.seed, vehicle=args.vehicle) as vehicle:
+        config = StationConfig(
+            device_uri=vehicle.device_uri, mocap_uri=vehicle.mocap_uri, key=vehicle.key,
+            truth_uri=vehicle.truth_uri, controller=args.controller, log_path=args.log,
+            max_flight_s=args.duration, auto_fly=not args.manual,
+        )  # fmt: skip
+        runtime, dashboard = start_live(config, args, wind=args.wind)
+        try:
+            if dashboard is not None:
+                print(f"dashboard: {dashboard.url}", file=human, flush=True)
+            _say(human, args, "waiting for READY, then arming and releasing")
+            # Real time is bounded: readiness and arming take a second or two, then the flight.
+            how = wait_live(lambda: runtime.finished.is_set() or not vehicle.running,
+                            args.duration + 60.0)  # fmt: skip
+            if dashboard is not None and args.linger > 0 and how == "done":
+                _say(human, args, f"flight over; dashboard up for {args.linger:g} s more")
+                wait_live(lambda: False, args.linger)
+        finally:
+            if dashboard is not None:
+                dashboard.stop()
+            runtime.stop()
+            emulator = vehicle.stop()
+    return _realtime_report(args, runtime, emulator)
+
+
+def _say(human, args: argparse.Namespace, text: str) -> None:
+    if not args.json:
+        print(text, file=human, flush=True)
+
+
+def _realtime_report(args: argparse.Namespace, runtime, emulator: dict) -> dict:
+    snap = runtime.snapshot()
+    samples = runtime.track
+    exit_reason = runtime.exit_reason or (snap.abort_reason and "aborted") or "not flown"
+    report = {
+        "vehicle": runtime.params.name,
+        "controller": args.controller,
+        "wind": args.wind,
+        "mode": "realtime",
+        "exit_reason": exit_reason,
+        "track": [],
+        "metrics": {},
+        "station": summary(runtime, args.stats),
+        "emulator": {k: emulator.get(k) for k in ("setpoints_accepted", "mocap_sent", "state")},
+    }
+    if samples:
+        t = np.array([s.t_s for s in samples])
+        x = np.array([s.x for s in samples])
+        u = np.array([s.u for s in samples])
+        controlled = np.array([s.controlled for s in samples], dtype=bool)
+        metrics = flight_metrics(
+            x, u, controlled, START_ALTITUDE_M, runtime.config.control_period_s
+        )
+        metrics = replace(metrics, duration_s=float(t[-1]))
+        report["track"] = _track(t, x)
+        report["metrics"] = metrics.as_dict()
+    return report
+
+
+def _print_report(report: dict) -> None:
+    mode = " (real time)" if report.get("mode") == "realtime" else ""
+    print(
+        f"{report['vehicle']}, {report['controller']}, wind {report['wind']}{mode}:"
+        f" released at x = 0, {START_ALTITUDE_M} m up"
+    )
+    track = report["track"]
+    if not track:
+        station = report.get("station", {})
+        print(f"not flown: state {station.get('state')} {station.get('abort_reason', '')}")
+        return
     print(f"{'t s':>6} {'x m':>7} {'y m':>7} {'alt m':>7} {'head deg':>9} {'V m/s':>6}")
     for r in track:
         print(
             f"{r['t_s']:6.1f} {r['x_m']:7.2f} {r['y_m']:7.2f} {r['altitude_m']:7.2f}"
             f" {r['heading_deg']:9.1f} {r['speed_mps']:6.2f}"
         )
-    m = result.metrics
+    m = FlightMetrics(**report["metrics"])
     end = track[-1]
     print(
-        f"ended after {m.duration_s:.1f} s ({result.exit_reason}) at x = {end['x_m']:.2f} m,"
+        f"ended after {m.duration_s:.1f} s ({report['exit_reason']}) at x = {end['x_m']:.2f} m,"
         f" y = {end['y_m']:+.2f} m, altitude {end['altitude_m']:.2f} m;"
         f" RMSE y {m.rmse_y_m:.2f} m, RMSE heading {m.rmse_psi_deg:.1f} deg"
     )
-    return 0
+    if "station" in report and report["station"].get("loop"):
+        print(f"control loop: {report['station']['loop']}")

@@ -1,4 +1,4 @@
-"""`rgblimp fly`, the README's main job, flies the emulated blimp and reports where it went."""
+"""`rgblimp fly --lockstep` (the simulated-time path of the README's main job) and fly's errors."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ def _rgblimp(*args: str) -> subprocess.CompletedProcess:
 
 
 def test_fly_prints_a_track_that_moves_forward():
-    result = _rgblimp("fly", "--duration", "4", "--json")
+    result = _rgblimp("fly", "--lockstep", "--duration", "4", "--json")
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     assert report["vehicle"] == "rgblimp-q" and report["controller"] == "open-loop"
@@ -26,14 +26,15 @@ def test_fly_prints_a_track_that_moves_forward():
 
 
 def test_fly_text_output_names_where_it_ended():
-    result = _rgblimp("fly", "--duration", "2")
+    result = _rgblimp("fly", "--lockstep", "--duration", "2")
     assert result.returncode == 0, result.stderr
     assert "ended after 2.0 s" in result.stdout and "x = " in result.stdout
 
 
 def test_fly_bad_input_is_a_clear_error_without_traceback():
-    result = _rgblimp("fly", "--wind", "hurricane")
-    assert result.returncode == 2
-    assert "hurricane" in result.stderr and "Traceback" not in result.stderr
-    result = _rgblimp("fly", "--vehicle", "rgblimp")
-    assert result.returncode == 2 and "continuum arm" in result.stderr
+    for mode in ("--lockstep", "--no-dashboard"):  # lockstep, and the real-time default
+        result = _rgblimp("fly", mode, "--wind", "hurricane")
+        assert result.returncode == 2
+        assert "hurricane" in result.stderr and "Traceback" not in result.stderr
+        result = _rgblimp("fly", mode, "--vehicle", "rgblimp")
+        assert result.returncode == 2 and "continuum arm" in result.stderr

@@ -49,6 +49,8 @@ def test_every_room_imports_only_what_design_allows():
             extra = set(allowed)
             if name.startswith(COMPOSITION_ROOT):
                 extra.add("sim_device")
+            if name.startswith("station.commands"):
+                extra.add("ui")  # the CLI (composition root) starts the dashboard
             for imported in _imports(path):
                 top = imported.split(".")[0]
                 if top in PROJECT and top != room and top not in extra:

@@ -1,0 +1,167 @@
+"""`rgblimp station`: the real-time ground station for a vehicle and a mocap stream, with dashboard.
+
+    rgblimp station --device udp://0.0.0.0:0?peer=192.168.4.1:47000 --mocap udp://0.0.0.0:47100 \\
+        --key blimp.key [--controller mhe-mpc|pid|open-loop] [--truth URI] [--log flight.mcap] \\
+        [--dashboard-port 8080] [--dashboard-host 127.0.0.1] [--no-dashboard] [--duration S]
+
+It runs station/runtime.py (40 Hz control, 10 Hz heartbeat, readiness, safety supervisor, flight
+log) and, unless --no-dashboard, the viser dashboard (ui/dashboard.py) on 127.0.0.1:8080; the
+operator arms, releases, aborts and changes the controller there. It runs until Ctrl-C, SIGTERM or
+--duration, then leaves the device safe (Abort in flight, Disarm when armed), closes every link
+and flushes the log. This module is part of the composition root: it wires the dashboard in.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from comms import LinkError
+from firmware_protocol.keys import KeyFileError, load_key
+from station.errors import UserError
+from station.runtime import CONTROLLER_CHOICES, StationConfig, StationRuntime
+from station.vehicle import load_vehicle
+
+
+def add_live_arguments(p: argparse.ArgumentParser) -> None:
+    """Options shared by `station` and the real-time `fly`."""
+    p.add_argument("--vehicle", default="rgblimp-q", help="vehicle name or .toml (rgblimp-q)")
+    p.add_argument("--log", metavar="FILE", help="write every sample to this MCAP flight log")
+    p.add_argument(
+        "--dashboard-port", type=int, default=8080, help="dashboard port (8080; 0 = any)"
+    )
+    p.add_argument(
+        "--dashboard-host",
+        default="127.0.0.1",
+        help="address the dashboard binds (127.0.0.1; 0.0.0.0 exposes it to the network)",
+    )
+    p.add_argument("--no-dashboard", action="store_true", help="run without the dashboard")
+    p.add_argument("--stats", action="store_true", help="add control-loop timing and CPU figures")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "station",
+        help="the real-time ground station for a vehicle and mocap, with the live dashboard",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--device", required=True, metavar="URI", help="device link URI")
+    p.add_argument("--mocap", required=True, metavar="URI", help="mocap datagrams arrive here")
+    p.add_argument("--key", required=True, metavar="FILE", help="the vehicle's protocol key file")
+    p.add_argument("--truth", metavar="URI", help="ground truth from an emulator (optional)")
+    p.add_argument("--controller", choices=CONTROLLER_CHOICES, default="mhe-mpc")
+    p.add_argument("--duration", type=float, default=None, help="stop after S seconds")
+    p.add_argument("--json", action="store_true", help="print one JSON summary on exit")
+    add_live_arguments(p)
+    p.set_defaults(run=run)
+
+
+def start_live(
+    config: StationConfig, args: argparse.Namespace, wind: str | None = None
+) -> tuple[StationRuntime, Any]:
+    """The runtime and (unless --no-dashboard) the dashboard, started; UserError on bad input."""
+    if not 0 <= args.dashboard_port <= 65535:
+        raise UserError(f"--dashboard-port {args.dashboard_port}: expected 0..65535")
+    params = load_vehicle(args.vehicle)
+    if params.arm is None:
+        raise UserError(
+            f"--vehicle {args.vehicle}: the station flies vehicles with a moving-mass arm"
+        )
+    runtime = StationRuntime(config, params)
+    try:
+        runtime.start()
+    except LinkError as exc:
+        raise UserError(f"link: {exc}") from None
+    except OSError as exc:
+        runtime.stop()
+        raise UserError(f"--log {config.log_path}: {exc}") from None
+    dashboard = None
+    if not args.no_dashboard:
+        from ui.dashboard import Dashboard
+
+        dashboard = Dashboard(
+            runtime, host=args.dashboard_host, port=args.dashboard_port,
+            controllers=CONTROLLER_CHOICES[:3], wind=wind,
+        )  # fmt: skip
+        try:
+            dashboard.start()
+        except BaseException:
+            runtime.stop()
+            raise
+    return runtime, dashboard
+
+
+def wait_live(done: Callable[[], bool], duration_s: float | None) -> str:
+    """Block the main thread until `done()`, --duration, Ctrl-C or SIGTERM; says which."""
+    stopping = threading.Event()
+    previous = signal.signal(signal.SIGTERM, lambda *_: stopping.set())
+    start = time.monotonic()
+    try:
+        while not stopping.is_set():
+            if done():
+                return "done"
+            if duration_s is not None and time.monotonic() - start >= duration_s:
+                return "duration"
+            stopping.wait(0.05)
+        return "signal"
+    except KeyboardInterrupt:
+        return "interrupted"
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def summary(runtime: StationRuntime, stats: bool) -> dict[str, Any]:
+    snap = runtime.snapshot()
+    out: dict[str, Any] = {
+        "state": snap.state,
+        "abort_reason": snap.abort_reason,
+        "end_reason": snap.end_reason,
+        "controller": snap.controller,
+        "counters": snap.counters,
+        "link": snap.link,
+        "log": runtime.config.log_path,
+        "error": None if runtime.error is None else repr(runtime.error),
+    }
+    if stats:
+        out["loop"] = runtime.tick_stats()
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        key = load_key(args.key)
+    except KeyFileError as exc:
+        raise UserError(f"--key: {exc}") from None
+    config = StationConfig(
+        device_uri=args.device, mocap_uri=args.mocap, key=key, truth_uri=args.truth,
+        controller=args.controller, log_path=args.log,
+    )  # fmt: skip
+    runtime, dashboard = start_live(config, args)
+    try:
+        if dashboard is not None:
+            print(f"dashboard: {dashboard.url}", flush=True, file=_human(args))
+        wait_live(lambda: not runtime.running, args.duration)
+    finally:
+        if dashboard is not None:
+            dashboard.stop()
+        runtime.stop()
+    result = summary(runtime, args.stats)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(f"station stopped in state {result['state']} {result['abort_reason']}".rstrip())
+        if args.stats:
+            print(f"control loop: {result['loop']}")
+    return 0 if runtime.error is None else 1
+
+
+def _human(args: argparse.Namespace):
+    """Where human-readable progress goes: stderr when stdout carries one JSON document."""
+    return sys.stderr if getattr(args, "json", False) else sys.stdout

@@ -1,0 +1,171 @@
+"""The live dashboard: a viser server showing the station's snapshot and sending operator intents.
+
+    dashboard = Dashboard(runtime, port=8080, controllers=CONTROLLER_CHOICES, wind="calm")
+    dashboard.start()   # binds 127.0.0.1 unless a host is given deliberately
+    print(dashboard.url)
+    ...
+    dashboard.stop()
+
+Threads: viser runs its own server thread; button and dropdown callbacks run on it and only
+enqueue an `Intent` with `station.submit` (never any work). The "dashboard-update" thread reads
+`station.snapshot()` at `update_hz` and moves the scene (ui/scene.py) and the GUI texts; it
+sends a text only when it changed, so an idle dashboard costs little.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import threading
+from collections.abc import Sequence
+from typing import Protocol
+
+import viser
+
+from station.errors import UserError
+from station.flight_state import Intent, IntentKind
+from station.snapshot import StationSnapshot
+from ui.scene import ArenaScene
+
+
+class Station(Protocol):
+    def submit(self, intent: Intent) -> None: ...
+
+    def snapshot(self) -> StationSnapshot: ...
+
+
+def status_markdown(s: StationSnapshot) -> str:
+    lines = [f"## State: {s.state}"]
+    if s.abort_reason:
+        lines.append(f"**Abort latched:** {s.abort_reason}")
+    if s.end_reason:
+        lines.append(f"**Flight ended:** {s.end_reason}")
+    if s.readiness_reasons:
+        lines.append("**Not ready:**")
+        lines += [f"- {r}" for r in s.readiness_reasons]
+    else:
+        lines.append("Readiness: all rates in band")
+    if s.notice:
+        lines.append(f"**Last notice:** {s.notice}")
+    lines.append(f"Device {s.device_id} boot {s.boot_id}: {s.device_state or '?'}"
+                 f" (watchdog {s.watchdog or '?'})")  # fmt: skip
+    return "\n\n".join(lines)
+
+
+def _fmt(values: Sequence[float] | None, unit: str, digits: int = 2) -> str:
+    if values is None:
+        return "–"
+    return ", ".join(f"{v:.{digits}f}" for v in values) + f" {unit}"
+
+
+def telemetry_markdown(s: StationSnapshot) -> str:
+    link = s.link or {}
+    rates = ", ".join(f"{k} {v:.0f} Hz" for k, v in s.rates_hz.items())
+    c = s.counters or {}
+    pose = None if s.pose_ned is None else s.pose_ned[:3]
+    rtt = link.get("rtt_last_ms")
+    rows = [
+        f"Controller **{s.controller}**; solver {s.solver or '–'}",
+        f"Pose NED {_fmt(pose, 'm')}",
+        f"Wind estimate {_fmt(s.wind_hat_ned_mps, 'm/s')};"
+        f" truth {_fmt(s.wind_true_ned_mps, 'm/s')}",
+        f"Command {_fmt(s.command, '(gf, mm, mm)', 1)}; applied {_fmt(s.applied, '', 1)}",
+        f"Rates: {rates}",
+        f"Link: sent {link.get('frames_sent', 0)}, received {link.get('frames_received', 0)},"
+        f" lost {link.get('lost', 0)}, RTT {'–' if rtt is None else f'{rtt:.1f} ms'}",
+        f"Rejected {c.get('rejected', {})}; Nacks {c.get('nacks', {})};"
+        f" vetoes {c.get('vetoes', {})}; solver failures"
+        f" {c.get('estimator failures', 0) + c.get('controller failures', 0)};"
+        f" tick overruns {c.get('tick overruns', 0)}",
+    ]
+    return "\n\n".join(rows)
+
+
+class Dashboard:
+    """See the module docstring."""
+
+    def __init__(
+        self,
+        station: Station,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        controllers: Sequence[str] = (),
+        wind: str | None = None,
+        update_hz: float = 15.0,
+    ) -> None:
+        self.station = station
+        self.host, self.port = host, port
+        self.controllers = tuple(controllers)
+        self.wind = wind
+        self.update_hz = update_hz
+        self.server: viser.ViserServer | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.update_errors = 0
+        self.last_update_error = ""
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.host}:{self.port}"
+
+    def start(self) -> None:
+        # viser prints a banner on stdout; keep stdout for the commands' own output (--json).
+        with contextlib.redirect_stdout(sys.stderr):
+            server = viser.ViserServer(host=self.host, port=self.port, verbose=False)
+        if self.port and server.get_port() != self.port:
+            server.stop()
+            raise UserError(f"--dashboard-port {self.port}: the port is in use; choose another")
+        self.server = server
+        self.port = server.get_port()
+        self._build_gui(server)
+        self.scene = ArenaScene(server, self.wind)
+        self._thread = threading.Thread(target=self._update_loop, name="dashboard-update",
+                                        daemon=True)  # fmt: skip
+        self._thread.start()
+
+    def _build_gui(self, server: viser.ViserServer) -> None:
+        gui = server.gui
+        self.status = gui.add_markdown("## State: –")
+        submit = self.station.submit
+        buttons = (
+            ("Arm", IntentKind.ARM, "green"),
+            ("Release", IntentKind.RELEASE, "blue"),
+            ("Abort", IntentKind.ABORT, "red"),
+            ("Reset abort", IntentKind.RESET_ABORT, "gray"),
+        )
+        for label, kind, color in buttons:
+            button = gui.add_button(label, color=color)
+            # viser's thread: enqueue the intent, nothing else.
+            button.on_click(lambda _event, kind=kind: submit(Intent(kind)))
+        if self.controllers:
+            current = self.station.snapshot().controller or self.controllers[0]
+            initial = current if current in self.controllers else self.controllers[0]
+            mode = gui.add_dropdown("Controller", self.controllers, initial_value=initial)
+            mode.on_update(lambda _event: submit(Intent(IntentKind.MODE, str(mode.value))))
+        self.details = gui.add_markdown("")
+
+    def _update_loop(self) -> None:
+        shown: dict[int, str] = {}
+        period = 1.0 / self.update_hz
+        while not self._stop.wait(period):
+            snap = self.station.snapshot()
+            try:
+                for handle, text in ((self.status, status_markdown(snap)),
+                                     (self.details, telemetry_markdown(snap))):  # fmt: skip
+                    if shown.get(id(handle)) != text:
+                        handle.content = text
+                        shown[id(handle)] = text
+                self.scene.update(snap)
+            except Exception as exc:  # a display problem must not end the updates; count it
+                self.update_errors += 1
+                self.last_update_error = repr(exc)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+        if self.server is not None:
+            with contextlib.redirect_stdout(sys.stderr):
+                self.server.stop()
+            self.server = None

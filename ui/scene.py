@@ -1,0 +1,100 @@
+"""The dashboard's 3D scene: the arena, the fan, the blimp, its trail and the wind arrows.
+
+The viewer shows the mocap-like z-up world (x along the arena, y left, z up) because that is how
+people look at the room; the station's NED values are converted here, for display only
+(`zup_from_ned`, `wxyz_from_euler_ned`), the one place in ui that converts frames.
+Threads: `ArenaScene.update` runs on the dashboard's update thread.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import viser
+import viser.transforms as tf
+
+from station.snapshot import StationSnapshot
+
+ARENA_LENGTH_M = 6.0
+ARENA_WIDTH_M = 4.0
+FANS_NED_M = {"headwind": (6.0, 0.0), "crosswind": (3.0, -2.0)}
+"""Where the paper's fan stands for each wind scenario (MODEL.md, Experiment), NED x, y."""
+_C = np.diag([1.0, -1.0, -1.0])
+
+
+def zup_from_ned(v: tuple[float, ...] | np.ndarray) -> np.ndarray:
+    return _C @ np.asarray(v[:3], dtype=float)
+
+
+def wxyz_from_euler_ned(phi: float, theta: float, psi: float) -> np.ndarray:
+    """Orientation (z-up world, body FLU) of a NED ZYX Euler attitude (body FRD)."""
+    r_ned = tf.SO3.from_z_radians(psi) @ tf.SO3.from_y_radians(theta) @ tf.SO3.from_x_radians(phi)
+    return tf.SO3.from_matrix(_C @ r_ned.as_matrix() @ _C).wxyz
+
+
+class ArenaScene:
+    """Scene nodes of one viser server; `update(snapshot)` moves them."""
+
+    def __init__(self, server: viser.ViserServer, wind: str | None) -> None:
+        scene = server.scene
+        scene.set_up_direction("+z")
+        scene.add_grid(
+            "/arena/floor", width=ARENA_LENGTH_M, height=ARENA_WIDTH_M, cell_size=0.5,
+            position=(ARENA_LENGTH_M / 2, 0.0, 0.0), plane_opacity=0.15,
+        )  # fmt: skip
+        self._add_boundaries(scene)
+        kind = (wind or "").split("-", 1)[0]
+        if kind in FANS_NED_M:
+            x, y = FANS_NED_M[kind]
+            scene.add_box(
+                "/arena/fan", color=(90, 90, 200), dimensions=(0.25, 0.25, 1.0),
+                position=tuple(zup_from_ned((x, y, -1.5))),
+            )  # fmt: skip
+            scene.add_label("/arena/fan/label", f"fan ({wind})", position=(0.0, 0.0, 0.6))
+        self.blimp = scene.add_frame("/blimp", axes_length=0.3, axes_radius=0.01)
+        scene.add_icosphere(
+            "/blimp/hull", radius=1.0, scale=(0.35, 0.2, 0.2), color=(230, 230, 240),
+            opacity=0.8,
+        )  # fmt: skip
+        self.truth = scene.add_icosphere("/truth", radius=0.04, color=(0, 160, 0), visible=False)
+        self.trail = scene.add_line_segments(
+            "/trail", points=np.zeros((1, 2, 3)), colors=(255, 140, 0), thickness=0.02
+        )
+        self.wind_hat = scene.add_arrows(
+            "/wind/estimate", points=np.zeros((1, 2, 3)), colors=(220, 30, 30), visible=False
+        )
+        self.wind_true = scene.add_arrows(
+            "/wind/truth", points=np.zeros((1, 2, 3)), colors=(30, 160, 30), visible=False
+        )
+        self._trail_len = -1
+
+    @staticmethod
+    def _add_boundaries(scene: viser.SceneApi) -> None:
+        """The lateral limits |y| = 2 m (the abort rule) and the arena's end, as red lines."""
+        y = ARENA_WIDTH_M / 2
+        corners = [(0, -y, 0), (ARENA_LENGTH_M, -y, 0), (ARENA_LENGTH_M, y, 0), (0, y, 0)]
+        segments = np.array([[corners[i], corners[(i + 1) % 4]] for i in range(3)], dtype=float)
+        scene.add_line_segments("/arena/limits", segments, colors=(200, 40, 40), thickness=0.02)
+
+    def update(self, snap: StationSnapshot) -> None:
+        if snap.pose_ned is not None:
+            p = snap.pose_ned
+            self.blimp.position = tuple(zup_from_ned(p))
+            self.blimp.wxyz = tuple(wxyz_from_euler_ned(p[3], p[4], p[5]))
+        if snap.truth_p_ned_m is not None:
+            self.truth.position = tuple(zup_from_ned(snap.truth_p_ned_m))
+            self.truth.visible = True
+        trail = snap.trail_ned_m
+        if len(trail) >= 2 and len(trail) != self._trail_len:
+            pts = (_C @ np.asarray(trail, dtype=float).T).T
+            self.trail.points = np.stack([pts[:-1], pts[1:]], axis=1)
+            self._trail_len = len(trail)
+        origin = self.blimp.position
+        for handle, wind in ((self.wind_hat, snap.wind_hat_ned_mps),
+                             (self.wind_true, snap.wind_true_ned_mps)):  # fmt: skip
+            if wind is None or not all(math.isfinite(v) for v in wind):
+                continue
+            tip = np.asarray(origin) + zup_from_ned(wind)  # 1 m of arrow per m/s
+            handle.points = np.array([[origin, tip]], dtype=float)
+            handle.visible = True
