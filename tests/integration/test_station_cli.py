@@ -1,0 +1,93 @@
+"""`rgblimp fly` (real time, the README's main job) and `rgblimp station` as a user runs them."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+
+import pytest
+
+from station.emulated_vehicle import EmulatedVehicle
+from tests.integration.device_client import ROOT
+
+
+def _rgblimp(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "station.cli", *args],
+        capture_output=True, text=True, timeout=timeout, cwd=ROOT,
+    )  # fmt: skip
+
+
+def test_fly_in_real_time_with_mhe_mpc_and_the_dashboard(tmp_path):
+    log = tmp_path / "fly.mcap"
+    result = _rgblimp(
+        "fly", "--controller", "mhe-mpc", "--duration", "3", "--linger", "0",
+        "--dashboard-port", "0", "--log", str(log), "--json", "--stats",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)  # one JSON document: the dashboard banner is on stderr
+    assert "dashboard: http://127.0.0.1:" in result.stderr
+    assert report["mode"] == "realtime" and report["controller"] == "mhe-mpc"
+    assert report["exit_reason"] == "time-limit", report["station"]
+    track = report["track"]
+    assert track[0]["t_s"] == 0.0 and track[-1]["t_s"] >= 2.9
+    assert track[-1]["x_m"] > 1.0 and abs(track[-1]["y_m"]) < 0.3
+    station = report["station"]
+    assert station["counters"]["setpoints sent"] >= 100
+    assert station["counters"].get("controller failures", 0) == 0, station
+    assert report["emulator"]["setpoints_accepted"] >= 100
+    print("mhe-mpc control loop:", station["loop"])
+    assert log.stat().st_size > 0
+
+
+def test_fly_text_output_names_where_it_ended():
+    result = _rgblimp("fly", "--controller", "open-loop", "--duration", "2", "--no-dashboard")
+    assert result.returncode == 0, result.stderr
+    assert "(real time)" in result.stdout and "ended after 2.0 s (time-limit)" in result.stdout
+
+
+def test_station_flies_nothing_until_told_and_stops_cleanly(tmp_path):
+    with EmulatedVehicle() as vehicle:
+        result = _rgblimp(
+            "station", "--device", vehicle.device_uri, "--mocap", vehicle.mocap_uri,
+            "--key", str(vehicle.key_path), "--controller", "pid", "--no-dashboard",
+            "--duration", "2", "--json",
+        )  # fmt: skip
+        emulator = vehicle.stop()
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    assert summary["state"] == "READY", summary
+    assert summary["counters"].get("setpoints sent", 0) == 0
+    assert emulator["state"] == "DISARMED"
+
+
+def test_station_errors_are_worded(tmp_path):
+    bad_key = tmp_path / "bad.key"
+    bad_key.write_text("not hex\n")
+    common = ["--device", "udp://127.0.0.1:0?peer=127.0.0.1:9", "--mocap", "udp://127.0.0.1:0"]
+    result = _rgblimp("station", *common, "--key", str(bad_key), "--no-dashboard")
+    assert result.returncode == 2 and "--key" in result.stderr and "Traceback" not in result.stderr
+
+    good_key = tmp_path / "good.key"
+    assert _rgblimp("keygen", str(good_key)).returncode == 0
+    result = _rgblimp("station", "--device", "tcp://nowhere", "--mocap", "udp://127.0.0.1:0",
+                      "--key", str(good_key), "--no-dashboard")  # fmt: skip
+    assert result.returncode == 2 and "tcp://nowhere" in result.stderr, result.stderr
+    assert "Traceback" not in result.stderr
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        result = _rgblimp("station", *common, "--key", str(good_key), "--dashboard-port",
+                          str(port), "--duration", "1")  # fmt: skip
+    assert result.returncode == 2, result.stderr
+    assert f"--dashboard-port {port}" in result.stderr and "in use" in result.stderr
+
+
+@pytest.mark.parametrize("args", [["--linger", "-1"], ["--duration", "0"]])
+def test_fly_rejects_bad_numbers(args):
+    result = _rgblimp("fly", "--no-dashboard", *args)
+    assert result.returncode == 2 and args[0] in result.stderr

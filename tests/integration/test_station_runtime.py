@@ -1,0 +1,106 @@
+"""The real-time station flying the emulator process over real UDP on 127.0.0.1.
+
+Short flights with the PID (cheap on 2 cores). Nothing asserts on speed: waits have generous
+deadlines and figures (rates, counts) are read from the snapshot, the log and the emulator.
+"""
+
+from __future__ import annotations
+
+import time
+
+from station.flight_log import read_log
+from station.flight_state import Intent, IntentKind
+from tests.integration.station_fixtures import live_station, wait_for
+
+
+def test_arming_is_refused_with_a_reason_until_mocap_flows():
+    with live_station(mocap_flows=False) as (runtime, _vehicle):
+        snap = wait_for(runtime, lambda s: s.device_state == "DISARMED", what="telemetry")
+        wait_for(runtime, lambda s: s.rates_hz.get("telemetry", 0) > 25, what="telemetry rate")
+        runtime.submit(Intent(IntentKind.ARM))
+        snap = wait_for(runtime, lambda s: "arm refused" in s.notice, what="arm refusal")
+        assert snap.state == "CONNECTED"
+        assert "mocap" in snap.notice and "not READY" in snap.notice
+        assert any("mocap" in reason for reason in snap.readiness_reasons)
+        time.sleep(0.3)
+        snap = runtime.snapshot()
+        assert snap.device_state == "DISARMED", "the station must not have sent Arm"
+
+
+def test_flight_abort_latch_reset_and_the_log_has_every_sample(tmp_path):
+    log = tmp_path / "flight.mcap"
+    with live_station(log_path=str(log)) as (runtime, vehicle):
+        wait_for(runtime, lambda s: s.state == "READY", what="READY")
+        runtime.submit(Intent(IntentKind.ARM))
+        wait_for(runtime, lambda s: s.state == "ARMED" and s.device_state == "ARMED", what="ARMED")
+        runtime.submit(Intent(IntentKind.RELEASE))
+        start = wait_for(runtime, lambda s: s.state == "FLYING", what="FLYING")
+        x0 = start.pose_ned[0]
+        snap = wait_for(
+            runtime, lambda s: s.pose_ned[0] > x0 + 0.3, timeout=8, what="forward motion"
+        )
+        assert snap.device_state == "RELEASED" and snap.applied[0] > 0, snap.applied
+        assert snap.counters["setpoints sent"] > 20
+
+        runtime.submit(Intent(IntentKind.ABORT))
+        snap = wait_for(runtime, lambda s: s.device_state == "ABORTED", what="device ABORTED")
+        assert snap.state == "ABORTED" and snap.abort_reason == "operator abort"
+        sent = snap.counters["setpoints sent"]
+        runtime.submit(Intent(IntentKind.ARM))
+        runtime.submit(Intent(IntentKind.RELEASE))
+        time.sleep(0.4)
+        snap = runtime.snapshot()
+        assert snap.state == "ABORTED" and snap.device_state == "ABORTED", "the abort latches"
+        assert snap.counters["setpoints sent"] == sent, "no setpoints while aborted"
+        assert any("arm refused" in e and "abort latched" in e for e in snap.events), snap.events
+
+        runtime.submit(Intent(IntentKind.RESET_ABORT))
+        wait_for(runtime, lambda s: s.device_state == "DISARMED", what="device reset")
+        snap = wait_for(runtime, lambda s: s.state == "READY", what="READY after reset")
+        assert not snap.abort_reason
+        runtime.stop()
+        received = runtime.counters["mocap frames"]
+        commands = runtime.counters["setpoints sent"]
+        emulator = vehicle.stop()
+
+    records = read_log(log)
+    frames = [r["frame_number"] for r in records["/mocap"]]
+    assert len(frames) == received > 60
+    assert frames == sorted(set(frames)), "each frame once, in order"
+    assert emulator["mocap_sent"] - received <= 10, "loopback loses nothing but the last frames"
+    assert len(records["/command"]) == commands
+    assert sum(r["type"] == "Telemetry" for r in records["/telemetry"]) > 40
+    texts = [r["text"] for r in records["/events"]]
+    assert any("FLYING -> ABORTED: operator abort" in t for t in texts), texts
+    assert records["/truth"] and records["/estimate"]
+
+
+def test_killing_the_emulator_in_flight_is_reported_as_link_lost():
+    with live_station() as (runtime, vehicle):
+        wait_for(runtime, lambda s: s.state == "READY", what="READY")
+        runtime.submit(Intent(IntentKind.ARM))
+        wait_for(runtime, lambda s: s.state == "ARMED", what="ARMED")
+        runtime.submit(Intent(IntentKind.RELEASE))
+        wait_for(runtime, lambda s: s.state == "FLYING", what="FLYING")
+        vehicle.proc.kill()
+        snap = wait_for(runtime, lambda s: s.state == "ABORTED", timeout=5, what="abort")
+        assert "link lost" in snap.abort_reason or "mocap lost" in snap.abort_reason
+        snap = wait_for(
+            runtime,
+            lambda s: any("device link lost" in r for r in s.readiness_reasons),
+            timeout=5,
+            what="link-lost reason",
+        )
+        assert "nothing received for" in snap.readiness_reasons[0]
+
+
+def test_a_device_reboot_in_flight_aborts_and_reconnects():
+    with live_station(emulator_args=("--reboot-at", "3.0"), auto_fly=True) as (runtime, _v):
+        first = wait_for(runtime, lambda s: s.state == "FLYING", what="FLYING")
+        snap = wait_for(runtime, lambda s: s.state == "ABORTED", timeout=8, what="abort")
+        assert snap.abort_reason == "the device rebooted during the flight"
+        snap = wait_for(
+            runtime, lambda s: s.device_state == "ABORTED", what="rebooted device told to abort"
+        )
+        assert snap.boot_id != first.boot_id
+        assert any("device rebooted" in e for e in snap.events)
