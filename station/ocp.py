@@ -105,14 +105,19 @@ class MpcSettings:
     input_rate_weights: tuple[float, float, float] = (200.0, 300.0, 300.0)
     """Qu diagonal on u_k − u_{k−1}, per unit² of the inputs in `weight_units`."""
     weight_units: WeightUnits = "si"
-    """"si": Qu per N² and m² (free to act); "gf-mm": per gf² and mm² (freezes the controller)."""
+    """"si": Qu per N² and m² (free to act); "gf-mm": per gf² and mm² (freezes the controller:
+    measured in the model loop from 0.5 m / 10° off the line, |δ| stays under 1.5 mm and the
+    cost is 4.3× the SI controller's; tests/unit/test_mpc.py)."""
     altitude_m: float = 1.5
     """x_des: p_z = −altitude_m (NED), p_y = 0, ψ = 0, ω = 0."""
     saturate_aero: bool = True
     """Saturate α/β to the fits' range in the prediction model (station.model's default)."""
     thrust_mode: ThrustMode = "speed"
     """"paper": the cost as written (nothing rewards thrust); "speed": add a reference on the
-    forward speed; "thrust": add a reference on the thrust."""
+    forward speed; "thrust": add a reference on the thrust. Measured in the model loop (8 s,
+    no wind, from 0.5 m / 10° off the line): "paper" lets F sink to a mean of 4.1 gf and the
+    blimp slows to 0.24 m/s; "speed" keeps 9.5 gf and 0.96 m/s; "thrust" keeps 9.9 gf but
+    climbs 1.1 m (nothing then trades thrust against altitude)."""
     forward_speed_ref_mps: float = 1.0
     forward_speed_weight: float = 10.0
     """thrust_mode "speed": weight per (m/s)² on v_x − forward_speed_ref_mps."""
