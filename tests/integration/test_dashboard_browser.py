@@ -1,0 +1,63 @@
+"""The dashboard in a real headless Chromium (Debian's, driven by playwright) on a real station.
+
+The station runs against the emulator process with its mocap stream sent elsewhere, so it is
+connected but not ready. Clicks go through viser's own page and websocket; the station's
+snapshot is the judge. Timeouts are generous: the first click on a viser page can take several
+seconds on 2 cores while the page renders (not a speed assertion).
+"""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+from station.runtime import CONTROLLER_CHOICES
+from tests.integration.station_fixtures import live_station, wait_for
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+ARGS = [
+    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+]  # fmt: skip
+TIMEOUT_MS = 60_000
+
+sync_api = pytest.importorskip("playwright.sync_api")
+if not shutil.which(CHROMIUM):
+    pytest.skip(
+        "chromium missing: apt-get update && apt-get install -y chromium", allow_module_level=True
+    )
+
+
+def test_dashboard_shows_state_refuses_arm_with_reason_and_abort_latches():
+    from ui.dashboard import Dashboard
+
+    with live_station(mocap_flows=False) as (runtime, _vehicle):
+        dashboard = Dashboard(runtime, port=0, controllers=CONTROLLER_CHOICES[:3])
+        dashboard.start()
+        try:
+            wait_for(runtime, lambda s: s.state == "CONNECTED", what="CONNECTED")
+            with sync_api.sync_playwright() as pw:
+                browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+                try:
+                    page = browser.new_page()
+                    page.set_default_timeout(TIMEOUT_MS)
+                    page.goto(dashboard.url)
+                    page.get_by_text("State: CONNECTED").wait_for()
+                    page.get_by_text("no mocap received").first.wait_for()
+
+                    page.get_by_role("button", name="Arm", exact=True).click()
+                    page.get_by_text("arm refused: not READY").first.wait_for()
+                    snap = runtime.snapshot()
+                    assert snap.state == "CONNECTED" and "mocap" in snap.notice
+
+                    page.get_by_role("button", name="Abort", exact=True).click()
+                    snap = wait_for(runtime, lambda s: s.state == "ABORTED", what="ABORTED")
+                    assert snap.abort_reason == "operator abort"
+                    page.get_by_text("State: ABORTED").wait_for()
+                    wait_for(runtime, lambda s: s.device_state == "ABORTED", what="device abort")
+                finally:
+                    browser.close()
+        finally:
+            dashboard.stop()
+        assert dashboard.update_errors == 0, dashboard.last_update_error
