@@ -2,8 +2,9 @@
 
     DISCONNECTED --Identity--> CONNECTED --rates in band--> READY --arm (device ARMED)--> ARMED
     ARMED --release (device RELEASED)--> FLYING --flight over--> ENDED
-    every state --abort (operator, safety, device)--> ABORTED, latched until `reset_abort` while the
-    device is disarmed (DISARMED or ABORTED)
+    every state --abort (operator, safety, device)--> ABORTED, latched until the reset-abort intent
+    while the device is disarmed (DISARMED or ABORTED); the same intent readies an ENDED station
+    for another flight
 
 CONNECTED is "connected but not ready": `readiness_reasons` says in words why (heartbeat,
 telemetry or mocap rate outside its band, link silent). Arming is refused unless READY, with
@@ -207,11 +208,11 @@ class FlightStateMachine:
                 return self._refuse(t_s, f"release refused: state is {s.value}, not ARMED")
             return Decision(True)
         if kind is IntentKind.RESET_ABORT:
-            if s is not FlightState.ABORTED:
+            if s not in (FlightState.ABORTED, FlightState.ENDED):
                 return self._refuse(t_s, f"reset refused: nothing to reset (state {s.value})")
             if self.device_state not in (None, *_DISARMED_ON_DEVICE):
                 return self._refuse(t_s, "reset refused: the device is not disarmed")
-            self.abort_reason = ""
+            self.abort_reason = self.end_reason = ""
             connected = self.boot_id is not None
             self._go(t_s, FlightState.CONNECTED if connected else FlightState.DISCONNECTED)
             return Decision(True)
