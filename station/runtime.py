@@ -5,7 +5,8 @@ Controller objects (station/pairs.py), here driven by a 40 Hz control tick on th
 
 Threads (every one named):
     * "station-loop" (this module): everything below. Per tick it drains the device link
-      (decoding in DeviceSession, acks, reboots), the mocap stream and the ground-truth link,
+      (decoding in DeviceSession, acks, reboots), the mocap stream and the ground-truth link
+      (station/pose_sources.py),
       applies queued operator intents, updates readiness and the flight state machine
       (station/flight_state.py), runs estimator -> controller -> safety supervisor
       (station/safety.py) -> Setpoint while FLYING, sends the 10 Hz heartbeat, writes every
@@ -23,7 +24,6 @@ ends at the arena's end, on the floor or after `max_flight_s`; the safety superv
 
 from __future__ import annotations
 
-import json
 import math
 import queue
 import threading
@@ -34,7 +34,6 @@ from typing import Any
 
 import numpy as np
 
-from comms import Link, open_link
 from firmware_protocol.messages import (
     Abort,
     Arm,
@@ -50,16 +49,14 @@ from station.device_session import DeviceSession
 from station.flight_log import FlightLog
 from station.flight_state import FlightState, FlightStateMachine, Intent, IntentKind, RateWindow
 from station.lifecycle import SolveStats
-from station.mocap_input import MocapInput
-from station.mocap_stream import MocapStream
 from station.pairs import make_pair
+from station.pose_sources import PoseSources
 from station.safety import SafetyLimits, SafetySupervisor, from_telemetry_units, to_setpoint_units
 from station.snapshot import SnapshotBox, StationSnapshot
 from station.vehicle import GF_TO_N, VehicleParams
 
 CONTROLLER_ALIASES = {"mhe-mpc": "mhe-mpc-fast"}
 CONTROLLER_CHOICES = ("mhe-mpc", "pid", "open-loop", "mhe-mpc-fast", "mhe-mpc-dompc")
-TRAIL_POINTS = 800
 RECENT_EVENTS = 12
 
 
@@ -121,8 +118,7 @@ class StationRuntime:
         self._thread: threading.Thread | None = None
         self.error: BaseException | None = None
         self.session: DeviceSession | None = None
-        self.mocap: MocapStream | None = None
-        self.truth: Link | None = None
+        self.sources: PoseSources | None = None
         self.log: FlightLog | None = None
         self.pair = make_pair(controller_pair_name(config.controller), params)
         self._building: tuple[str, threading.Thread, list] | None = None
@@ -132,6 +128,7 @@ class StationRuntime:
         self.exit_reason = ""
         self.loop_cpu_s = 0.0
         self.loop_wall_s = 0.0
+        self.process_cpu_s = 0.0
         self._t0 = time.monotonic()
         self._recent: deque[str] = deque(maxlen=RECENT_EVENTS)
 
@@ -143,8 +140,7 @@ class StationRuntime:
         c = self.config
         try:
             self.session = DeviceSession(c.device_uri, c.key)
-            self.mocap = MocapStream(c.mocap_uri, queue_size=1024)
-            self.truth = open_link(c.truth_uri, queue_size=1024) if c.truth_uri else None
+            self.sources = PoseSources(c.mocap_uri, c.truth_uri, self._write)
             self.log = FlightLog(c.log_path) if c.log_path else None
         except BaseException:
             self._close_all()
@@ -170,20 +166,22 @@ class StationRuntime:
         self._close_all()
 
     def tick_stats(self) -> dict[str, float]:
-        """Tick lateness percentiles (ms) and the loop thread's CPU share of one core."""
+        """Tick lateness percentiles (ms); CPU % of one core of the loop thread and of the whole
+        station process (dashboard included when it runs in the process)."""
         late = sorted(self.jitter_ms)
 
         def pct(q: float) -> float:
             return late[min(len(late) - 1, int(q * len(late)))] if late else math.nan
 
-        cpu = 100 * self.loop_cpu_s / self.loop_wall_s if self.loop_wall_s else math.nan
+        wall = self.loop_wall_s or math.nan
         return {
             "ticks": len(late),
             "late_p50_ms": pct(0.5),
             "late_p99_ms": pct(0.99),
             "late_max_ms": late[-1] if late else math.nan,
             "overruns": self.counters["tick overruns"],
-            "loop_cpu_percent": cpu,
+            "loop_cpu_percent": 100 * self.loop_cpu_s / wall,
+            "process_cpu_percent": 100 * self.process_cpu_s / wall,
         }
 
     # -- the loop --------------------------------------------------------------------------------
@@ -200,12 +198,11 @@ class StationRuntime:
     def _loop(self) -> None:
         c = self.config
         self._t0 = time.monotonic()
-        cpu0 = time.thread_time()
-        self._input = MocapInput()
-        self._trail: deque[tuple[float, float, float]] = deque(maxlen=TRAIL_POINTS)
-        self._rates = {n: RateWindow() for n in ("device heartbeat", "telemetry", "mocap")}
+        cpu0, process0 = time.thread_time(), time.process_time()
+        self._input = self.sources.input
+        self._rates = {n: RateWindow() for n in ("device heartbeat", "telemetry")}
+        self._rates["mocap"] = self.sources.rate
         self._telemetry: Telemetry | None = None
-        self._truth: dict[str, Any] | None = None
         self._estimate = None
         self._command: np.ndarray | None = None
         self._released_at: float | None = None
@@ -233,13 +230,14 @@ class StationRuntime:
                     next_heartbeat = now + c.heartbeat_period_s
             self._tick(now)
             self.loop_cpu_s = time.thread_time() - cpu0
+            self.process_cpu_s = time.process_time() - process0
             self.loop_wall_s = time.monotonic() - self._t0
 
     def _tick(self, now: float) -> None:
         t = now - self._t0
         self._receive_device(now, t)
-        pose = self._receive_mocap(t)
-        self._receive_truth()
+        pose = self.sources.read_mocap(t)
+        self.sources.read_truth()
         self._check_build(t)
         while True:
             try:
@@ -273,49 +271,12 @@ class StationRuntime:
                 self._rates["device heartbeat"].add(now)
             elif isinstance(m, Identity):
                 self.machine.on_identity(m.boot_id, t)
-            self._write("/telemetry", {"t_s": t, "type": type(m).__name__, **asdict(m)})
+            if self.log is not None:
+                self._write("/telemetry", {"t_s": t, "type": type(m).__name__, **asdict(m)})
         for outcome in outcomes:
             if not outcome.accepted:
                 self._notice = outcome.detail
             self._event(outcome.detail)
-
-    def _receive_mocap(self, t: float) -> np.ndarray | None:
-        """Every waiting mocap sample into the adapter and the log; the newest pose or None."""
-        pose = None
-        for sample in self.mocap.poll():
-            pose = self._input.push(sample)
-            self._rates["mocap"].add(sample.receive_time_s)
-            self.counters["mocap frames"] += 1
-            self._write(
-                "/mocap",
-                {
-                    "t_s": t,
-                    "frame_number": sample.frame_number,
-                    "capture_time_s": sample.capture_time_s,
-                    "receive_time_s": sample.receive_time_s,
-                    "position_zup_m": sample.position_zup_m,
-                    "quaternion_xyzw": sample.quaternion_xyzw,
-                    "pose_ned": pose,
-                },
-            )
-        if pose is not None:
-            self._trail.append((float(pose[0]), float(pose[1]), float(pose[2])))
-        return pose
-
-    def _receive_truth(self) -> None:
-        if self.truth is None:
-            return
-        while (data := self.truth.recv(timeout=0)) is not None:
-            try:
-                record = json.loads(data)
-                self._truth = {
-                    "p_ned_m": tuple(float(v) for v in record["p_ned_m"]),
-                    "wind_ned_mps": tuple(float(v) for v in record["wind_ned_mps"]),
-                }
-            except (ValueError, KeyError, TypeError):
-                self.counters["truth malformed"] += 1
-                continue
-            self._write("/truth", record)
 
     # -- intents and the flight ------------------------------------------------------------------
     def _apply(self, intent: Intent, now: float, t: float) -> None:
@@ -499,16 +460,14 @@ class StationRuntime:
             self._link_dict = self.session.link.stats.snapshot().to_dict()
         self.counters["ticks"] += 1
         tel, est, identity = self._telemetry, self._estimate, self.session.identity
-        pose = self._input.pose_ned
+        pose, truth = self._input.pose_ned, self.sources.truth_state
         counters = {
             **self.counters,
             "rejected": dict(self.session.refused),
             "nacks": dict(self.session.nacks),
             "vetoes": dict(self.safety.vetoes),
             "clamps": self.safety.clamps,
-            "mocap missed": self._input.frames_missed,
-            "mocap malformed": self.mocap.malformed,
-            "mocap untracked": self.mocap.untracked,
+            **self.sources.counters(),
             "log records": dict(self.log.counts) if self.log else {},
         }
         self._box.set(
@@ -525,11 +484,11 @@ class StationRuntime:
                 device_state="" if tel is None else tel.state.name,
                 watchdog="" if tel is None else tel.watchdog.name,
                 pose_ned=None if pose is None else tuple(float(v) for v in pose),
-                trail_ned_m=tuple(self._trail),
+                trail_ned_m=tuple(self.sources.trail),
                 estimate_x=None if est is None else tuple(float(v) for v in est.x),
                 wind_hat_ned_mps=None if est is None else tuple(est.wind_ned_mps.tolist()),
-                wind_true_ned_mps=None if self._truth is None else self._truth["wind_ned_mps"],
-                truth_p_ned_m=None if self._truth is None else self._truth["p_ned_m"],
+                wind_true_ned_mps=None if truth is None else truth["wind_ned_mps"],
+                truth_p_ned_m=None if truth is None else truth["p_ned_m"],
                 command=None if self._command is None else to_setpoint_units(self._command),
                 applied=None if tel is None else (tel.thrust_gf, tel.delta_x_mm, tel.delta_y_mm),
                 rates_hz={k: round(v, 1) for k, v in rates.items()},
@@ -560,7 +519,7 @@ class StationRuntime:
         self._box.set(StationSnapshot(**{**snap.__dict__, "running": False}))
 
     def _close_all(self) -> None:
-        for part in (self.session, self.mocap, self.truth):
+        for part in (self.session, self.sources):
             if part is not None:
                 part.close()
         if self.log is not None:

@@ -59,7 +59,7 @@ def test_flight_abort_latch_reset_and_the_log_has_every_sample(tmp_path):
         snap = wait_for(runtime, lambda s: s.state == "READY", what="READY after reset")
         assert not snap.abort_reason
         runtime.stop()
-        received = runtime.counters["mocap frames"]
+        received = runtime.sources.frames
         commands = runtime.counters["setpoints sent"]
         emulator = vehicle.stop()
 
