@@ -44,6 +44,9 @@ class SolverSettings:
     """fast back end: compile the stage functions to C (cached); False uses CasADi's VM."""
     sqp_iterations: int = 1
     """fast back end: Gauss-Newton SQP iterations per tick (1 = real-time iteration)."""
+    cold_start_iterations: int = 10
+    """fast back end: SQP iterations (line search) on a cold start, where there is no previous
+    solution to warm-start from (the first tick, after a failure or a restart)."""
     qp_max_iter: int = 50
     """fast back end: HPIPM interior-point iterations per QP."""
     soft_bound_l1: float = 1000.0

@@ -92,12 +92,14 @@ class FastMpc:
         self, x0: np.ndarray, wind: np.ndarray, u_prev: np.ndarray, iterations: int | None = None
     ) -> MpcSolution:
         m = self.settings.horizon
+        solver = self.settings.solver
+        n_iter = iterations or solver.sqp_iterations
         if self._u is None:
             self._u = np.tile(np.clip(u_prev, self.u_lo, self.u_hi)[:, None], (1, m))
+            n_iter = max(n_iter, solver.cold_start_iterations)
         else:
             self._u = np.concatenate([self._u[:, 1:], self._u[:, -1:]], axis=1)
         winds = np.tile(np.asarray(wind, float)[:, None], (1, m))
-        n_iter = iterations or self.settings.solver.sqp_iterations
         total_iters, ok, status, x_pred = 0, True, "ok", None
         for _ in range(n_iter):
             xs, h, f, g = self.qp(x0, self._u, winds, u_prev)
@@ -206,7 +208,10 @@ class FastMhe:
     def solve(self, window: MheWindow, iterations: int | None = None) -> MheSolution:
         n = self.settings.horizon
         theta = np.concatenate([window.x_prior, window.wind_prior])
-        n_iter = iterations or self.settings.solver.sqp_iterations
+        solver = self.settings.solver
+        n_iter = iterations or solver.sqp_iterations
+        if window.restart:
+            n_iter = max(n_iter, solver.cold_start_iterations)
         ok, status, x_lin, done = True, "ok", None, 0
         for _ in range(n_iter):
             done += 1
