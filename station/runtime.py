@@ -58,6 +58,8 @@ from station.vehicle import GF_TO_N, VehicleParams
 CONTROLLER_ALIASES = {"mhe-mpc": "mhe-mpc-fast"}
 CONTROLLER_CHOICES = ("mhe-mpc", "pid", "open-loop", "mhe-mpc-fast", "mhe-mpc-dompc")
 RECENT_EVENTS = 12
+ESTIMATOR_RESET_AFTER = 8
+"""Consecutive failed estimator steps (0.2 s at 40 Hz) after which it is restarted."""
 
 
 @dataclass(frozen=True)
@@ -205,6 +207,8 @@ class StationRuntime:
         self._telemetry: Telemetry | None = None
         self._estimate = None
         self._command: np.ndarray | None = None
+        self._applied_prev: np.ndarray | None = None
+        self._estimator_failing = 0
         self._released_at: float | None = None
         self._notice = ""
         self._solver: dict[str, Any] = {}
@@ -365,6 +369,7 @@ class StationRuntime:
             return
         if self._released_at is None or self._released_at < 0:
             self._released_at = now
+            self._applied_prev = None
             for part in self.pair:
                 _fresh(part)
         t_flight = now - self._released_at
@@ -378,15 +383,27 @@ class StationRuntime:
     def _step_pair(self, now, t, t_flight, pose, takeoff) -> None:
         estimator, controller = self.pair
         tel = self._telemetry
-        u_applied = (
+        applied_now = (
             from_telemetry_units(tel.thrust_gf, tel.delta_x_mm, tel.delta_y_mm)
             if tel is not None
             else takeoff
         )
+        # What acted over the last interval: the mean of the actuator states the device reported
+        # at its two ends, as the lockstep runner's default (the actuators lag the command).
+        previous = self._applied_prev if self._applied_prev is not None else applied_now
+        u_applied = 0.5 * (previous + applied_now)
+        self._applied_prev = applied_now
         measured = pose if pose is not None else np.full(6, np.nan)
         estimate = estimator.step(measured, u_applied, t_flight)
         self._estimate = estimate
         self._note_solve("estimator", estimate.stats)
+        self._estimator_failing = 0 if estimate.stats.success else self._estimator_failing + 1
+        if self._estimator_failing >= ESTIMATOR_RESET_AFTER:
+            # A diverged estimate does not come back by itself: restart it from the measurements.
+            _fresh(estimator)
+            self._estimator_failing = 0
+            self.counters["estimator resets"] += 1
+            self._event(f"estimator reset after {ESTIMATOR_RESET_AFTER} failed steps")
         record: dict[str, Any] = {"t_s": t, "t_flight_s": t_flight, "phase": "takeoff"}
         u = takeoff
         if t_flight >= self.config.takeoff_s:

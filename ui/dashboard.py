@@ -64,8 +64,11 @@ def telemetry_markdown(s: StationSnapshot) -> str:
     c = s.counters or {}
     pose = None if s.pose_ned is None else s.pose_ned[:3]
     rtt = link.get("rtt_last_ms")
+    solver = "; ".join(
+        f"{name} {v['status'][:48]} ({v['solve_time_ms']:.1f} ms)" for name, v in s.solver.items()
+    )
     rows = [
-        f"Controller **{s.controller}**; solver {s.solver or '–'}",
+        f"Controller **{s.controller}**; {solver or 'no solve yet'}",
         f"Pose NED {_fmt(pose, 'm')}",
         f"Wind estimate {_fmt(s.wind_hat_ned_mps, 'm/s')};"
         f" truth {_fmt(s.wind_true_ned_mps, 'm/s')}",

@@ -39,9 +39,14 @@ class ArenaScene:
     def __init__(self, server: viser.ViserServer, wind: str | None) -> None:
         scene = server.scene
         scene.set_up_direction("+z")
+        # Behind and above the releaser, looking down the arena.
+        server.initial_camera.position = (-2.5, -4.5, 3.5)
+        server.initial_camera.look_at = (3.0, 0.0, 0.8)
+        server.initial_camera.up = (0.0, 0.0, 1.0)
         scene.add_grid(
             "/arena/floor", width=ARENA_LENGTH_M, height=ARENA_WIDTH_M, cell_size=0.5,
-            position=(ARENA_LENGTH_M / 2, 0.0, 0.0), plane_opacity=0.15,
+            position=(ARENA_LENGTH_M / 2, 0.0, 0.0), plane_color=(235, 235, 225),
+            plane_opacity=0.6, cell_color=(150, 150, 150), section_color=(90, 90, 90),
         )  # fmt: skip
         self._add_boundaries(scene)
         kind = (wind or "").split("-", 1)[0]
@@ -54,8 +59,8 @@ class ArenaScene:
             scene.add_label("/arena/fan/label", f"fan ({wind})", position=(0.0, 0.0, 0.6))
         self.blimp = scene.add_frame("/blimp", axes_length=0.3, axes_radius=0.01)
         scene.add_icosphere(
-            "/blimp/hull", radius=1.0, scale=(0.35, 0.2, 0.2), color=(230, 230, 240),
-            opacity=0.8,
+            "/blimp/hull", radius=1.0, scale=(0.35, 0.2, 0.2), color=(120, 160, 230),
+            opacity=0.9,
         )  # fmt: skip
         self.truth = scene.add_icosphere("/truth", radius=0.04, color=(0, 160, 0), visible=False)
         self.trail = scene.add_line_segments(
