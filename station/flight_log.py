@@ -7,9 +7,10 @@ truth when an emulator publishes it), /events (state changes, refusals, Nacks, v
 
 Chunking is off and the file is flushed after every control tick (`flush`), so an abort, a
 crash or a killed process loses at most the records of the current tick: a log cut short still
-reads with `mcap.reader.make_reader(...).iter_messages()` (the summary at the end is written by
-`close`, which the runtime calls on every exit path). Log times are station wall-clock
-nanoseconds (time.time_ns) so a log lines up with other recordings of the same day.
+reads front to back (`read_log` here, or any streaming MCAP reader); the summary at the end,
+which indexed readers want, is written by `close`, which the runtime calls on every exit path.
+Log times are station wall-clock nanoseconds (time.time_ns) so a log lines up with other
+recordings of the same day.
 
 Threads: one writer (the control loop's thread).
 """
@@ -89,11 +90,25 @@ class FlightLog:
 
 
 def read_log(path: str | Path) -> dict[str, list[dict[str, Any]]]:
-    """Every record of a flight log by topic, in order (for tests and post-flight scripts)."""
-    from mcap.reader import make_reader
+    """Every record of a flight log by topic, in order (for tests and post-flight scripts).
+
+    Reads the file front to back, so a log cut short by a crash (no summary, maybe a partial
+    last record) gives every complete record before the cut.
+    """
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
 
     records: dict[str, list[dict[str, Any]]] = {topic: [] for topic in TOPICS}
+    topics: dict[int, str] = {}
     with open(path, "rb") as handle:
-        for _schema, channel, message in make_reader(handle).iter_messages():
-            records.setdefault(channel.topic, []).append(json.loads(message.data))
+        try:
+            for record in StreamReader(handle, skip_magic=False).records:
+                if isinstance(record, Channel):
+                    topics[record.id] = record.topic
+                elif isinstance(record, Message):
+                    topic = topics[record.channel_id]
+                    records.setdefault(topic, []).append(json.loads(record.data))
+        except (McapError, EOFError, ValueError):
+            pass  # the cut: keep what came before it
     return records

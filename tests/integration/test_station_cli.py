@@ -6,10 +6,12 @@ import json
 import socket
 import subprocess
 import sys
+import time
 
 import pytest
 
 from station.emulated_vehicle import EmulatedVehicle
+from station.flight_log import read_log
 from tests.integration.device_client import ROOT
 
 
@@ -91,3 +93,27 @@ def test_station_errors_are_worded(tmp_path):
 def test_fly_rejects_bad_numbers(args):
     result = _rgblimp("fly", "--no-dashboard", *args)
     assert result.returncode == 2 and args[0] in result.stderr
+
+
+def test_a_killed_station_leaves_a_readable_log_of_what_it_received(tmp_path):
+    log = tmp_path / "killed.mcap"
+    with EmulatedVehicle() as vehicle:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "station.cli", "station", "--device", vehicle.device_uri,
+             "--mocap", vehicle.mocap_uri, "--key", str(vehicle.key_path), "--controller", "pid",
+             "--no-dashboard", "--log", str(log)],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        try:
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline and (
+                not log.exists() or len(read_log(log)["/mocap"]) < 90
+            ):
+                time.sleep(0.2)
+        finally:
+            proc.kill()  # no chance to close the log
+            proc.communicate(timeout=10)
+    records = read_log(log)
+    frames = [r["frame_number"] for r in records["/mocap"]]
+    assert len(frames) >= 90 and frames == sorted(set(frames))
+    assert records["/telemetry"] and records["/events"]

@@ -26,6 +26,10 @@ def test_arming_is_refused_with_a_reason_until_mocap_flows():
         snap = runtime.snapshot()
         assert snap.device_state == "DISARMED", "the station must not have sent Arm"
 
+        runtime.submit(Intent(IntentKind.MODE, "open-loop"))  # built off the loop, then swapped
+        wait_for(runtime, lambda s: s.controller == "open-loop", what="controller change")
+        assert type(runtime.pair[1]).__name__ == "OpenLoopController"
+
 
 def test_flight_abort_latch_reset_and_the_log_has_every_sample(tmp_path):
     log = tmp_path / "flight.mcap"
