@@ -23,6 +23,7 @@ from dataclasses import replace
 import numpy as np
 
 from sim_device.wind import parse_wind_scenario
+from station.codegen import CodegenError, compiler
 from station.commands.station import add_live_arguments, start_live, summary, wait_live
 from station.emulated_vehicle import EmulatedVehicle
 from station.errors import UserError
@@ -50,7 +51,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--controller",
         choices=CONTROLLERS,
         default=None,
-        help="mhe-mpc (real-time default), pid, open-loop (lockstep default)",
+        help="mhe-mpc (real-time default; the PID when no C compiler is installed), pid,"
+        " open-loop (lockstep default)",
     )
     p.add_argument(
         "--wind", default="calm", help="calm, headwind-1.0, crosswind-0.5, uniform:vx,vy,vz"
@@ -103,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         args.controller = args.controller or "open-loop"
         report = _fly_lockstep(args, params)
     else:
-        args.controller = args.controller or "mhe-mpc"
+        args.controller = args.controller or _default_realtime_controller()
         try:  # worded here, before a child process starts
             parse_wind_scenario(args.wind, seed=args.seed)
         except ValueError as exc:
@@ -114,6 +116,17 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_report(report)
     return 0
+
+
+def _default_realtime_controller() -> str:
+    """MHE-MPC, whose fast solvers are generated C, when a C compiler is there; else the PID,
+    said aloud, so that `pip install . && rgblimp fly` flies on a machine with only Python."""
+    try:
+        compiler()
+    except CodegenError as exc:
+        print(f"note: {exc}; flying the PID instead of MHE-MPC", file=sys.stderr)
+        return "pid"
+    return "mhe-mpc"
 
 
 def _fly_lockstep(args: argparse.Namespace, params) -> dict:

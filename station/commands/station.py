@@ -24,6 +24,7 @@ from typing import Any
 
 from comms import LinkError
 from firmware_protocol.keys import KeyFileError, load_key
+from station.codegen import CodegenError
 from station.errors import UserError
 from station.runtime import CONTROLLER_CHOICES, StationConfig, StationRuntime
 from station.vehicle import load_vehicle
@@ -77,6 +78,11 @@ def start_live(
     runtime = StationRuntime(config, params)
     try:
         runtime.start()
+    except CodegenError as exc:
+        raise UserError(
+            f"--controller {config.controller}: {exc}; its solver is generated C"
+            " (or choose --controller pid)"
+        ) from None
     except LinkError as exc:
         raise UserError(f"link: {exc}") from None
     except OSError as exc:

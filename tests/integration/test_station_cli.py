@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -15,10 +16,10 @@ from station.flight_log import read_log
 from tests.integration.device_client import ROOT
 
 
-def _rgblimp(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+def _rgblimp(*args: str, timeout: float = 120, env=None) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "station.cli", *args],
-        capture_output=True, text=True, timeout=timeout, cwd=ROOT,
+        capture_output=True, text=True, timeout=timeout, cwd=ROOT, env=env,
     )  # fmt: skip
 
 
@@ -44,10 +45,13 @@ def test_fly_in_real_time_with_mhe_mpc_and_the_dashboard(tmp_path):
     assert log.stat().st_size > 0
 
 
-def test_fly_text_output_names_where_it_ended():
-    result = _rgblimp("fly", "--controller", "open-loop", "--duration", "2", "--no-dashboard")
+def test_fly_without_a_c_compiler_flies_the_pid_and_says_so():
+    no_compiler = {**os.environ, "PATH": "/nonexistent", "CC": ""}
+    result = _rgblimp("fly", "--duration", "2", "--no-dashboard", env=no_compiler)
     assert result.returncode == 0, result.stderr
-    assert "(real time)" in result.stdout and "ended after 2.0 s (time-limit)" in result.stdout
+    assert "no C compiler found" in result.stderr and "flying the PID" in result.stderr
+    assert "rgblimp-q, pid, wind calm (real time)" in result.stdout
+    assert "ended after 2.0 s (time-limit)" in result.stdout
 
 
 def test_station_flies_nothing_until_told_and_stops_cleanly(tmp_path):
