@@ -76,6 +76,8 @@ def start_live(
             f"--vehicle {args.vehicle}: the station flies vehicles with a moving-mass arm"
         )
     runtime = StationRuntime(config, params)
+    print(f"setting up controller {config.controller} (a first run of mhe-mpc compiles its"
+          " solvers: about 15 s)", file=_human(args), flush=True)  # fmt: skip
     try:
         runtime.start()
     except CodegenError as exc:
