@@ -174,6 +174,9 @@ class FlightStateMachine:
                 self._go(t_s, FlightState.DISCONNECTED)
             elif self.state in (FlightState.ARMED, FlightState.FLYING):
                 self._abort(t_s, reasons[0])
+        elif self.state is FlightState.DISCONNECTED and self.boot_id is not None:
+            # The same device is heard again (a reboot would have sent a new Identity).
+            self._go(t_s, FlightState.CONNECTED, "device link back")
         self.reasons = reasons
         if self.state is FlightState.CONNECTED and not reasons:
             self._go(t_s, FlightState.READY)

@@ -58,6 +58,8 @@ def test_silent_link_disconnects_an_idle_station_and_aborts_a_flight():
     m.on_rates(GOOD, link_age_s=1.5, t_s=2.0)
     assert m.state is FlightState.DISCONNECTED
     assert m.reasons[0] == "device link lost: nothing received for 1.5 s"
+    m.on_rates(GOOD, link_age_s=0.02, t_s=3.0)
+    assert m.state is FlightState.READY, "the same device heard again reconnects"
     m = _flying()
     m.on_rates(GOOD, link_age_s=1.2, t_s=3.0)
     assert m.state is FlightState.ABORTED and "device link lost" in m.abort_reason
