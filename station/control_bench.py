@@ -3,7 +3,8 @@
     taskset -c 1 python -m station.control_bench --duration 8 --backends fast,dompc
 
 Flies the same seeded flight (station.modelloop: the controller's own model as plant, pose
-noise 0.8 mm / 0.1° RMS, a 1.0 m/s crosswind from t = 0.5 s) once per back end in one process
+noise 0.8 mm / 0.1° RMS, released at rest at 1.5 m altitude like the paper's start, a 1.0 m/s
+crosswind from t = 0.5 s) once per back end in one process
 and prints p50/p90/p99/max of the MHE, the MPC and their sum per tick, the closed-loop cost,
 and the fast/reference ratios. The real bench on the numpy plant is `rgblimp bench`.
 """
@@ -62,9 +63,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=8.0, help="flight length, s")
     parser.add_argument("--backends", default="fast,dompc", help="comma-separated, fast first")
     parser.add_argument("--wind", type=float, default=1.0, help="crosswind (+y), m/s")
+    parser.add_argument(
+        "--start-speed", type=float, default=0.0, help="forward speed at t = 0, m/s (0: released)"
+    )
     args = parser.parse_args(argv)
-    flight = ModelFlight(duration_s=args.duration, wind_ned_mps=(0.0, args.wind, 0.0))
-    flight = ModelFlight(**{**flight.__dict__, "wind_start_s": 0.5})
+    flight = ModelFlight(
+        duration_s=args.duration,
+        wind_ned_mps=(0.0, args.wind, 0.0),
+        wind_start_s=0.5,
+        start_speed_mps=args.start_speed,
+    )
     backends = args.backends.split(",")
     out: dict = {"backends": {}}
     records = {}

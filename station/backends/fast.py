@@ -50,6 +50,7 @@ class FastMpc:
         lo, hi = (np.array(b) for b in params.input_bounds_si())
         self.u_lo, self.u_hi = lo, hi
         self.lb, self.ub = ocp.state_bounds(params)
+        self.penalty = settings.solver.soft_bound_l2
         self.q = ocp.mpc_state_weights(settings)
         self.r = ocp.mpc_reference(settings)
         self.rate = np.tile(ocp.input_rate_weights_si(settings, params), m)
@@ -162,7 +163,46 @@ class FastMpc:
         u_new = (u_flat + res.x).reshape(m, NU).T
         if not _violates_bounds(x_lin.T, self.lb, self.ub):
             return u_new, x_lin, res.iterations, True, "ok"
+        penalised = self._penalised_step(xs, h, f, g, lo, hi, res)
+        if penalised is not None:
+            delta, x_lin, iters = penalised
+            u_new = (u_flat + delta).reshape(m, NU).T
+            return u_new, x_lin, res.iterations + iters, True, "ok (state bound softened)"
         return self._soft_step(xs, x0, wind, u_prev, res.iterations)
+
+    def _penalised_step(self, xs, h, f, g, lo, hi, res):
+        """The step with the violated state bounds as quadratic penalties (soft bounds).
+
+        Semismooth Newton on ρ Σ max(0, violation)², each round a warm-started box QP, until
+        the set of violated rows stops changing; None if it does not settle (then the
+        multiple-shooting soft QP decides).
+        """
+        m = self.settings.horizon
+        cols = np.array(BOUNDED_STATES)
+        g3 = g.reshape(m, NX, NU * m)[:, cols, :]  # rows of x_1..x_M
+        base = xs[cols, 1:].T
+        x_lin, active, iters = None, None, 0
+        delta = res.x
+        for _ in range(_PENALTY_ROUNDS):
+            sel = base + (g3 @ delta)
+            upper, lower = sel > self.ub, sel < self.lb
+            now = np.concatenate([upper.ravel(), lower.ravel()])
+            if active is not None and np.array_equal(now, active):
+                x_lin = xs.copy()
+                x_lin[:, 1:] += (g @ delta).reshape(m, NX).T
+                return delta, x_lin, iters
+            active = now
+            c = np.vstack([g3[upper], g3[lower]])
+            d = np.concatenate([(base - self.ub)[upper], (base - self.lb)[lower]])
+            step = box_qp(
+                h + 2.0 * self.penalty * c.T @ c, f + 2.0 * self.penalty * c.T @ d, lo, hi,
+                self._active,
+            )  # fmt: skip
+            iters += step.iterations
+            if not step.converged:
+                return None
+            delta = step.x
+        return None
 
     def _soft_step(self, xs, x0, wind, u_prev, iters):
         m = self.settings.horizon
@@ -226,8 +266,10 @@ class FastMhe:
             x_lin = xs + (s @ delta).reshape(n + 1, NX).T
             if _violates_bounds(x_lin.T, self.lb, self.ub):
                 delta, x_lin, status = self._penalised_step(xs, h, grad, s, delta, x_lin)
-            if n_iter > 1:  # iterating to convergence: backtrack on the true cost
-                delta, x_lin = self._line_search(theta, delta, window, xs.copy(), x_lin)
+            # Backtrack on the true cost, in the real-time iteration too: near zero airspeed
+            # the linearisation is poor and a full step can throw the estimate (and through
+            # the arrival prior every later one) far off; a descent step costs one rollout.
+            delta, x_lin = self._line_search(theta, delta, window, xs.copy(), x_lin)
             theta = theta + delta
             if float(np.max(np.abs(delta))) < _CONVERGED_STEP:
                 break
@@ -245,6 +287,7 @@ class FastMhe:
         )
 
     def _line_search(self, theta, delta, window, xs, x_lin):
+        """The longest step 2⁻ⁱ·δ that does not raise the cost, and the trajectory it gives."""
         current = self.cost(theta, xs, window)
         t = 1.0
         for _ in range(_BACKTRACKS):
