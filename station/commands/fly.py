@@ -172,7 +172,7 @@ def _fly_realtime(args: argparse.Namespace) -> dict:
                 dashboard.stop()
             runtime.stop()
             emulator = vehicle.stop()
-    return _realtime_report(args, runtime, emulator)
+    return _realtime_report(args, runtime, emulator, how)
 
 
 def _say(human, args: argparse.Namespace, text: str) -> None:
@@ -180,10 +180,16 @@ def _say(human, args: argparse.Namespace, text: str) -> None:
         print(text, file=human, flush=True)
 
 
-def _realtime_report(args: argparse.Namespace, runtime, emulator: dict) -> dict:
+def _realtime_report(args: argparse.Namespace, runtime, emulator: dict, how: str) -> dict:
     snap = runtime.snapshot()
     samples = runtime.track
-    exit_reason = runtime.exit_reason or (snap.abort_reason and "aborted") or "not flown"
+    exit_reason = (
+        runtime.exit_reason
+        or (snap.abort_reason and "aborted")
+        or {"signal": "interrupted", "interrupted": "interrupted", "duration": "timed out"}.get(how)
+        or ("" if runtime.finished.is_set() else "emulator exited")
+        or "not flown"
+    )
     report = {
         "vehicle": runtime.params.name,
         "controller": args.controller,
