@@ -108,6 +108,10 @@ class DeviceSession:
         self._pending.append(PendingCommand(message, [], now_s))
         self.retry(now_s)
 
+    def cancel(self, message_type: type) -> None:
+        """Stop resending a command (e.g. a pending Abort once the operator resets)."""
+        self._pending = [p for p in self._pending if type(p.message) is not message_type]
+
     def has_pending(self, message_type: type) -> bool:
         return any(type(p.message) is message_type for p in self._pending)
 

@@ -134,6 +134,8 @@ class FlightStateMachine:
         self.boot_id: int | None = None
         self.device_state: DeviceState | None = None
         self.mode = ""
+        self.reset_pending = False
+        """A reset was accepted; the latch clears once the device reports DISARMED."""
         self.events: list[tuple[float, str]] = []
         """(t_s, what happened) in order; the runtime logs and shows them."""
 
@@ -153,7 +155,10 @@ class FlightStateMachine:
         """The state a Telemetry frame reports."""
         self.device_state = device_state
         s = self.state
-        if device_state is DeviceState.ABORTED and s is not FlightState.ABORTED:
+        if s is FlightState.ABORTED and self.reset_pending:
+            if device_state is DeviceState.DISARMED:
+                self._clear(t_s)
+        elif device_state is DeviceState.ABORTED and s is not FlightState.ABORTED:
             self._abort(t_s, "the device reports ABORTED")
         elif s is FlightState.READY and device_state is DeviceState.ARMED:
             self._go(t_s, FlightState.ARMED)
@@ -215,9 +220,13 @@ class FlightStateMachine:
                 return self._refuse(t_s, f"reset refused: nothing to reset (state {s.value})")
             if self.device_state not in (None, *_DISARMED_ON_DEVICE):
                 return self._refuse(t_s, "reset refused: the device is not disarmed")
-            self.abort_reason = self.end_reason = ""
-            connected = self.boot_id is not None
-            self._go(t_s, FlightState.CONNECTED if connected else FlightState.DISCONNECTED)
+            if s is FlightState.ABORTED and self.device_state is DeviceState.ABORTED:
+                # The latch clears when the device reports it has left ABORTED: telemetry sent
+                # before it handled ResetAbort must not re-latch a cleared station.
+                self.reset_pending = True
+                self._event(t_s, "reset requested: waiting for the device to leave ABORTED")
+            else:
+                self._clear(t_s)
             return Decision(True)
         if kind is IntentKind.MODE:
             if s in (FlightState.ARMED, FlightState.FLYING):
@@ -230,7 +239,14 @@ class FlightStateMachine:
     # -- internals -------------------------------------------------------------------------------
     def _abort(self, t_s: float, reason: str) -> None:
         self.abort_reason = reason
+        self.reset_pending = False
         self._go(t_s, FlightState.ABORTED, reason)
+
+    def _clear(self, t_s: float) -> None:
+        self.abort_reason = self.end_reason = ""
+        self.reset_pending = False
+        connected = self.boot_id is not None
+        self._go(t_s, FlightState.CONNECTED if connected else FlightState.DISCONNECTED, "reset")
 
     def _go(self, t_s: float, state: FlightState, why: str = "") -> None:
         if state is not self.state:

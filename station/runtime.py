@@ -300,6 +300,7 @@ class StationRuntime:
             self.session.command(Abort(), now)
             self._last_abort_send = now
         elif kind is IntentKind.RESET_ABORT:
+            self.session.cancel(Abort)
             self.session.command(ResetAbort(), now)
             self._released_at = None
             self.finished.clear()
@@ -449,7 +450,7 @@ class StationRuntime:
         """Until the device itself reports ABORTED, keep telling it (the latch is the station's)."""
         tel = self._telemetry
         device_aborted = tel is not None and tel.state.name == "ABORTED"
-        resend_due = now - self._last_abort_send >= 0.5
+        resend_due = now - self._last_abort_send >= 0.5 and not self.machine.reset_pending
         if not device_aborted and resend_due and not self.session.has_pending(Abort):
             self.session.command(Abort(), now)
             self._last_abort_send = now

@@ -29,7 +29,7 @@ if not shutil.which(CHROMIUM):
     )
 
 
-def test_dashboard_shows_state_refuses_arm_with_reason_and_abort_latches():
+def test_dashboard_shows_state_refuses_arm_with_reason_abort_latches_and_resets():
     from ui.dashboard import Dashboard
 
     with live_station(mocap_flows=False) as (runtime, _vehicle):
@@ -56,6 +56,11 @@ def test_dashboard_shows_state_refuses_arm_with_reason_and_abort_latches():
                     assert snap.abort_reason == "operator abort"
                     page.get_by_text("State: ABORTED").wait_for()
                     wait_for(runtime, lambda s: s.device_state == "ABORTED", what="device abort")
+
+                    page.get_by_role("button", name="Reset abort", exact=True).click()
+                    wait_for(runtime, lambda s: s.device_state == "DISARMED", what="device reset")
+                    assert runtime.snapshot().state == "CONNECTED"
+                    page.get_by_text("State: CONNECTED").wait_for()
                 finally:
                     browser.close()
         finally:

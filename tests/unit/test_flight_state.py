@@ -88,6 +88,10 @@ def test_abort_works_from_every_state_and_latches_until_reset_while_disarmed(sta
     assert "not disarmed" in m.apply_intent(Intent(IntentKind.RESET_ABORT), 6.4).reason
     m.on_device_state(DeviceState.ABORTED, 6.5)
     assert m.apply_intent(Intent(IntentKind.RESET_ABORT), 6.6).accepted
+    assert m.state is FlightState.ABORTED and m.reset_pending, "until the device leaves ABORTED"
+    m.on_device_state(DeviceState.ABORTED, 6.7)  # telemetry sent before the device reset
+    assert m.state is FlightState.ABORTED and m.reset_pending
+    m.on_device_state(DeviceState.DISARMED, 6.8)
     expected = FlightState.DISCONNECTED if stage == "disconnected" else FlightState.CONNECTED
     assert m.state is expected and m.abort_reason == ""
 
