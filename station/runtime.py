@@ -242,7 +242,7 @@ class StationRuntime:
         self._receive_device(now, t)
         pose = self.sources.read_mocap(t)
         self.sources.read_truth()
-        self._check_build(t)
+        self._check_build()
         while True:
             try:
                 intent = self._intents.get_nowait()
@@ -285,7 +285,7 @@ class StationRuntime:
     # -- intents and the flight ------------------------------------------------------------------
     def _apply(self, intent: Intent, now: float, t: float) -> None:
         if intent.kind is IntentKind.ARM and self._building is not None:
-            self._refuse(f"arm refused: controller {self._building[0]} is still being set up", t)
+            self._refuse(f"arm refused: controller {self._building[0]} is still being set up")
             return
         decision = self.machine.apply_intent(intent, t)
         if not decision.accepted:
@@ -307,7 +307,7 @@ class StationRuntime:
         elif kind is IntentKind.MODE and intent.value != self.config.controller:
             self._start_build(intent.value)
 
-    def _refuse(self, reason: str, t: float) -> None:
+    def _refuse(self, reason: str) -> None:
         self._notice = reason
         self._event(reason)
 
@@ -327,7 +327,7 @@ class StationRuntime:
         self._building = (name, thread, result)
         thread.start()
 
-    def _check_build(self, t: float) -> None:
+    def _check_build(self) -> None:
         if self._building is None or self._building[1].is_alive():
             return
         name, _, result = self._building
@@ -337,7 +337,7 @@ class StationRuntime:
             self.config = replace(self.config, controller=name)
             self._event(f"controller {name} in force")
         else:
-            self._refuse(f"controller {name} could not be set up: {result[:1]}", t)
+            self._refuse(f"controller {name} could not be set up: {result[:1]}")
 
     def _fly(self, now: float, t: float, pose: np.ndarray | None, link_age: float) -> None:
         c, m = self.config, self.machine
@@ -381,7 +381,9 @@ class StationRuntime:
             return
         self._step_pair(now, t, t_flight, pose, takeoff)
 
-    def _step_pair(self, now, t, t_flight, pose, takeoff) -> None:
+    def _step_pair(
+        self, now: float, t: float, t_flight: float, pose: np.ndarray | None, takeoff: np.ndarray
+    ) -> None:
         estimator, controller = self.pair
         tel = self._telemetry
         applied_now = (
@@ -412,7 +414,7 @@ class StationRuntime:
             self._note_solve("controller", out.stats)
             u = self.safety.command(out.u, out.stats)
             record.update(phase="control", proposal=np.asarray(out.u, dtype=float))
-            record["veto"] = self.safety.last_veto if self.safety.last_veto else ""
+            record["veto"] = self.safety.last_veto if self.safety.vetoed else ""
         self._write(
             "/estimate",
             {"t_s": t, "x": estimate.x, "wind_ned_mps": estimate.wind_ned_mps,

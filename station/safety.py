@@ -68,6 +68,8 @@ class SafetySupervisor:
         self.vetoes: Counter[str] = Counter()
         self.clamps = 0
         self.last_veto = ""
+        self.vetoed = False
+        """Whether the last `command` call vetoed the proposal."""
         self._previous: np.ndarray | None = None
         self._held = 0
 
@@ -82,6 +84,7 @@ class SafetySupervisor:
             reason = "non-finite command"
         elif stats is not None and not stats.success:
             reason = f"solver failed ({stats.status})"
+        self.vetoed = bool(reason)
         if reason:
             self.vetoes[reason.split(" (")[0]] += 1
             if self._previous is not None and self._held < self.limits.hold_ticks:

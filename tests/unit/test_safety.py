@@ -39,7 +39,9 @@ def test_bad_commands_hold_the_previous_one_then_go_neutral(safety, u, stats, re
     neutral = safety.command(u, stats)
     assert np.array_equal(neutral, safety.neutral) and neutral[0] == safety.lower[0]
     assert "neutral" in safety.last_veto and safety.last_veto.startswith(reason)
-    assert safety.vetoes[reason] == 3
+    assert safety.vetoes[reason] == 3 and safety.vetoed
+    safety.command([0.09, 0.01, 0.0], SolveStats())
+    assert not safety.vetoed
     thrust_gf, dx_mm, dy_mm = to_setpoint_units(neutral)
     assert dx_mm == dy_mm == 0.0 and thrust_gf >= 0
 
