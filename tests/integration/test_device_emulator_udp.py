@@ -7,53 +7,37 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from firmware_protocol.codec import Codec
-from firmware_protocol.keys import generate_key, load_key
+from firmware_protocol.keys import load_key
 from firmware_protocol.messages import (
-    Abort,
     Ack,
     Arm,
     DeviceState,
-    Disarm,
     Heartbeat,
     Nack,
     NackReason,
-    Reject,
     Release,
-    ResetAbort,
     Setpoint,
-    Telemetry,
     WatchdogState,
+)
+from tests.integration.device_checks import (
+    CRUISE,
+    arm_and_release,
+    check_abort_latches_until_reset_abort,
+    check_forged_replayed_and_corrupted_frames_are_counted,
+    check_reboot_is_visible,
+    command,
+    latest_telemetry,
 )
 from tests.integration.device_client import DeviceClient
 from tests.integration.emulator_fixtures import emulator, fly, key_file, truth_link, truth_records
 
 __all__ = ["emulator", "key_file", "truth_link"]  # fixtures used by name
 
-CRUISE = Setpoint(thrust_gf=10.0, delta_x_mm=20.0, delta_y_mm=-5.0, valid_for_ms=100)
-
 
 def _start(emulator, key_file, *extra: str):
     emu = emulator("--listen", "udp://127.0.0.1:0", "--key", str(key_file), "--lockstep", *extra)
     client = DeviceClient(f"udp://127.0.0.1:0?peer=127.0.0.1:{emu.port}", load_key(key_file))
     return emu, client
-
-
-def _command(emu, client, message) -> Ack | Nack:
-    sequence = client.send(message)
-    emu.step(client, 0)
-    return client.answer_to(sequence)
-
-
-def _arm_and_release(emu, client) -> None:
-    client.send(Heartbeat())
-    assert isinstance(_command(emu, client, Arm()), Ack)
-    assert isinstance(_command(emu, client, Release()), Ack)
-
-
-def _latest_telemetry(client) -> Telemetry:
-    client.poll(timeout=0.2)
-    return client.telemetry()[-1].message
 
 
 def test_hello_identity_and_arming_refused_without_heartbeat(emulator, key_file):
@@ -63,15 +47,15 @@ def test_hello_identity_and_arming_refused_without_heartbeat(emulator, key_file)
         emu.step(client, 0)
         identity = client.identity(nonce)
         assert identity.device_id == 7 and identity.boot_id == emu.ready["boot_id"]
-        nack = _command(emu, client, Arm())
+        nack = command(emu, client, Arm())
         assert isinstance(nack, Nack) and nack.reason is NackReason.NO_HEARTBEAT
         emu.step(client, 100)
-        assert _latest_telemetry(client).state is DeviceState.DISARMED
-        assert _latest_telemetry(client).watchdog is WatchdogState.LINK_LOST
+        assert latest_telemetry(client).state is DeviceState.DISARMED
+        assert latest_telemetry(client).watchdog is WatchdogState.LINK_LOST
         client.send(Heartbeat())
-        assert isinstance(_command(emu, client, Arm()), Ack)
+        assert isinstance(command(emu, client, Arm()), Ack)
         emu.step(client, 50)
-        assert _latest_telemetry(client).state is DeviceState.ARMED
+        assert latest_telemetry(client).state is DeviceState.ARMED
     code, summary = emu.stop()
     assert code == 0 and summary["stopped"]
 
@@ -81,17 +65,17 @@ def test_setpoints_move_the_plant_after_release(emulator, key_file, truth_link):
     emu, client = _start(emulator, key_file, "--truth", f"udp://127.0.0.1:0?peer=127.0.0.1:{port}")
     with client:
         client.send(Heartbeat())
-        assert isinstance(_command(emu, client, Arm()), Ack)
+        assert isinstance(command(emu, client, Arm()), Ack)
         fly(emu, client, 0.5, CRUISE)  # armed, still in the releaser
         held = truth_records(truth_link)
         assert all(r["held"] for r in held) and held[-1]["p_ned_m"] == held[0]["p_ned_m"]
         assert held[-1]["thrust_gf"] > 9.0  # the propeller spun up in the releaser
-        assert isinstance(_command(emu, client, Release()), Ack)
+        assert isinstance(command(emu, client, Release()), Ack)
         fly(emu, client, 2.0, CRUISE)
         flying = truth_records(truth_link)
         beyond = Setpoint(thrust_gf=40.0, delta_x_mm=80.0, delta_y_mm=-80.0, valid_for_ms=100)
         fly(emu, client, 0.1, beyond)
-        telemetry = _latest_telemetry(client)
+        telemetry = latest_telemetry(client)
     assert not flying[-1]["held"]
     assert flying[-1]["p_ned_m"][0] - flying[0]["p_ned_m"][0] > 0.3  # forward, metres
     assert flying[-1]["delta_x_mm"] > 19.0 and flying[-1]["delta_y_mm"] < -4.0  # actuator lag
@@ -104,7 +88,7 @@ def test_watchdog_engages_250_ms_after_the_last_setpoint(emulator, key_file, tru
     port = truth_link.local_address[1]
     emu, client = _start(emulator, key_file, "--truth", f"udp://127.0.0.1:0?peer=127.0.0.1:{port}")
     with client:
-        _arm_and_release(emu, client)
+        arm_and_release(emu, client)
         fly(emu, client, 0.5, CRUISE)
         fly(emu, client, 0.5, replace(CRUISE, valid_for_ms=1000))  # the watchdog caps it at 250
         fly(emu, client, 0.5, None)  # heartbeats go on, setpoints stop
@@ -132,10 +116,10 @@ def test_watchdog_engages_250_ms_after_the_last_setpoint(emulator, key_file, tru
 def test_link_loss_is_failsafe_and_reported(emulator, key_file):
     emu, client = _start(emulator, key_file)
     with client:
-        _arm_and_release(emu, client)
+        arm_and_release(emu, client)
         fly(emu, client, 0.3, CRUISE)
         fly(emu, client, 1.2, CRUISE, heartbeats=False)
-        telemetry = _latest_telemetry(client)
+        telemetry = latest_telemetry(client)
         assert telemetry.watchdog is WatchdogState.LINK_LOST
         assert telemetry.state is DeviceState.DISARMED and telemetry.thrust_gf == 0.0
         assert telemetry.heartbeat_age_ms > 1000
@@ -144,52 +128,17 @@ def test_link_loss_is_failsafe_and_reported(emulator, key_file):
 def test_abort_latches_until_reset_abort_while_disarmed(emulator, key_file):
     emu, client = _start(emulator, key_file)
     with client:
-        _arm_and_release(emu, client)
-        fly(emu, client, 0.2, CRUISE)
-        assert isinstance(_command(emu, client, Abort()), Ack)
-        setpoint_seq = client.send(CRUISE)
-        emu.step(client, 50)
-        assert client.answer_to(setpoint_seq).reason is NackReason.ABORTED
-        for message in (Arm(), Release(), Disarm()):
-            client.send(Heartbeat())
-            answer = _command(emu, client, message)
-            assert isinstance(answer, Nack) and answer.reason is NackReason.ABORTED
-        telemetry = _latest_telemetry(client)
-        assert telemetry.state is DeviceState.ABORTED and telemetry.thrust_gf == 0.0
-        assert isinstance(_command(emu, client, ResetAbort()), Ack)
-        emu.step(client, 25)
-        assert _latest_telemetry(client).state is DeviceState.DISARMED
-        client.send(Heartbeat())
-        assert isinstance(_command(emu, client, Arm()), Ack)
+        check_abort_latches_until_reset_abort(emu, client)
 
 
 def test_forged_replayed_and_corrupted_frames_are_refused_and_counted(emulator, key_file):
     emu, client = _start(emulator, key_file)
+
+    def open_forger() -> DeviceClient:  # another socket, no key
+        return DeviceClient(f"udp://127.0.0.1:0?peer=127.0.0.1:{emu.port}", None)
+
     with client:
-        client.send(Heartbeat())
-        arm = client.encode(Arm())
-        client.send_raw(arm)
-        emu.step(client, 0)
-        assert isinstance(_command(emu, client, Disarm()), Ack)
-        client.send_raw(arm)  # replayed: must not arm again
-        forged = Codec(0, generate_key()).encode(Arm(), timestamp_us=1)
-        client.send_raw(forged)
-        client.send_raw(Codec(0).encode(Arm(), timestamp_us=2))  # unsigned
-        corrupted = bytearray(client.encode(Heartbeat()))
-        corrupted[-20] ^= 0x01
-        client.send_raw(bytes(corrupted))
-        # A forger on another socket is refused and does not steal the telemetry.
-        with DeviceClient(f"udp://127.0.0.1:0?peer=127.0.0.1:{emu.port}", None) as other:
-            other.send_raw(forged)
-            emu.request(op="step", dt_ms=0, after_datagrams=client.sent + other.sent)
-        client.send(Heartbeat())
-        emu.step(client, 50)
-        telemetry = _latest_telemetry(client)
-    assert telemetry.rejected(Reject.REPLAY) == 1
-    assert telemetry.rejected(Reject.BAD_TAG) == 2
-    assert telemetry.rejected(Reject.UNSIGNED) == 1
-    assert telemetry.rejected(Reject.CRC_MISMATCH) == 1
-    assert telemetry.state is DeviceState.DISARMED
+        check_forged_replayed_and_corrupted_frames_are_counted(emu, client, open_forger)
 
 
 def test_a_device_reboot_is_visible_to_the_client(emulator, key_file, truth_link):
@@ -203,23 +152,7 @@ def test_a_device_reboot_is_visible_to_the_client(emulator, key_file, truth_link
         f"udp://127.0.0.1:0?peer=127.0.0.1:{port}",
     )
     with client:
-        first_boot = emu.ready["boot_id"]
-        _arm_and_release(emu, client)
-        fly(emu, client, 1.2, CRUISE)
-        client.poll(timeout=0.2)
-        assert client.refused["REPLAY"] > 0  # the rebooted device's frames look replayed
-        assert emu.last["boot_id"] != first_boot
-        nonce = client.hello()
-        emu.step(client, 0)
-        identity = client.identity(nonce)
-        assert identity.boot_id == emu.last["boot_id"]
-        seen = len(client.frames)
-        fly(emu, client, 0.1, CRUISE)
-        client.poll(timeout=0.2)
-        after = [f for f in client.frames[seen:] if isinstance(f.message, Telemetry)]
-    assert after, "no telemetry accepted after the reboot"
-    assert after[-1].message.state is DeviceState.DISARMED
-    assert after[0].header.sequence < 200 and after[-1].header.timestamp_us < 400_000
+        first_boot, new_boot = check_reboot_is_visible(emu, client)
     records = truth_records(truth_link)
-    assert {r["boot_id"] for r in records} == {first_boot, identity.boot_id}
+    assert {r["boot_id"] for r in records} == {first_boot, new_boot}
     assert not records[-1]["held"]  # the vehicle kept flying (gliding) through the reboot

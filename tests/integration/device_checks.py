@@ -1,0 +1,138 @@
+"""Checks of the device emulator's firmware behaviour shared by the UDP and Zenoh integration tests.
+
+Each check takes a running lockstep emulator (`EmulatorProcess`) and a connected `DeviceClient`,
+whatever the transport, so that the same assertions run over real UDP and over real Zenoh.
+Timing is judged on the device's own clock (telemetry timestamps), never by sleeping.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from contextlib import AbstractContextManager
+
+from firmware_protocol.codec import Codec
+from firmware_protocol.keys import generate_key
+from firmware_protocol.messages import (
+    Abort,
+    Ack,
+    Arm,
+    DeviceState,
+    Disarm,
+    Heartbeat,
+    Nack,
+    NackReason,
+    Reject,
+    Release,
+    ResetAbort,
+    Setpoint,
+    Telemetry,
+)
+from tests.integration.device_client import DeviceClient, EmulatorProcess
+from tests.integration.emulator_fixtures import fly
+
+CRUISE = Setpoint(thrust_gf=10.0, delta_x_mm=20.0, delta_y_mm=-5.0, valid_for_ms=100)
+
+
+def command(emu: EmulatorProcess, client: DeviceClient, message) -> Ack | Nack:
+    """Send a discrete command, let the device handle it (no time passes), return its answer."""
+    sequence = client.send(message)
+    emu.step(client, 0)
+    return client.answer_to(sequence)
+
+
+def arm_and_release(emu: EmulatorProcess, client: DeviceClient) -> None:
+    client.send(Heartbeat())
+    assert isinstance(command(emu, client, Arm()), Ack)
+    assert isinstance(command(emu, client, Release()), Ack)
+
+
+def latest_telemetry(client: DeviceClient) -> Telemetry:
+    client.poll(timeout=0.2)
+    return client.telemetry()[-1].message
+
+
+def check_abort_latches_until_reset_abort(emu: EmulatorProcess, client: DeviceClient) -> None:
+    """In flight, Abort latches: setpoints and commands are refused until ResetAbort."""
+    arm_and_release(emu, client)
+    fly(emu, client, 0.2, CRUISE)
+    assert isinstance(command(emu, client, Abort()), Ack)
+    setpoint_seq = client.send(CRUISE)
+    emu.step(client, 50)
+    assert client.answer_to(setpoint_seq).reason is NackReason.ABORTED
+    for message in (Arm(), Release(), Disarm()):
+        client.send(Heartbeat())
+        answer = command(emu, client, message)
+        assert isinstance(answer, Nack) and answer.reason is NackReason.ABORTED
+    telemetry = latest_telemetry(client)
+    assert telemetry.state is DeviceState.ABORTED and telemetry.thrust_gf == 0.0
+    assert isinstance(command(emu, client, ResetAbort()), Ack)
+    emu.step(client, 25)
+    assert latest_telemetry(client).state is DeviceState.DISARMED
+    client.send(Heartbeat())
+    assert isinstance(command(emu, client, Arm()), Ack)
+
+
+def check_forged_replayed_and_corrupted_frames_are_counted(
+    emu: EmulatorProcess,
+    client: DeviceClient,
+    open_forger: Callable[[], AbstractContextManager[DeviceClient]],
+) -> None:
+    """Replayed, forged (wrong key), unsigned and corrupted frames are refused and counted.
+
+    `open_forger()` gives a second, connected client on its own socket/session (no key of its
+    own) that injects a forged frame and re-sends a captured one: both are refused too.
+    """
+    client.send(Heartbeat())
+    arm = client.encode(Arm())
+    client.send_raw(arm)
+    emu.step(client, 0)
+    assert isinstance(command(emu, client, Disarm()), Ack)
+    client.send_raw(arm)  # replayed: must not arm again
+    forged = Codec(0, generate_key()).encode(Arm(), timestamp_us=1)
+    client.send_raw(forged)
+    client.send_raw(Codec(0).encode(Arm(), timestamp_us=2))  # unsigned
+    corrupted = bytearray(client.encode(Heartbeat()))
+    corrupted[-20] ^= 0x01
+    client.send_raw(bytes(corrupted))
+    # A forger elsewhere is refused and does not steal the telemetry.
+    with open_forger() as other:
+        other.send_raw(forged)
+        other.send_raw(arm)  # the captured bytes once more, from another sender
+        emu.request(op="step", dt_ms=0, after_datagrams=client.sent + other.sent)
+    client.send(Heartbeat())
+    emu.step(client, 50)
+    telemetry = latest_telemetry(client)
+    assert telemetry.rejected(Reject.REPLAY) == 2
+    assert telemetry.rejected(Reject.BAD_TAG) == 2
+    assert telemetry.rejected(Reject.UNSIGNED) == 1
+    assert telemetry.rejected(Reject.CRC_MISMATCH) == 1
+    assert telemetry.state is DeviceState.DISARMED
+
+
+def check_reboot_is_visible(emu: EmulatorProcess, client: DeviceClient) -> tuple[int, int]:
+    """The emulator reboots 1.0 s in (`--reboot-at 1.0`) while flying: the client sees a new boot
+    id (after its Hello), the device's sequence restart and the state back to DISARMED.
+
+    Returns (first boot id, new boot id).
+    """
+    first_boot = emu.ready["boot_id"]
+    arm_and_release(emu, client)
+    fly(emu, client, 1.2, CRUISE)
+    client.poll(timeout=0.2)
+    assert client.refused["REPLAY"] > 0  # the rebooted device's frames look replayed
+    assert emu.last["boot_id"] != first_boot
+    before = client.telemetry()[-1]  # the last frame accepted from the first boot
+    assert before.message.state is DeviceState.RELEASED
+    nonce = client.hello()
+    emu.step(client, 0)
+    identity = client.identity(nonce)
+    assert identity.boot_id == emu.last["boot_id"]
+    seen = len(client.frames)
+    fly(emu, client, 0.1, CRUISE)
+    client.poll(timeout=0.2)
+    after = [f for f in client.frames[seen:] if isinstance(f.message, Telemetry)]
+    assert after, "no telemetry accepted after the reboot"
+    assert after[-1].message.state is DeviceState.DISARMED
+    assert after[0].header.sequence < min(200, before.header.sequence)  # counting from 0 again
+    assert after[-1].header.timestamp_us < 400_000  # uptime restarted
+    return first_boot, identity.boot_id
