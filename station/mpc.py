@@ -9,15 +9,21 @@ slightly negative forward speed at release, would make the hard-bounded referenc
 On a failed solve, an exception in the back end, or a non-finite estimate, the command is the
 next input of the last good plan (shifted), or the previous command once the plan is used up;
 always finite and within the input bounds, with success=False and the reason in the stats.
+
+Delay compensation (`settings.input_delay_s`, D samples): the actuators lag the command (thrust
+and moving mass, τ ≈ 0.1 s), so a command acts about τ later. The plan then starts from x̂
+predicted D samples ahead with the last D commands (already sent, still to take effect), and
+its first input is the one that will act then. The OCP itself is unchanged (both back ends).
 """
 
 from __future__ import annotations
 
 import time
+from collections import deque
 
 import numpy as np
 
-from station import ocp
+from station import codegen, ocp
 from station.lifecycle import ControlOutput, SolveStats, StateEstimate
 from station.model import NU, NW, NX
 from station.ocp import MpcSettings
@@ -32,6 +38,8 @@ class Mpc:
         lo, hi = (np.array(b, dtype=float) for b in params.input_bounds_si())
         self.u_lo, self.u_hi = lo, hi
         self.x_lo, self.x_hi = ocp.state_bounds(params)
+        self.delay_steps = max(0, round(self.settings.input_delay_s / self.settings.dt_s))
+        self._predict = None
         self.reset()
 
     def setup(self) -> None:
@@ -46,6 +54,12 @@ class Mpc:
             from station.backends.fast import FastMpc
 
             self.backend = FastMpc(self.params, self.settings)
+        if self.delay_steps:
+            st = self.settings
+            step = ocp.discrete_step(self.params, st.dt_s, st.rk4_substeps, saturate=False)
+            self._predict = codegen.BufferedCall(
+                codegen.compiled(step) if st.solver.codegen else step
+            )
 
     def default_command(self) -> np.ndarray:
         """The paper's open-loop command (F = 10 gf, δ = 0), clipped to the bounds."""
@@ -61,6 +75,8 @@ class Mpc:
         self._u_prev = self.default_command() if u_prev is None else np.asarray(u_prev, float)
         self._plan: np.ndarray | None = None
         self._plan_index = 0
+        # The commands sent but not yet acting (delay compensation), oldest first.
+        self._pending = deque([self._u_prev.copy()] * self.delay_steps, maxlen=self.delay_steps)
         if self.backend is not None:
             self.backend.reset()
 
@@ -74,7 +90,7 @@ class Mpc:
             or not (np.all(np.isfinite(x)) and np.all(np.isfinite(wind)))
         ):
             return self._fallback(start, 0, "non-finite estimate")
-        x = x.copy()
+        x = self._predict_ahead(x.copy(), wind)
         bounded = list(ocp.BOUNDED_STATES)
         x[bounded] = np.clip(x[bounded], self.x_lo, self.x_hi)
         try:
@@ -88,6 +104,7 @@ class Mpc:
         u = np.clip(sol.u[0], self.u_lo, self.u_hi)
         self._plan, self._plan_index = np.clip(sol.u, self.u_lo, self.u_hi), 1
         self._u_prev = u
+        self._pending.append(u.copy())
         predicted = sol.x if np.all(np.isfinite(sol.x)) else None
         stats = SolveStats(self._elapsed_ms(start), sol.iterations, sol.status, True)
         return ControlOutput(u.copy(), stats, predicted)
@@ -100,8 +117,22 @@ class Mpc:
             u = self._u_prev
         u = np.clip(np.nan_to_num(u, nan=0.0), self.u_lo, self.u_hi)
         self._u_prev = u
+        self._pending.append(u.copy())
         stats = SolveStats(self._elapsed_ms(start), iterations, status, False)
         return ControlOutput(u.copy(), stats, None)
+
+    def _predict_ahead(self, x: np.ndarray, wind: np.ndarray) -> np.ndarray:
+        """x̂ advanced over the delay with the commands still to act (the model, wind held).
+
+        The prediction uses the unsaturated model (as the estimator does); a non-finite result
+        (a diverging prediction) falls back to x̂ itself.
+        """
+        if self._predict is None:
+            return x
+        x_ahead = x
+        for u in self._pending:
+            x_ahead = self._predict(x_ahead, u, wind)[0].copy()
+        return x_ahead if np.all(np.isfinite(x_ahead)) else x
 
     @staticmethod
     def _elapsed_ms(start: float) -> float:

@@ -23,11 +23,12 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from station.model import NX, VehicleModel
+from station.model import NU, NX, VehicleModel
 from station.vehicle import GF_TO_N, VehicleParams
 
 Backend = Literal["fast", "dompc"]
 ThrustMode = Literal["paper", "speed", "thrust"]
+TerminalCost = Literal["stage", "lqr", "lqr-longitudinal"]
 WeightUnits = Literal["si", "gf-mm"]
 PoseWeightUnits = Literal["si", "milli"]
 
@@ -127,6 +128,36 @@ class MpcSettings:
     thrust_ref_gf: float = 10.0
     thrust_weight: float = 1000.0
     """thrust_mode "thrust": weight per N² on F − thrust_ref_gf."""
+    mass_rate_weight: float = 0.0
+    """Added to Qu on the moving-mass inputs (per m² of u_k − u_{k−1}): a soft model of the
+    mass's rate limit, which the prediction model does not have. The mass moves at most
+    100 mm/s (2.5 mm per sample); with Qu = 300 per m² alone a 45 mm jump costs 0.6, so the plan
+    slams the mass across its range in one sample and the winch needs 0.45 s to follow
+    (measured: ±45 mm commands flipping every few samples). 0 = the paper; `LQR_PRESET` 3e4
+    (lockstep, seeds 0-4, with the LQR terminal cost: headwind-1.0 mean cost 3861 → 1630,
+    crosswind-1.0 mean final y 0.43 → 0.36 m; with the "stage" terminal cost it did not help)."""
+    terminal_cost: TerminalCost = "stage"
+    """Cost on the last predicted state x_M. "stage": Qx on x_M − x_des (the paper; do-mpc's
+    usual mterm). "lqr": the infinite-horizon cost-to-go of the same stage cost around steady
+    level flight (station.mpc_terminal: trim and discrete Riccati equation), so the 0.5 s
+    horizon sees the slow altitude and lateral modes: it holds altitude (lockstep, calm: 1.5 m
+    → 0.9 m with "stage", 1.28-1.51 m with "lqr") but trades heading for lateral offset as an
+    infinite horizon does (ψ up to ≈ 0.3 rad per metre of offset). "lqr-longitudinal": the
+    cost-to-go of the longitudinal subsystem (p_z, θ, v_x, v_z, ω_y with F, δx) and Qx on the
+    lateral states (measured: holds altitude, but in the headwind jet the heading diverges)."""
+    trim_input_weights: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Weights (SI, per N², m²) on u − u_trim, u_trim = the inputs of steady level flight at
+    `forward_speed_ref_mps` (station.mpc_terminal.trim: F ≈ 9.6 gf, δx ≈ 14 mm, δy = 0). 0 = the
+    paper. (Measured with the "stage" terminal cost, up to (2000, 3000, 0): the calm flight
+    still sinks below 1.1 m.)"""
+    terminal_scale: float = 1.0
+    """The terminal weight (either kind) is multiplied by this (1 = as stated)."""
+    input_delay_s: float = 0.0
+    """Delay compensation: the plan starts from x̂ predicted this far ahead with the commands
+    already sent (the actuators' first-order lags, ≈ 0.1 s on the vehicle, act like a delay of
+    their time constant). 0 = the paper (the plan starts at x̂). Rounded to whole samples.
+    Measured (lockstep, crosswind-1.0, seeds 0-2, "stage" terminal cost) with 0.1 s: max |ψ|
+    8.3-9.7° → 5.7-7.6°; but the 60 s bench flight then reaches the floor at 42 s."""
     solver: SolverSettings = SolverSettings()
 
 
@@ -149,14 +180,37 @@ def mhe_state_bounds(params: VehicleParams, settings: MheSettings) -> tuple[np.n
 def input_rate_weights_si(settings: MpcSettings, params: VehicleParams) -> np.ndarray:
     """Qu in SI (per N², m²), from the settings' units."""
     q = np.array(settings.input_rate_weights, dtype=float)
+    extra = np.zeros(3)
+    extra[[1, 2] if params.arm is not None else [2]] = settings.mass_rate_weight
     if settings.weight_units == "si":
-        return q
+        return q + extra
     force_per_unit = GF_TO_N
     if params.arm is not None:
         scale = np.array([force_per_unit, 1e-3, 1e-3])
     else:
         scale = np.array([force_per_unit, force_per_unit, 1e-3])
-    return q / scale**2
+    return q / scale**2 + extra
+
+
+LQR_PRESET = {
+    "terminal_cost": "lqr",
+    "input_delay_s": 0.1,
+    "mass_rate_weight": 3e4,
+}
+"""The altitude-holding MPC (pair `mhe-mpc-fast-lqr`): the paper's weights plus the LQR
+cost-to-go, delay compensation for the actuators' lag and a soft rate limit on the mass."""
+
+
+def lqr_mpc_settings(**overrides) -> MpcSettings:
+    """`LQR_PRESET` (and `overrides`) on top of the defaults."""
+    return MpcSettings(**{**LQR_PRESET, **overrides})
+
+
+def paper_mpc_settings(**overrides) -> MpcSettings:
+    """The paper's MPC as written (with a thrust-keeping choice): Qx on the last state, no
+    delay compensation, no actuator-rate term; `overrides` as for MpcSettings."""
+    base = {"terminal_cost": "stage", "input_delay_s": 0.0, "mass_rate_weight": 0.0}
+    return MpcSettings(**{**base, **overrides})
 
 
 def mhe_pose_weights(settings: MheSettings) -> np.ndarray:
@@ -190,18 +244,84 @@ def mpc_stage_cost(
     du = u - u_prev
     cost = ca.dot(ca.DM(mpc_state_weights(settings)) * dx, dx)
     cost += ca.dot(ca.DM(input_rate_weights_si(settings, params)) * du, du)
-    return cost + mpc_thrust_cost(u, settings)
+    return cost + mpc_input_cost(u, settings, params)
 
 
-def mpc_thrust_cost(u: ca.SX, settings: MpcSettings) -> ca.SX:
-    if settings.thrust_mode != "thrust":
-        return ca.SX(0)
-    return settings.thrust_weight * (u[0] - settings.thrust_ref_gf * GF_TO_N) ** 2
+def mpc_input_weights(
+    settings: MpcSettings, params: VehicleParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """(w (3,), u_ref (3,)) of the input cost Σ w_i (u_i − u_ref,i)²: thrust mode "thrust"
+    and `trim_input_weights` (one quadratic; the reference is their weighted mean)."""
+    w = np.zeros(NU)
+    wu = np.zeros(NU)  # Σ w·ref
+    if settings.thrust_mode == "thrust":
+        w[0] += settings.thrust_weight
+        wu[0] += settings.thrust_weight * settings.thrust_ref_gf * GF_TO_N
+    w_trim = np.asarray(settings.trim_input_weights, dtype=float)
+    if np.any(w_trim):
+        from station.mpc_terminal import trim
+
+        _, u_trim = trim(
+            params, settings.forward_speed_ref_mps, settings.altitude_m, settings.saturate_aero
+        )
+        w += w_trim
+        wu += w_trim * u_trim
+    u_ref = np.divide(wu, w, out=np.zeros(NU), where=w > 0)
+    return w, u_ref
 
 
-def mpc_terminal_cost(x: ca.SX, settings: MpcSettings) -> ca.SX:
+def mpc_input_cost(u: ca.SX, settings: MpcSettings, params: VehicleParams) -> ca.SX:
+    """The cost on u itself (not its rate), from `mpc_input_weights`."""
+    w, u_ref = mpc_input_weights(settings, params)
+    du = u - ca.DM(u_ref)
+    return ca.dot(ca.DM(w) * du, du)
+
+
+def mpc_state_cost(x: ca.SX, settings: MpcSettings) -> ca.SX:
+    """‖x − x_des‖²_Qx (the state part of the stage cost)."""
     dx = x - ca.DM(mpc_reference(settings))
     return ca.dot(ca.DM(mpc_state_weights(settings)) * dx, dx)
+
+
+def mpc_terminal_weight(
+    settings: MpcSettings, params: VehicleParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """(P (12×12), x_ref (12,)): the terminal cost is (x_M − x_ref)ᵀ P (x_M − x_ref)."""
+    q = mpc_state_weights(settings)
+    if settings.terminal_cost == "stage":
+        return settings.terminal_scale * np.diag(q), mpc_reference(settings)
+    from station.mpc_terminal import (
+        LONGITUDINAL_INPUTS,
+        LONGITUDINAL_STATES,
+        lqr_terminal_weight,
+        trim,
+    )
+
+    x_trim, u_trim = trim(
+        params, settings.forward_speed_ref_mps, settings.altitude_m, settings.saturate_aero
+    )
+    step = discrete_step(
+        params, settings.dt_s, settings.rk4_substeps, saturate=settings.saturate_aero
+    )
+    rate = input_rate_weights_si(settings, params)
+    if settings.terminal_cost == "lqr":
+        p = lqr_terminal_weight(step, x_trim, u_trim, q, rate)
+    else:
+        if params.arm is None:
+            raise ValueError("terminal_cost 'lqr-longitudinal' needs the arm vehicle's inputs")
+        p = lqr_terminal_weight(
+            step, x_trim, u_trim, q, rate, LONGITUDINAL_STATES, LONGITUDINAL_INPUTS
+        )
+        lateral = [i for i in range(NX) if i not in LONGITUDINAL_STATES]
+        p[lateral, lateral] = q[lateral]  # the paper's Qx on the lateral states (diagonal)
+    return settings.terminal_scale * p, x_trim
+
+
+def mpc_terminal_cost(x: ca.SX, settings: MpcSettings, params: VehicleParams) -> ca.SX:
+    """The cost on x_M, from `mpc_terminal_weight`."""
+    p, x_ref = mpc_terminal_weight(settings, params)
+    dx = x - ca.DM(x_ref)
+    return ca.dot(dx, ca.mtimes(ca.DM(p), dx))
 
 
 def discrete_step(

@@ -6,6 +6,8 @@
 | `pid` | pose filter | the cascade PID (station/pid.py) |
 | `mhe-mpc-fast` | `mhe-fast` | `mpc-fast` (station/registry.py, the paper's settings) |
 | `mhe-mpc-dompc` | `mhe-dompc` (do-mpc + IPOPT) | `mpc-dompc` |
+| `mhe-mpc-fast-lqr` | `mhe-fast` | `mpc-fast` with `station.ocp.LQR_PRESET` (holds altitude) |
+| `mhe-mpc-dompc-lqr` | `mhe-dompc` | `mpc-dompc` with `station.ocp.LQR_PRESET` |
 
 The baselines do not use the wind, so they get the pose filter (pose as measured, rates from a
 windowed fit, wind estimate zero) rather than the MHE. Pairs are built but not set up: call
@@ -20,7 +22,14 @@ from station.errors import UserError
 from station.lifecycle import Controller, Estimator
 from station.vehicle import VehicleParams
 
-PAIRS = ("open-loop", "pid", "mhe-mpc-fast", "mhe-mpc-dompc")
+PAIRS = (
+    "open-loop",
+    "pid",
+    "mhe-mpc-fast",
+    "mhe-mpc-dompc",
+    "mhe-mpc-fast-lqr",
+    "mhe-mpc-dompc-lqr",
+)
 
 
 def make_pair(name: str, params: VehicleParams) -> tuple[Estimator, Controller]:
@@ -34,9 +43,14 @@ def make_pair(name: str, params: VehicleParams) -> tuple[Estimator, Controller]:
             OpenLoopController(params) if name == "open-loop" else PidController(params)
         )
         return PoseFilterEstimator(), controller
-    if name in ("mhe-mpc-fast", "mhe-mpc-dompc"):
+    if name in PAIRS[2:]:
+        from station.ocp import lqr_mpc_settings
         from station.registry import make_controller, make_estimator
 
-        backend = name.removeprefix("mhe-mpc-")
-        return make_estimator(f"mhe-{backend}", params), make_controller(f"mpc-{backend}", params)
+        backend, _, preset = name.removeprefix("mhe-mpc-").partition("-")
+        settings = lqr_mpc_settings() if preset == "lqr" else None
+        return (
+            make_estimator(f"mhe-{backend}", params),
+            make_controller(f"mpc-{backend}", params, settings),
+        )
     raise UserError(f"unknown controller {name!r} (known: {', '.join(PAIRS)})")

@@ -93,8 +93,8 @@ class DompcMpc:
         mpc.settings.t_step = settings.dt_s
         mpc.settings.store_full_solution = False
         mpc.settings.nlpsol_opts = _ipopt_options(settings.solver)
-        lterm = ocp.mpc_terminal_cost(x, settings) + ocp.mpc_thrust_cost(u, settings)
-        mpc.set_objective(mterm=ocp.mpc_terminal_cost(x, settings), lterm=lterm)
+        lterm = ocp.mpc_state_cost(x, settings) + ocp.mpc_input_cost(u, settings, params)
+        mpc.set_objective(mterm=ocp.mpc_terminal_cost(x, settings, params), lterm=lterm)
         mpc.set_rterm(u=ocp.input_rate_weights_si(settings, params))
         lb, ub = _state_bound_vectors(params)
         mpc.bounds["lower", "_x", "x"] = lb

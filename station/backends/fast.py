@@ -21,7 +21,7 @@ from station.backends.soft import mpc_soft_solver
 from station.backends.types import MheSolution, MheWindow, MpcSolution
 from station.model import NU, NW, NX, POSE_SIZE
 from station.ocp import BOUNDED_STATES, MheSettings, MpcSettings
-from station.vehicle import GF_TO_N, VehicleParams
+from station.vehicle import VehicleParams
 
 _BOUND_TOL = 1e-9
 _CONVERGED_STEP = 1e-9
@@ -54,18 +54,22 @@ class FastMpc:
         self.q = ocp.mpc_state_weights(settings)
         self.r = ocp.mpc_reference(settings)
         self.rate = np.tile(ocp.input_rate_weights_si(settings, params), m)
-        self.thrust = np.zeros(NU * m)
-        self.u_ref = np.zeros(NU * m)
-        if settings.thrust_mode == "thrust":
-            self.thrust[0::NU] = settings.thrust_weight
-            self.u_ref[0::NU] = settings.thrust_ref_gf * GF_TO_N
+        # The cost on u itself (thrust reference, trim inputs): Σ w (u − u_ref)² per stage.
+        w_u, u_ref = ocp.mpc_input_weights(settings, params)
+        self.thrust = np.tile(w_u, m)
+        self.u_ref = np.tile(u_ref, m)
         self.diff = np.eye(NU * m) - np.eye(NU * m, k=-NU)
         self.h_inputs = 2.0 * (
             self.diff.T @ (self.rate[:, None] * self.diff) + np.diag(self.thrust)
         )
-        q_all = np.tile(self.q, m)
+        # Stages x_1..x_{M−1} carry the diagonal Qx, x_M the terminal weight P (full matrix).
+        self.p_term, self.r_term = ocp.mpc_terminal_weight(settings, params)
+        q_all = np.concatenate([np.tile(self.q, m - 1), np.zeros(NX)])
         self._rows = np.flatnonzero(q_all)  # unweighted states do not enter H or f
         self._q_rows = q_all[self._rows]
+        self._term = np.flatnonzero(np.any(self.p_term != 0.0, axis=0))
+        self._p_term_rows = self.p_term[np.ix_(self._term, self._term)]
+        self._term_rows = (m - 1) * NX + self._term
         self.trajectory = mpc_trajectory(step, m, use_codegen=settings.solver.codegen)
         self._u: np.ndarray | None = None
         self._active: np.ndarray | None = None
@@ -83,8 +87,11 @@ class FastMpc:
         u_flat = u.T.ravel()
         shift = np.zeros_like(u_flat)
         shift[:NU] = u_prev
-        h = 2.0 * (gq.T @ (self._q_rows[:, None] * gq)) + self.h_inputs
-        f = 2.0 * (gq.T @ (self._q_rows * dev))
+        g_term = g[self._term_rows]
+        dev_term = xs[self._term, -1] - self.r_term[self._term]
+        p_g = self._p_term_rows @ g_term
+        h = 2.0 * (gq.T @ (self._q_rows[:, None] * gq) + g_term.T @ p_g) + self.h_inputs
+        f = 2.0 * (gq.T @ (self._q_rows * dev) + p_g.T @ dev_term)
         f += 2.0 * (self.diff.T @ (self.rate * (self.diff @ u_flat - shift)))
         f += 2.0 * self.thrust * (u_flat - self.u_ref)
         return xs, h, f, g
@@ -127,11 +134,13 @@ class FastMpc:
 
     def cost(self, xs: np.ndarray, u: np.ndarray, u_prev: np.ndarray) -> float:
         """The MPC cost of a trajectory (without the constant term of x_0)."""
-        dev = xs[:, 1:] - self.r[:, None]
+        dev = xs[:, 1:-1] - self.r[:, None]
+        dev_term = xs[:, -1] - self.r_term
         rate = np.diff(np.concatenate([u_prev[:, None], u], axis=1), axis=1).T.ravel()
         u_flat = u.T.ravel()
         return float(
             np.sum(self.q[:, None] * dev**2)
+            + dev_term @ self.p_term @ dev_term
             + np.sum(self.rate * rate**2)
             + np.sum(self.thrust * (u_flat - self.u_ref) ** 2)
         )

@@ -27,7 +27,7 @@ def mpc_soft_solver(params: VehicleParams, settings: MpcSettings, step: ca.Funct
     dynamics = ca.Function("mpc_phi", [z, u, w], [ca.vertcat(step(z[:NX], u, w), u)])
 
     def cost(zs: list[ca.SX], us: list[ca.SX], _p: ca.SX) -> ca.SX:
-        total = ocp.mpc_terminal_cost(zs[m][:NX], settings)
+        total = ocp.mpc_terminal_cost(zs[m][:NX], settings, params)
         for k in range(m):
             total += ocp.mpc_stage_cost(zs[k][:NX], us[k], zs[k][NX:], settings, params)
         return total

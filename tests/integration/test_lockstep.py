@@ -108,8 +108,10 @@ def test_mhe_mpc_beats_pid_and_open_loop_in_a_crosswind(crosswind_flights):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 5 target not met yet by the fast MHE-MPC on the plant: max |ψ| 8.3°, "
-    "final |y| 0.64 m (measured 2026-12-13); remove this marker when it passes",
+    reason="issue 5 target not met by the fast MHE-MPC on the plant (measured 2026-12-13, "
+    "seed 0): paper form max |ψ| 8.3°, final |y| 0.65 m, flying at 1.1 m below the jet's core; "
+    "LQR preset (holds 1.5 m, in the core: peak wind 1.1 m/s) max |ψ| 28°, final |y| 0.40 m. "
+    "No setting tried held |ψ| < 5° at 1.5 m in this jet; remove this marker when it passes",
 )
 def test_mhe_mpc_holds_heading_within_5_deg_and_ends_within_0p35_m(crosswind_flights):
     mpc = crosswind_flights["mhe-mpc-fast"].metrics
@@ -138,3 +140,38 @@ def test_mhe_wind_estimate_within_0p1_mps_2_s_after_a_constant_wind_starts(direc
     error = np.linalg.norm(result.wind_hat_ned_mps - result.wind_true_ned_mps, axis=1)
     settled = result.t_s >= settings.wind_start_s + 2.0
     assert error[settled].max() < 0.1
+
+
+def _fly_pair(name, **settings):
+    from station.pairs import make_pair
+
+    estimator, controller = make_pair(name, PARAMS)
+    estimator.setup()
+    controller.setup()
+    return run_flight(PARAMS, estimator, controller, FlightSettings(**settings))
+
+
+def test_lqr_preset_holds_altitude_in_calm_air_where_the_paper_form_sinks():
+    lqr = _fly_pair("mhe-mpc-fast-lqr", wind="calm")
+    paper = _fly_pair("mhe-mpc-fast", wind="calm")
+    assert lqr.exit_reason == "arena-end"
+    error_m = np.abs(-lqr.x_true[:, 2] - 1.5)
+    controlled = lqr.controlled
+    # The take-off (1 s at 10 gf from rest) leaves it 0.11 m low and sinking at 0.19 m/s.
+    assert error_m[controlled].max() < 0.25
+    assert error_m[lqr.t_s >= 4.0].max() < 0.1
+    assert np.min(-paper.x_true[paper.t_s >= 4.0, 2]) < 1.5 - 0.3  # the paper form sinks
+    assert lqr.metrics.closed_loop_cost < 0.5 * paper.metrics.closed_loop_cost
+    assert not any(s is not None and not s.success for s in lqr.controller_stats)
+
+
+def test_lqr_preset_keeps_off_the_floor_for_60_s_in_the_repeated_crosswind():
+    result = _fly_pair(
+        "mhe-mpc-fast-lqr",
+        wind="crosswind-1.0",
+        wind_repeat_m=6.0,
+        arena_length_m=None,
+        time_limit_s=60.0,
+    )
+    assert result.exit_reason == "time-limit"
+    assert np.min(-result.x_true[result.t_s >= 1.0, 2]) > 1.0

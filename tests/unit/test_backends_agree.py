@@ -36,11 +36,19 @@ def _snapshot_states() -> list[tuple[np.ndarray, np.ndarray]]:
     return [(offset, np.array([0.0, 0.5, 0.0])), (turning, np.array([-0.8, 0.3, 0.0]))]
 
 
-def test_mpc_fast_and_reference_reach_the_same_solution(params):
+@pytest.mark.parametrize(
+    "settings",
+    [
+        MpcSettings(),
+        ocp.lqr_mpc_settings(),
+        ocp.lqr_mpc_settings(terminal_cost="lqr-longitudinal", trim_input_weights=(50, 20, 0)),
+    ],
+    ids=["paper", "lqr-preset", "lqr-longitudinal-trim"],
+)
+def test_mpc_fast_and_reference_reach_the_same_solution(params, settings):
     from station.backends.dompc import DompcMpc
     from station.backends.fast import FastMpc
 
-    settings = MpcSettings()
     fast, reference = FastMpc(params, settings), DompcMpc(params, settings)
     u_prev = np.array([10 * GF_TO_N, 0.002, -0.004])
     for x0, wind in _snapshot_states():

@@ -39,8 +39,9 @@ def _offset_start() -> np.ndarray:
 
 
 def test_brings_heading_back_and_stops_the_lateral_drift(params):
-    # Start 0.5 m off the line, heading 10° away from it.
-    rec = _flight(params, MpcSettings(), _offset_start(), duration_s=8.0)
+    # Start 0.5 m off the line, heading 10° away from it. The paper's form (Qx on the last
+    # state; the default): the LQR cost-to-go turns harder towards the line (next test).
+    rec = _flight(params, ocp.paper_mpc_settings(), _offset_start(), duration_s=8.0)
     late = rec.t_s >= 2.0
     assert np.rad2deg(np.abs(rec.x_true[late, 5])).max() < 5.0
     y = rec.x_true[:, 1]
@@ -53,10 +54,24 @@ def test_brings_heading_back_and_stops_the_lateral_drift(params):
     assert np.all(rec.u >= np.array(lo) - 1e-12) and np.all(rec.u <= np.array(hi) + 1e-12)
 
 
+def test_lqr_terminal_cost_closes_the_offset_and_holds_altitude(params):
+    # Same start: with the cost-to-go past the 0.5 s horizon the paper's weights trade heading
+    # for y as an infinite horizon would (ψ up to ≈ 0.3 rad per metre of offset), so y closes
+    # well within 8 s where the paper's form has only turned back; altitude comes back.
+    x0 = _offset_start()
+    lqr = _flight(params, ocp.lqr_mpc_settings(), x0, duration_s=8.0)
+    paper = _flight(params, ocp.paper_mpc_settings(), x0, duration_s=8.0)
+    assert abs(lqr.x_true[-1, 1]) < 0.1 < abs(paper.x_true[-1, 1])
+    altitude_error_m = np.abs(lqr.x_true[:, 2] + 1.5)
+    assert altitude_error_m.max() < 0.2 and altitude_error_m[-1] < 0.03
+    assert all(lqr.mpc_ok) and all(lqr.mhe_ok)
+
+
 def test_thrust_keeping_modes(params):
     x0 = _offset_start()
-    paper = _flight(params, MpcSettings(thrust_mode="paper"), x0, duration_s=5.0)
-    speed = _flight(params, MpcSettings(thrust_mode="speed"), x0, duration_s=5.0)
+    # The cost as the paper writes it (Qx on the last state), with each thrust-keeping choice.
+    paper = _flight(params, ocp.paper_mpc_settings(thrust_mode="paper"), x0, duration_s=5.0)
+    speed = _flight(params, ocp.paper_mpc_settings(thrust_mode="speed"), x0, duration_s=5.0)
     thrust_gf_paper = paper.u[:, 0].mean() / GF_TO_N
     thrust_gf_speed = speed.u[:, 0].mean() / GF_TO_N
     # The cost as written rewards no thrust: F sinks and the blimp slows down.
@@ -67,8 +82,9 @@ def test_thrust_keeping_modes(params):
 
 def test_input_rate_weights_in_gf_mm_freeze_the_controller(params):
     x0 = _offset_start()
-    si = _flight(params, MpcSettings(weight_units="si"), x0, duration_s=2.0)
-    gfmm = _flight(params, MpcSettings(weight_units="gf-mm"), x0, duration_s=2.0)
+    # The paper's cost as written: its Qu read in gf/mm or in SI.
+    si = _flight(params, ocp.paper_mpc_settings(weight_units="si"), x0, duration_s=2.0)
+    gfmm = _flight(params, ocp.paper_mpc_settings(weight_units="gf-mm"), x0, duration_s=2.0)
     assert np.abs(gfmm.u[:, 1:]).max() < 2e-3
     assert np.abs(si.u[:, 1:]).max() > 20e-3
 
