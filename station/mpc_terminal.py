@@ -15,6 +15,14 @@ cost near trim removes the myopia without lengthening the horizon (so without ex
   input in force (the Schur complement P_xx − P_xu P_uu⁻¹ P_ux), so it depends on x_M only and
   both back ends state it the same way (do-mpc's terminal term takes no input).
   p_x is dropped: nothing depends on it and it is not weighted (an undetectable integrator).
+
+What it changes, measured on the plant (lockstep, `rgblimp compare`, seeds 0-4; pair
+`mhe-mpc-fast-lqr` = this plus delay compensation and the mass-rate weight, station.ocp):
+calm: altitude 1.28-1.51 m instead of sinking to 0.92 m, cost 37 instead of 468 (PID 102).
+Crosswind: the paper's weights, seen to the end, trade heading for offset (ψ up to about
+0.3 rad per metre of y): final y 0.36 m mean instead of 0.73 m, but max |ψ| 26° instead of 8°;
+and holding 1.5 m puts the vehicle in the fan jet's core (peak 1.18 m/s, ∫|w|dt 1.22 m) where
+the paper form, sunk to 1.1-1.2 m, met 0.87 m/s (0.77 m).
 """
 
 from __future__ import annotations
