@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from comms import Link, LinkError
-from firmware_protocol.codec import DecodeError, Header, decode_frame
+from firmware_protocol.codec import DEVICE_MAX_PEERS, Codec, DecodeError, Header
 from firmware_protocol.messages import Reject
 from sim_device import mocap_wire, truth_wire
 from sim_device.faults import FaultConfig, FaultyChannel
@@ -52,21 +52,23 @@ class Datagram:
 class LinkGate:
     """A codec-shaped authenticity check for the device link (runs on its receive thread).
 
-    `decode` checks a datagram without replay state (framing, CRC, tag with the device key): an
-    authentic one comes through as a `Datagram` for the firmware to decode in full (replay
-    window included); a refused one raises, so the link drops it and keeps its reply address,
-    and its reason waits in `drain_refused()` for the firmware's counters. Thread-safe.
+    `decode` checks a datagram in full (framing, CRC, tag with the device key, and a replay
+    window of its own, as the firmware keeps one): an authentic, fresh one comes through as a
+    `Datagram` for the firmware to decode again; a refused one raises, so the link drops it and
+    keeps its reply address, and its reason waits in `drain_refused()` for the firmware's
+    counters. The replay check belongs here too: an authentic frame captured and re-sent from
+    another address must not redirect the telemetry to it. Thread-safe.
     """
 
-    def __init__(self, key: bytes | None) -> None:
-        self._key = key
+    def __init__(self, key: bytes | None, device_id: int) -> None:
+        self._codec = Codec(device_id, key, max_peers=DEVICE_MAX_PEERS)
         self._refused: deque[Reject] = deque()
         self._lock = threading.Lock()
         self.refused_total = 0
 
     def decode(self, data: bytes) -> Datagram:
         try:
-            frame = decode_frame(data, key=self._key)
+            frame = self._codec.decode(data)
         except DecodeError as exc:
             with self._lock:
                 self._refused.append(exc.reason)

@@ -187,7 +187,7 @@ def run(args: argparse.Namespace) -> int:
         s: signal.signal(s, lambda *_: stopping.append(1)) for s in (signal.SIGINT, signal.SIGTERM)
     }
     try:
-        gate = LinkGate(key)
+        gate = LinkGate(key, firmware_config.device_id)
         device = _open(args.listen, "--listen", codec=gate, queue_size=256)
         links.append(device)
         mocap = _open(args.mocap, "--mocap") if args.mocap else None

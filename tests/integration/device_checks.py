@@ -7,6 +7,7 @@ Timing is judged on the device's own clock (telemetry timestamps), never by slee
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from contextlib import AbstractContextManager
 
@@ -27,6 +28,7 @@ from firmware_protocol.messages import (
     Setpoint,
     Telemetry,
 )
+from firmware_protocol.timing import TELEMETRY_PERIOD_MS
 from tests.integration.device_client import DeviceClient, EmulatorProcess
 from tests.integration.emulator_fixtures import fly
 
@@ -46,9 +48,21 @@ def arm_and_release(emu: EmulatorProcess, client: DeviceClient) -> None:
     assert isinstance(command(emu, client, Release()), Ack)
 
 
-def latest_telemetry(client: DeviceClient) -> Telemetry:
-    client.poll(timeout=0.2)
-    return client.telemetry()[-1].message
+def latest_telemetry(emu: EmulatorProcess, client: DeviceClient) -> Telemetry:
+    """The telemetry the device sent in the last telemetry period of the latest step.
+
+    Waits for it: under load the newest frames may still be on their way when the step returns,
+    and an older frame would describe the device before that step.
+    """
+    since_us = emu.last["uptime_us"] - TELEMETRY_PERIOD_MS * 1000
+    deadline = time.monotonic() + 5.0
+    client.poll(timeout=0.05)
+    while True:
+        recent = [f for f in client.telemetry() if f.header.timestamp_us >= since_us]
+        if recent:
+            return recent[-1].message
+        assert time.monotonic() < deadline, f"no telemetry stamped at or after {since_us} us"
+        client.poll(timeout=0.05)
 
 
 def check_abort_latches_until_reset_abort(emu: EmulatorProcess, client: DeviceClient) -> None:
@@ -63,11 +77,11 @@ def check_abort_latches_until_reset_abort(emu: EmulatorProcess, client: DeviceCl
         client.send(Heartbeat())
         answer = command(emu, client, message)
         assert isinstance(answer, Nack) and answer.reason is NackReason.ABORTED
-    telemetry = latest_telemetry(client)
+    telemetry = latest_telemetry(emu, client)
     assert telemetry.state is DeviceState.ABORTED and telemetry.thrust_gf == 0.0
     assert isinstance(command(emu, client, ResetAbort()), Ack)
     emu.step(client, 25)
-    assert latest_telemetry(client).state is DeviceState.DISARMED
+    assert latest_telemetry(emu, client).state is DeviceState.DISARMED
     client.send(Heartbeat())
     assert isinstance(command(emu, client, Arm()), Ack)
 
@@ -98,10 +112,15 @@ def check_forged_replayed_and_corrupted_frames_are_counted(
     with open_forger() as other:
         other.send_raw(forged)
         other.send_raw(arm)  # the captured bytes once more, from another sender
-        emu.request(op="step", dt_ms=0, after_datagrams=client.sent + other.sent)
+        # Before the station sends again, the device still answers the station, not the forger.
+        emu.request(op="step", dt_ms=50, after_datagrams=client.sent + other.sent)
+        assert latest_telemetry(emu, client).state is DeviceState.DISARMED
+        other.poll(timeout=0.1)
+        assert not other.telemetry(), "a replayed frame redirected the telemetry to its sender"
+        forger_sent = other.sent
     client.send(Heartbeat())
-    emu.step(client, 50)
-    telemetry = latest_telemetry(client)
+    emu.request(op="step", dt_ms=50, after_datagrams=client.sent + forger_sent)
+    telemetry = latest_telemetry(emu, client)
     assert telemetry.rejected(Reject.REPLAY) == 2
     assert telemetry.rejected(Reject.BAD_TAG) == 2
     assert telemetry.rejected(Reject.UNSIGNED) == 1

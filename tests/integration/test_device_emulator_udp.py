@@ -50,12 +50,12 @@ def test_hello_identity_and_arming_refused_without_heartbeat(emulator, key_file)
         nack = command(emu, client, Arm())
         assert isinstance(nack, Nack) and nack.reason is NackReason.NO_HEARTBEAT
         emu.step(client, 100)
-        assert latest_telemetry(client).state is DeviceState.DISARMED
-        assert latest_telemetry(client).watchdog is WatchdogState.LINK_LOST
+        assert latest_telemetry(emu, client).state is DeviceState.DISARMED
+        assert latest_telemetry(emu, client).watchdog is WatchdogState.LINK_LOST
         client.send(Heartbeat())
         assert isinstance(command(emu, client, Arm()), Ack)
         emu.step(client, 50)
-        assert latest_telemetry(client).state is DeviceState.ARMED
+        assert latest_telemetry(emu, client).state is DeviceState.ARMED
     code, summary = emu.stop()
     assert code == 0 and summary["stopped"]
 
@@ -75,7 +75,7 @@ def test_setpoints_move_the_plant_after_release(emulator, key_file, truth_link):
         flying = truth_records(truth_link)
         beyond = Setpoint(thrust_gf=40.0, delta_x_mm=80.0, delta_y_mm=-80.0, valid_for_ms=100)
         fly(emu, client, 0.1, beyond)
-        telemetry = latest_telemetry(client)
+        telemetry = latest_telemetry(emu, client)
     assert not flying[-1]["held"]
     assert flying[-1]["p_ned_m"][0] - flying[0]["p_ned_m"][0] > 0.3  # forward, metres
     assert flying[-1]["delta_x_mm"] > 19.0 and flying[-1]["delta_y_mm"] < -4.0  # actuator lag
@@ -119,7 +119,7 @@ def test_link_loss_is_failsafe_and_reported(emulator, key_file):
         arm_and_release(emu, client)
         fly(emu, client, 0.3, CRUISE)
         fly(emu, client, 1.2, CRUISE, heartbeats=False)
-        telemetry = latest_telemetry(client)
+        telemetry = latest_telemetry(emu, client)
         assert telemetry.watchdog is WatchdogState.LINK_LOST
         assert telemetry.state is DeviceState.DISARMED and telemetry.thrust_gf == 0.0
         assert telemetry.heartbeat_age_ms > 1000
