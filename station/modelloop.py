@@ -14,7 +14,7 @@ import numpy as np
 
 from station.lifecycle import Controller, Estimator
 from station.model import NX, VehicleModel
-from station.vehicle import VehicleParams
+from station.vehicle import VehicleParams, arm_command_si
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ def fly(
     plant = VehicleModel(params, saturate=False).discrete(flight.dt_s, flight.truth_substeps)
     n = int(round(flight.duration_s / flight.dt_s))
     x = trim_state(params, flight) if x0 is None else np.array(x0, float)
-    u = np.array([10 * 9.8e-3, 0.0, 0.0]) if u0 is None else np.array(u0, float)
+    u = arm_command_si(10.0, 0.0, 0.0) if u0 is None else np.array(u0, float)
     rec = FlightRecord(
         t_s=np.arange(n) * flight.dt_s,
         x_true=np.zeros((n, NX)),

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from station.lifecycle import ControlOutput, SolveStats, StateEstimate
-from station.vehicle import GF_TO_N, VehicleParams
+from station.vehicle import VehicleParams, arm_command_si
 
 
 @dataclass(frozen=True)
@@ -32,7 +32,7 @@ class OpenLoopController:
             raise ValueError("the open-loop baseline is defined for the continuum-arm vehicle")
         lower, upper = params.input_bounds_si()
         s = self.settings
-        u = np.array([s.thrust_gf * GF_TO_N, s.delta_x_mm * 1e-3, s.delta_y_mm * 1e-3])
+        u = arm_command_si(s.thrust_gf, s.delta_x_mm, s.delta_y_mm)
         self._u = np.clip(u, lower, upper)
 
     def setup(self) -> None:

@@ -41,7 +41,7 @@ import numpy as np
 
 from station.lifecycle import ControlOutput, SolveStats, StateEstimate
 from station.model import rotation_body_to_ned
-from station.vehicle import GF_TO_N, VehicleParams
+from station.vehicle import VehicleParams, arm_command_si
 
 
 @dataclass(frozen=True)
@@ -116,7 +116,7 @@ class PidController:
 
     def _trim(self) -> np.ndarray:
         s = self.settings
-        u = np.array([s.thrust_trim_gf * GF_TO_N, s.delta_x_trim_mm * 1e-3, 0.0])
+        u = arm_command_si(s.thrust_trim_gf, s.delta_x_trim_mm, 0.0)
         return np.clip(u, self._lower, self._upper)
 
     def step(self, estimate: StateEstimate, t_s: float) -> ControlOutput:
@@ -161,7 +161,7 @@ class PidController:
         dx_mm += s.altitude_kd_mm_s_per_m * h_dot + s.pitch_rate_kq_mm_s_per_rad * q_rate
         thrust_gf = s.thrust_trim_gf + s.thrust_kp_gf_per_m * e_h
 
-        u_raw = np.array([thrust_gf * GF_TO_N, dx_mm * 1e-3, dy_mm * 1e-3])
+        u_raw = arm_command_si(thrust_gf, dx_mm, dy_mm)
         u = np.clip(u_raw, self._lower, self._upper)
         # δx falls with +e_h: it is "saturated in the direction of +e_h" at its lower bound.
         dx_sat = -1 if u_raw[1] <= self._lower[1] else (1 if u_raw[1] >= self._upper[1] else 0)

@@ -51,9 +51,9 @@ from station.flight_state import FlightState, FlightStateMachine, Intent, Intent
 from station.lifecycle import SolveStats
 from station.pairs import make_pair
 from station.pose_sources import PoseSources
-from station.safety import SafetyLimits, SafetySupervisor, from_telemetry_units, to_setpoint_units
+from station.safety import SafetyLimits, SafetySupervisor
 from station.snapshot import SnapshotBox, StationSnapshot
-from station.vehicle import GF_TO_N, VehicleParams
+from station.vehicle import GF_TO_N, VehicleParams, arm_command_si, arm_command_wire
 
 CONTROLLER_ALIASES = {"mhe-mpc": "mhe-mpc-fast"}
 CONTROLLER_CHOICES = ("mhe-mpc", "pid", "open-loop", "mhe-mpc-fast", "mhe-mpc-dompc")
@@ -387,7 +387,7 @@ class StationRuntime:
         estimator, controller = self.pair
         tel = self._telemetry
         applied_now = (
-            from_telemetry_units(tel.thrust_gf, tel.delta_x_mm, tel.delta_y_mm)
+            arm_command_si(tel.thrust_gf, tel.delta_x_mm, tel.delta_y_mm)
             if tel is not None
             else takeoff
         )
@@ -430,7 +430,7 @@ class StationRuntime:
             )
 
     def _send_setpoint(self, u: np.ndarray, record: dict[str, Any]) -> None:
-        thrust_gf, dx_mm, dy_mm = to_setpoint_units(u)
+        thrust_gf, dx_mm, dy_mm = arm_command_wire(u)
         self.session.send_setpoint(
             Setpoint(thrust_gf, dx_mm, dy_mm, valid_for_ms=self.config.setpoint_valid_ms)
         )
@@ -509,7 +509,7 @@ class StationRuntime:
                 wind_hat_ned_mps=None if est is None else tuple(est.wind_ned_mps.tolist()),
                 wind_true_ned_mps=None if truth is None else truth["wind_ned_mps"],
                 truth_p_ned_m=None if truth is None else truth["p_ned_m"],
-                command=None if self._command is None else to_setpoint_units(self._command),
+                command=None if self._command is None else arm_command_wire(self._command),
                 applied=None if tel is None else (tel.thrust_gf, tel.delta_x_mm, tel.delta_y_mm),
                 rates_hz={k: round(v, 1) for k, v in rates.items()},
                 link=self._link_dict,

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from station.lifecycle import SolveStats
-from station.vehicle import GF_TO_N, VehicleParams
+from station.vehicle import VehicleParams
 
 
 @dataclass(frozen=True)
@@ -136,13 +136,3 @@ class SafetySupervisor:
     def note_abort(self, reason: str) -> None:
         self.vetoes["abort"] += 1
         self.last_veto = reason
-
-
-def to_setpoint_units(u_si: np.ndarray) -> tuple[float, float, float]:
-    """(thrust_gf, delta_x_mm, delta_y_mm) of an SI command [F N, δx m, δy m]."""
-    return float(u_si[0]) / GF_TO_N, float(u_si[1]) * 1000.0, float(u_si[2]) * 1000.0
-
-
-def from_telemetry_units(thrust_gf: float, delta_x_mm: float, delta_y_mm: float) -> np.ndarray:
-    """SI [F N, δx m, δy m] of the actuator state a Telemetry frame reports."""
-    return np.array([thrust_gf * GF_TO_N, delta_x_mm / 1000.0, delta_y_mm / 1000.0])

@@ -14,11 +14,23 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
+
 from station.settings import SettingsError, load_toml
 
 Vec3 = tuple[float, float, float]
 GF_TO_N = 9.8e-3
 """1 gram-force in newtons, as the paper and ABNODE use it (g = 9.8)."""
+
+
+def arm_command_si(thrust_gf: float, delta_x_mm: float, delta_y_mm: float) -> np.ndarray:
+    """SI [F N, δx m, δy m] of an arm command in the wire's units (gf, mm)."""
+    return np.array([thrust_gf * GF_TO_N, delta_x_mm * 1e-3, delta_y_mm * 1e-3])
+
+
+def arm_command_wire(u_si: np.ndarray) -> tuple[float, float, float]:
+    """(thrust_gf, delta_x_mm, delta_y_mm) of an SI arm command [F N, δx m, δy m]."""
+    return float(u_si[0]) / GF_TO_N, float(u_si[1]) * 1e3, float(u_si[2]) * 1e3
 
 
 @dataclass(frozen=True)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from station.lifecycle import SolveStats
-from station.safety import SafetyLimits, SafetySupervisor, to_setpoint_units
-from station.vehicle import load_vehicle
+from station.safety import SafetyLimits, SafetySupervisor
+from station.vehicle import arm_command_wire, load_vehicle
 
 
 @pytest.fixture
@@ -42,7 +42,7 @@ def test_bad_commands_hold_the_previous_one_then_go_neutral(safety, u, stats, re
     assert safety.vetoes[reason] == 3 and safety.vetoed
     safety.command([0.09, 0.01, 0.0], SolveStats())
     assert not safety.vetoed
-    thrust_gf, dx_mm, dy_mm = to_setpoint_units(neutral)
+    thrust_gf, dx_mm, dy_mm = arm_command_wire(neutral)
     assert dx_mm == dy_mm == 0.0 and thrust_gf >= 0
 
 
