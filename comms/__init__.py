@@ -47,13 +47,17 @@ def open_link(
     recv_mode: str = "queue",
     queue_size: int = 64,
     stats: LinkStats | None = None,
+    receiver: str = "thread",
 ) -> Link:
-    """Open the link `uri` names and start its receive thread.
+    """Open the link `uri` names and start its receive thread (unless read by the caller).
 
     codec: a `firmware_protocol.codec.Codec`; when given, `recv` returns decoded Frames and
         rejected datagrams are counted by reason in `link.stats`; otherwise `recv` returns bytes.
     recv_mode: ``"queue"`` (bounded FIFO of `queue_size`, oldest dropped when full) or
         ``"latest"`` (only the newest item is kept).
+    receiver: ``"thread"`` (a receive thread reads the transport) or ``"caller"`` (UDP only:
+        `recv` reads the socket in the calling thread, no hand-over between threads); a
+        ``receiver=`` in a UDP URI overrides it. See `comms.link`, "Threads".
     Raises `LinkUriError` for a malformed URI and `LinkOpenError` when the link cannot be set up.
     """
     spec = parse_uri(uri)
@@ -61,9 +65,9 @@ def open_link(
     if isinstance(spec, UdpSpec):
         from comms.udp import UdpLink
 
-        return UdpLink(spec, **options)
+        return UdpLink(spec, **options, receiver=spec.receiver or receiver)
     assert isinstance(spec, ZenohSpec)
     # Imported on demand: loading the Zenoh runtime costs time that UDP-only users need not pay.
     from comms.zenoh_link import ZenohLink
 
-    return ZenohLink(spec, **options)
+    return ZenohLink(spec, **options, receiver=receiver)

@@ -1,24 +1,39 @@
 """The one `Link` interface every transport implements, and the receive plumbing they share.
 
-Threads
+Threads (who reads the transport is chosen at open: ``receiver=``)
     * The caller's thread(s): `send`, `recv`, `close`, `stats.snapshot()`, `stats.note_echo`.
-    * One receive thread per link, started at open and named ``link-rx <uri>``. It only reads the
-      transport, decodes (``codec.decode`` when a Codec was given; the Codec is thread-safe, so
-      the caller may keep encoding with it), updates `stats` and enqueues. No user code ever runs
-      on it: there are no user callbacks. The caller collects items with `recv`.
+    * ``receiver="thread"`` (default): one receive thread per link, started at open and named
+      ``link-rx <uri>``. It only reads the transport, decodes (``codec.decode`` when a Codec was
+      given; the Codec is thread-safe, so the caller may keep encoding with it), updates `stats`
+      and enqueues. No user code ever runs on it: there are no user callbacks. The caller
+      collects items with `recv`.
+    * ``receiver="caller"`` (UDP only): no receive thread. `recv` reads the socket itself, in the
+      calling thread, and decodes and counts there. This spares the hand-over between two
+      threads (a wake-up of the reader on every frame: tens of microseconds on a busy machine)
+      for a caller that reads the link from one thread, like the station's control loop. Frames
+      are counted in `stats` when `recv` reads them, not when they arrive, so rates and
+      ``last_frame_age_s`` are as fresh as the caller's last `recv`; without a fixed peer, the
+      reply address is learnt then too. Concurrent `recv` calls are serialised by a lock.
 
 Receive modes (chosen at open)
-    * ``"queue"`` (default): a bounded FIFO of ``queue_size`` items; when full the OLDEST item is
-      dropped (counted in ``stats.snapshot().dropped``) so a slow reader sees recent data.
-    * ``"latest"``: a single slot holding only the newest item (a setpoint or pose stream where
-      stale values are useless); each overwritten unread item counts as dropped.
+    * ``"queue"`` (default): a bounded FIFO. With the receive thread it holds ``queue_size``
+      items; when full the OLDEST item is dropped (counted in ``stats.snapshot().dropped``) so a
+      slow reader sees recent data. With ``receiver="caller"`` the queue is the kernel's socket
+      receive buffer (``queue_size`` does not apply): when it is full the kernel drops the
+      NEWEST datagrams; those drops are counted in ``dropped`` too (read from the socket with
+      each datagram), so a reader that falls behind sees it in the stats either way.
+    * ``"latest"``: only the newest item is wanted (a setpoint or pose stream where stale values
+      are useless). With the receive thread a single slot is overwritten; with
+      ``receiver="caller"``, `recv` drains every datagram waiting and returns the newest valid
+      one. Either way each valid item never returned counts as dropped.
 
 Items are `firmware_protocol` Frames when a Codec was given (rejected datagrams are counted by
-reason and discarded), otherwise the raw datagram bytes.
+reason and discarded, in both receivers alike), otherwise the raw datagram bytes.
 
 Bounded waits: `recv(timeout)` returns None after `timeout` s (``recv(None)`` waits until an item
-arrives or the link is closed, which wakes it), `close` joins the receive thread with a deadline,
-open fails promptly with a `LinkOpenError` naming the URI.
+arrives or the link is closed, which wakes it, in both receivers), `close` joins the receive
+thread (or waits for a `recv` in progress to leave the socket) with a deadline, open fails
+promptly with a `LinkOpenError` naming the URI.
 """
 
 from __future__ import annotations
@@ -30,11 +45,12 @@ import weakref
 from abc import ABC, abstractmethod
 from typing import Any
 
-from comms.errors import LinkClosedError
+from comms.errors import LinkClosedError, LinkOpenError
 from comms.stats import LinkStats
 from firmware_protocol.codec import DecodeError, ReplayError
 
 RECV_MODES = ("queue", "latest")
+RECEIVERS = ("thread", "caller")
 CLOSE_JOIN_TIMEOUT_S = 2.0
 
 # Links still open at interpreter exit are closed then: a Zenoh session left open can keep the
@@ -53,6 +69,7 @@ class _Closed:
 
 
 _CLOSED = _Closed()
+REJECTED = object()  # returned by `Link._accept` for a datagram that was refused
 
 
 class Inbox:
@@ -111,6 +128,9 @@ class Inbox:
 class Link(ABC):
     """Send datagrams, receive decoded frames (or bytes); see the module docstring for threads."""
 
+    # Whether the transport can be read in the caller's thread (``receiver="caller"``).
+    CALLER_RECEIVER = False
+
     def __init__(
         self,
         uri: str,
@@ -119,11 +139,18 @@ class Link(ABC):
         recv_mode: str = "queue",
         queue_size: int = 64,
         stats: LinkStats | None = None,
+        receiver: str = "thread",
     ) -> None:
+        if receiver not in RECEIVERS:
+            raise ValueError(f"receiver {receiver!r}; expected one of {', '.join(RECEIVERS)}")
+        if receiver == "caller" and not self.CALLER_RECEIVER:
+            raise LinkOpenError(f"link {uri!r}: receiver='caller' is for UDP links only")
         self.uri = uri
         self.stats = stats if stats is not None else LinkStats()
         self._codec = codec
         self._inbox = Inbox(recv_mode, queue_size, self.stats)
+        self.recv_mode = recv_mode
+        self.receiver = receiver
         self._closed = threading.Event()
         self._close_lock = threading.Lock()
         self._thread: threading.Thread | None = None
@@ -141,6 +168,8 @@ class Link(ABC):
 
     def recv(self, timeout: float | None = None) -> Any | None:
         """The next received item, or None after `timeout` seconds (0: poll) or once closed."""
+        if self.receiver == "caller":
+            return self._recv_here(timeout)
         return self._inbox.get(timeout)
 
     def close(self) -> None:
@@ -184,11 +213,17 @@ class Link(ABC):
     def _shutdown(self) -> None:
         """Release the transport so `_receive_loop` returns promptly (called once, by `close`)."""
 
+    def _recv_here(self, timeout: float | None) -> Any | None:
+        """`recv` with ``receiver="caller"``: read the transport in the calling thread (only
+        transports with CALLER_RECEIVER implement it)."""
+        raise NotImplementedError
+
     def _start(self) -> None:
-        self._thread = threading.Thread(
-            target=self._receive_loop, name=f"link-rx {self.uri}", daemon=True
-        )
-        self._thread.start()
+        if self.receiver == "thread":
+            self._thread = threading.Thread(
+                target=self._receive_loop, name=f"link-rx {self.uri}", daemon=True
+            )
+            self._thread.start()
         _OPEN_LINKS.add(self)
 
     def _deliver(self, data: bytes, sender: Any = None) -> bool:
@@ -197,33 +232,39 @@ class Link(ABC):
         The hand-over to the reader is the last thing done, so the receive thread goes straight
         back to the transport (releasing the GIL) while the woken reader starts.
         """
+        item = self._accept(data, sender)
+        if item is REJECTED:
+            return False
+        self._inbox.put(item)
+        return True
+
+    def _accept(self, data: bytes, sender: Any = None) -> Any:
+        """The item for one datagram (decoded and counted), or REJECTED (counted by reason)."""
         codec = self._codec
         if codec is None:
             self.stats.note_received(sender)
             self._accepted(sender)
-            self._inbox.put(data)
-            return True
+            return data
         try:
             frame = codec.decode(data)
         except ReplayError as exc:
             # Authentic but not newer: still tells whether the network reordered or duplicated.
             self.stats.note_rejected(exc.reason.name)
             self.stats.note_late(exc.frame.header.sender_id, exc.frame.header.sequence)
-            return False
+            return REJECTED
         except DecodeError as exc:
             self.stats.note_rejected(exc.reason.name)
-            return False
+            return REJECTED
         except Exception as exc:
-            # The codec promises DecodeError only; anything else is a codec bug. Keep the receive
-            # thread alive but make the bug visible in the stats and in `receive_error`.
+            # The codec promises DecodeError only; anything else is a codec bug. Keep the link
+            # receiving but make the bug visible in the stats and in `receive_error`.
             self.receive_error = exc
             self.stats.note_rejected("CODEC_EXCEPTION")
-            return False
+            return REJECTED
         header = frame.header
         self.stats.note_received(header.sender_id, header.sequence)
         self._accepted(sender)
-        self._inbox.put(frame)
-        return True
+        return frame
 
     def _accepted(self, sender: Any) -> None:  # noqa: B027 - an optional hook, empty by default
         """A datagram from `sender` was accepted, just before it is handed over (receive thread);

@@ -4,21 +4,39 @@ See `comms.uri` for the URI and `comms.link` for the threads. The receive thread
 plain ``recvfrom`` (no poll before each read: lowest latency); `close` wakes it with ``shutdown``
 and, as a second wake-up, an empty datagram addressed to the socket itself, then joins it with a
 deadline.
+
+With ``receiver="caller"`` there is no receive thread: `recv` blocks in one ``recvmsg`` per
+datagram in the caller's thread, its timeout given to the kernel (``SO_RCVTIMEO``, set only when
+it changes; a poll is a ``MSG_DONTWAIT`` read), so a frame costs the same system calls as a raw
+socket's. On Linux ``SO_RXQ_OVFL`` makes each datagram carry the socket's count of datagrams the
+kernel dropped for a full buffer, which is added to ``stats.dropped``. `close` wakes a blocked
+`recv` the same two ways and waits (with a deadline) for it to leave the socket before closing it,
+so the descriptor is never closed under a reader.
 """
 
 from __future__ import annotations
 
 import contextlib
+import math
+import select
 import socket
+import struct
+import sys
+import threading
+import time
 from typing import Any
 
 from comms.errors import LinkOpenError, LinkSendError, NoPeerError
-from comms.link import Link
+from comms.link import REJECTED, Link
 from comms.uri import UdpSpec
 from firmware_protocol.codec import MAX_FRAME_BYTES, Codec
 
 RECV_BUFFER_BYTES = 65535
 JOIN_TIMEOUT_S = 1.0
+# SO_RXQ_OVFL (Linux; not every Python names it): datagrams carry the socket's drop count.
+_SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40 if sys.platform.startswith("linux") else None)
+_DROP_COUNT = struct.Struct("=I")
+_TIMEVAL = struct.Struct("@ll")
 
 
 def _resolve(spec: UdpSpec, host: str, port: int, what: str) -> tuple[int, tuple]:
@@ -32,6 +50,8 @@ def _resolve(spec: UdpSpec, host: str, port: int, what: str) -> tuple[int, tuple
 
 class UdpLink(Link):
     """A `Link` over one UDP socket (see the module docstring)."""
+
+    CALLER_RECEIVER = True
 
     def __init__(self, spec: UdpSpec, **options: Any) -> None:
         super().__init__(spec.uri, **options)
@@ -55,6 +75,14 @@ class UdpLink(Link):
         self._recv_bytes = (
             MAX_FRAME_BYTES + 1 if isinstance(options.get("codec"), Codec) else RECV_BUFFER_BYTES
         )
+        self._rx_lock = threading.Lock()  # receiver="caller": held by the `recv` reading
+        self._rcvtimeo_us: int | None = None  # SO_RCVTIMEO as last set (None: never, blocks)
+        self._cmsg_bytes = 0
+        self._kernel_drops = 0
+        if self.receiver == "caller" and _SO_RXQ_OVFL is not None:
+            with contextlib.suppress(OSError):
+                self._sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
+                self._cmsg_bytes = socket.CMSG_SPACE(_DROP_COUNT.size)
         self._start()
 
     @property
@@ -100,6 +128,88 @@ class UdpLink(Link):
         if not self._fixed_peer:
             self._peer = sender  # reply to the last valid sender
 
+    def pending(self) -> int:
+        """Items waiting; with ``receiver="caller"`` 1 when a datagram (not yet decoded, so
+        perhaps one that will be refused) waits in the socket, else 0."""
+        if self.receiver == "thread":
+            return super().pending()
+        if self.closed:
+            return 0
+        with contextlib.suppress(OSError, ValueError):
+            return int(bool(select.select([self._sock], [], [], 0)[0]))
+        return 0
+
+    # -- receiver="caller" -------------------------------------------------------------------
+    def _recv_here(self, timeout: float | None) -> Any | None:
+        if self._closed.is_set():
+            return None
+        deadline = None if timeout is None else time.monotonic() + timeout
+        if not self._rx_lock.acquire(timeout=-1 if timeout is None else max(timeout, 0.0)):
+            return None  # another thread was reading all that time
+        try:
+            item = self._next_valid(deadline)
+            if item is REJECTED:
+                return None
+            if self.recv_mode == "latest":
+                while (newer := self._next_valid(0.0)) is not REJECTED:
+                    self.stats.note_dropped()
+                    item = newer
+            return item
+        finally:
+            self._rx_lock.release()
+
+    def _next_valid(self, deadline: float | None) -> Any:
+        """The next accepted item read before `deadline` (monotonic s; None: no limit; 0.0:
+        only what is already waiting), or REJECTED when there is none (timeout, closed)."""
+        closed = self._closed.is_set
+        while not closed():
+            wait_s = None if deadline is None else deadline - time.monotonic()
+            try:
+                got = self._read(wait_s)
+            except OSError as exc:
+                if not closed():
+                    self.receive_error = exc  # visible to the caller; the next recv tries again
+                return REJECTED
+            if got is None or closed():
+                return REJECTED
+            data, sender = got
+            if sender is None:
+                continue  # an empty read with no sender (ICMP error, shutdown): nothing to count
+            item = self._accept(data, sender)
+            if item is not REJECTED:
+                return item
+        return REJECTED
+
+    def _read(self, wait_s: float | None) -> tuple[bytes, Any] | None:
+        """One datagram and its sender, or None when none came within `wait_s` (None: wait)."""
+        sock = self._sock
+        if wait_s is not None and wait_s <= 0:
+            flags = socket.MSG_DONTWAIT
+        else:
+            flags = 0
+            # 0 means "no timeout" to the kernel, so a positive wait is at least 1 us.
+            wait_us = 0 if wait_s is None else max(1, math.ceil(wait_s * 1e6))
+            if wait_us != self._rcvtimeo_us:
+                timeval = _TIMEVAL.pack(*divmod(wait_us, 1_000_000))
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, timeval)
+                self._rcvtimeo_us = wait_us
+        try:
+            data, ancillary, _, sender = sock.recvmsg(self._recv_bytes, self._cmsg_bytes, flags)
+        except BlockingIOError:  # nothing waiting, or SO_RCVTIMEO ran out
+            return None
+        if ancillary:
+            self._note_kernel_drops(ancillary)
+        return data, sender
+
+    def _note_kernel_drops(self, ancillary: list) -> None:
+        for level, kind, value in ancillary:
+            if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL:
+                (total,) = _DROP_COUNT.unpack(value[: _DROP_COUNT.size])
+                new = (total - self._kernel_drops) % (1 << 32)
+                self._kernel_drops = total
+                if new:
+                    self.stats.note_dropped(new)
+
     def _shutdown(self) -> None:
         # Unconnected UDP sockets report ENOTCONN but a blocked recvfrom still wakes on Linux.
         with contextlib.suppress(OSError):
@@ -107,7 +217,13 @@ class UdpLink(Link):
         self._wake_receiver()
         if self._thread is not None:
             self._thread.join(JOIN_TIMEOUT_S)
-        self._sock.close()
+        # receiver="caller": a woken recv leaves the socket at once; close it only after that.
+        reading_done = self._rx_lock.acquire(timeout=JOIN_TIMEOUT_S)
+        try:
+            self._sock.close()
+        finally:
+            if reading_done:
+                self._rx_lock.release()
 
     def _wake_receiver(self) -> None:
         host, port = self._sock.getsockname()[:2]

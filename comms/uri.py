@@ -1,13 +1,18 @@
 """Link URIs: parse and validate `udp://` and `zenoh://` addresses into plain specs.
 
 UDP
-    ``udp://HOST:PORT[?peer=HOST:PORT]``
+    ``udp://HOST:PORT[?peer=HOST:PORT&receiver=thread|caller]``
 
     Bind a UDP socket on HOST:PORT (PORT 0 picks a free port; IPv6 as ``[::1]``). With ``peer``
     every `send` goes to that address; without it the link replies to the last sender whose
     datagram was valid (decoded without rejection when a Codec is given, any datagram otherwise)
     and `send` before that raises `NoPeerError`. Example: the station ``udp://0.0.0.0:0?peer=10.0.0.7:47000``,
     the device (or sim_device) ``udp://0.0.0.0:47000``.
+
+    ``receiver`` chooses who reads the socket (see `comms.link`, "Threads"): ``thread`` (a
+    receive thread of the link's own) or ``caller`` (`recv` reads it in the calling thread:
+    no thread hand-over per frame, the lowest latency for a single reader). Given in the URI it
+    overrides the ``receiver=`` the program passes to `open_link`.
 
 Zenoh
     ``zenoh://[ENDPOINT][?key=BASE&role=...&mode=...&listen=...&connect=...&tx=...&rx=...]``
@@ -97,6 +102,7 @@ class UdpSpec:
     host: str
     port: int
     peer: tuple[str, int] | None
+    receiver: str | None = None  # "thread" | "caller"; None: as the program opening it says
 
 
 @dataclass(frozen=True)
@@ -184,12 +190,15 @@ def _positive_int(uri: str, params: dict[str, list[str]], name: str, default: in
 def _parse_udp(uri: str, rest: str) -> UdpSpec:
     address, _, query = rest.partition("?")
     host, port = parse_host_port(uri, address, "bind address")
-    params = _query(uri, query, {"peer"})
+    params = _query(uri, query, {"peer", "receiver"})
     peer_text = _single(uri, params, "peer", "")
     peer = parse_host_port(uri, peer_text, "peer") if peer_text else None
     if peer is not None and peer[1] == 0:
         raise LinkUriError(f"link URI {uri!r}: peer port must not be 0")
-    return UdpSpec(uri=uri, host=host, port=port, peer=peer)
+    receiver = _single(uri, params, "receiver", "") or None
+    if receiver not in (None, "thread", "caller"):
+        raise LinkUriError(f"link URI {uri!r}: receiver={receiver!r}; expected thread or caller")
+    return UdpSpec(uri=uri, host=host, port=port, peer=peer, receiver=receiver)
 
 
 def _endpoints(uri: str, params: dict[str, list[str]], name: str) -> list[str]:

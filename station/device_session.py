@@ -10,7 +10,10 @@ up to COMMAND_ATTEMPTS times until an Ack or Nack for one of their frames arrive
 acknowledges a repeated command for the state it is already in). Clock: `now_s` is the caller's
 monotonic clock, passed in; timestamps on the wire are station wall-clock microseconds.
 
-Threads: everything here runs on the caller's (control loop) thread.
+Threads: everything here runs on the caller's (control loop) thread. A UDP link is opened with
+``receiver="caller"`` (see `comms.link`): `receive` reads the socket itself, so no receive thread
+runs and the kernel's socket buffer is the queue (its drops are counted in the link stats);
+``receiver=thread`` in the device URI restores the receive thread and its `queue_size` queue.
 """
 
 from __future__ import annotations
@@ -60,7 +63,10 @@ class DeviceSession:
         self.codec = Codec(
             STATION_SENDER_ID, key, first_sequence=station_first_sequence(time.time())
         )
-        self.link: Link = open_link(uri, queue_size=queue_size)
+        # A UDP device link is read by the control loop itself (receiver="caller"): every recv
+        # is on this one thread, and a frame then skips the hand-over from a receive thread.
+        receiver = "caller" if uri.startswith("udp://") else "thread"
+        self.link: Link = open_link(uri, queue_size=queue_size, receiver=receiver)
         self.identity: Identity | None = None
         self.refused: Counter[str] = Counter()
         self.nacks: Counter[str] = Counter()

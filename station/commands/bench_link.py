@@ -8,8 +8,11 @@ What is measured, all in one run so the figures compare on the same (possibly bu
     * raw_udp: the baseline: a plain ``sendto`` of a datagram as long as a signed Setpoint frame
       (its first bytes: the send time and the frame number), read by a plain ``recv``.
     * udp / zenoh: a signed Setpoint encoded by a Codec, sent through a `comms` Link, received
-      by the other Link's receive thread, which decodes it (CRC, tag, replay window) and hands
-      it over through the Link's queue to the reader's ``Link.recv``.
+      and decoded (CRC, tag, replay window) by the other Link and returned by the reader's
+      ``Link.recv``. UDP links are read as `--udp-receiver` says: ``caller`` (default, as the
+      station reads its device link: ``Link.recv`` reads the socket in the reader's thread) or
+      ``thread`` (the link's receive thread decodes and hands the frame over through the Link's
+      queue). Zenoh links always have their receive thread.
 
 One-way latency. The receiver is another process (`station.commands.bench_link_receiver`,
 started by this command) with its three receiving ends open at once and one reader thread per
@@ -33,7 +36,9 @@ JSON (`--json`, one document; keys may be added, never renamed):
     L = {"p50_us", "p99_us", "n", "mean_us", "max_us", "lost"}
     also: frame_bytes, interval_us, encode_paced_p50_us / decode_paced_p50_us,
     udp_added_p50_us / zenoh_added_p50_us (p50 minus raw_udp's), udp_p50_ratio /
-    zenoh_p50_ratio (p50 over raw_udp's), rounds, pinned, zenoh_params
+    zenoh_p50_ratio (p50 over raw_udp's), rounds, pinned, zenoh_params, udp_receiver,
+    loadavg_start / loadavg_end ([1, 5, 15] minute load averages, `os.getloadavg`, before and
+    after the run: how busy the machine was), cpus (CPUs this process may use)
 """
 
 from __future__ import annotations
@@ -72,6 +77,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--pin", action="store_true", help="receiving process on one CPU (see the module docstring)"
+    )
+    p.add_argument(
+        "--udp-receiver",
+        choices=("caller", "thread"),
+        default="caller",
+        help="who reads the UDP link's socket (see the module docstring and comms.link)",
     )
     p.add_argument(
         "--zenoh-params",
@@ -203,13 +214,13 @@ def _paced(items, interval_us: int):
 class Senders(contextlib.ExitStack):
     """The three sending ends, open together (see the module docstring)."""
 
-    def __init__(self, ready: dict, frame_bytes: int, zenoh_params: str) -> None:
+    def __init__(self, ready: dict, frame_bytes: int, zenoh_params: str, udp_receiver: str) -> None:
         super().__init__()
         self._raw = self.enter_context(socket.socket(socket.AF_INET, socket.SOCK_DGRAM))
         self._raw_to = ("127.0.0.1", ready["raw_udp"])
         self._padding = bytes(frame_bytes - STAMP.size)
         uris = {
-            "udp": f"udp://127.0.0.1:0?peer=127.0.0.1:{ready['udp']}",
+            "udp": f"udp://127.0.0.1:0?peer=127.0.0.1:{ready['udp']}&receiver={udp_receiver}",
             "zenoh": f"zenoh://tcp/127.0.0.1:{ready['zenoh']}?key={ready['key']}{zenoh_params}",
         }
         self._links = {}
@@ -237,9 +248,14 @@ def measure(
     receiver = Receiver()
     try:
         zenoh_params = f"&{args.zenoh_params}" if args.zenoh_params else ""
-        request = {"op": "open", "cpu": receiver_cpu, "zenoh_params": zenoh_params}
+        request = {
+            "op": "open",
+            "cpu": receiver_cpu,
+            "zenoh_params": zenoh_params,
+            "udp_receiver": args.udp_receiver,
+        }
         ready = receiver.ask(request, 30.0)
-        with Senders(ready, frame_bytes, zenoh_params) as senders:
+        with Senders(ready, frame_bytes, zenoh_params, args.udp_receiver) as senders:
             receiver.ask({"op": "collect", "total": total, "deadline_s": deadline_s}, 10.0)
             for transport, index in _paced(_schedule(total, args.rounds), args.interval_us):
                 senders.send(transport, index)
@@ -267,6 +283,7 @@ def run(args: argparse.Namespace) -> int:
         if len(cpus) < 2:
             raise UserError("bench-link: --pin needs at least 2 CPUs (one left to the sender)")
         receiver_cpu = cpus[1]
+    loadavg_start = list(os.getloadavg())
     encode_per_s, decode_per_s, frame_bytes = codec_rates(max(2000, 10 * args.count))
     encode_paced_us, decode_paced_us = codec_paced_us(min(args.count, 500), args.interval_us)
     report: dict[str, Any] = measure(args, frame_bytes, receiver_cpu)
@@ -280,6 +297,10 @@ def run(args: argparse.Namespace) -> int:
         pinned=args.pin,
         rounds=args.rounds,
         zenoh_params=args.zenoh_params,
+        udp_receiver=args.udp_receiver,
+        loadavg_start=loadavg_start,
+        loadavg_end=list(os.getloadavg()),
+        cpus=len(cpus),
     )
     raw_p50 = report["raw_udp"]["p50_us"]
     for transport in ("udp", "zenoh"):
@@ -307,7 +328,9 @@ def _print_table(report: dict[str, Any]) -> None:
     )
     print(
         f"one-way latency on loopback, one frame every {report['interval_us']} us, "
-        f"{report['rounds']} rounds per transport{', receiver pinned' if report['pinned'] else ''}:"
+        f"{report['rounds']} rounds per transport"
+        f"{', receiver pinned' if report['pinned'] else ''}, "
+        f"UDP link read by the {report['udp_receiver']}:"
     )
     print(
         f"{'transport':10} {'p50 us':>9} {'p99 us':>9} {'mean us':>9} {'max us':>9} {'n':>6} lost"
@@ -323,3 +346,8 @@ def _print_table(report: dict[str, Any]) -> None:
         if added is not None:
             ratio = report[f"{transport}_p50_ratio"]
             print(f"{transport} adds {added:.1f} us p50 over raw UDP ({ratio:.2f} x raw)")
+    start, end = report["loadavg_start"], report["loadavg_end"]
+    print(
+        f"load average (1/5/15 min) {start[0]:.2f}/{start[1]:.2f}/{start[2]:.2f} before, "
+        f"{end[0]:.2f}/{end[1]:.2f}/{end[2]:.2f} after, {report['cpus']} CPUs"
+    )

@@ -1,9 +1,10 @@
 """The receiving process of `rgblimp bench-link` (not a subcommand; started by bench_link).
 
 Protocol over stdin/stdout, one JSON object per line. ``{"op": "open", "cpu": c,
-"zenoh_params": "&k=v..."}`` opens the three receiving ends (a raw UDP socket, a UDP Link and a
-Zenoh Link with those extra URI parameters, each Link with a Codec; the process is pinned to CPU
-c when c is not null) and answers ``{"raw_udp": port, "udp": port,
+"zenoh_params": "&k=v...", "udp_receiver": "caller"|"thread"}`` opens the three receiving ends
+(a raw UDP socket, a UDP Link read by that receiver and a Zenoh Link with those extra URI
+parameters, each Link with a Codec; the process is pinned to CPU c when c is not null) and
+answers ``{"raw_udp": port, "udp": port,
 "zenoh": port, "key": k}``. ``{"op": "collect", "total": n, "deadline_s": s}`` answers
 ``{"collecting": true}`` at once, then one reader thread per transport collects until it has n
 frames, 2 s passed without one (after the first), or the deadline. ``{"op": "result"}`` waits for
@@ -84,7 +85,7 @@ class Ends(contextlib.ExitStack):
         self.readers: dict[str, Callable[[], Sample | None]] = {}
         self.ready: dict[str, object] = {}
 
-    def open(self, zenoh_params: str) -> None:
+    def open(self, zenoh_params: str, udp_receiver: str) -> None:
         sock = self.enter_context(socket.socket(socket.AF_INET, socket.SOCK_DGRAM))
         # A kernel receive timeout keeps recv a single blocking syscall, like a tight C loop.
         timeout = struct.pack("ll", 0, int(POLL_S * 1e6))
@@ -93,7 +94,11 @@ class Ends(contextlib.ExitStack):
         self.readers["raw_udp"] = _raw_reader(sock)
         self.ready["raw_udp"] = sock.getsockname()[1]
         udp = self.enter_context(
-            open_link("udp://127.0.0.1:0", codec=Codec(DEVICE_ID, key=BENCH_KEY), queue_size=1024)
+            open_link(
+                f"udp://127.0.0.1:0?receiver={udp_receiver}",
+                codec=Codec(DEVICE_ID, key=BENCH_KEY),
+                queue_size=1024,
+            )
         )
         self.readers["udp"] = _link_reader(udp)
         self.ready["udp"] = udp.local_address[1]
@@ -137,7 +142,7 @@ def serve() -> int:
                 if op == "open":
                     if request.get("cpu") is not None:
                         os.sched_setaffinity(0, {request["cpu"]})
-                    ends.open(request.get("zenoh_params", ""))
+                    ends.open(request.get("zenoh_params", ""), request["udp_receiver"])
                     _reply(ends.ready)
                 elif op == "collect":
                     end_s = time.monotonic() + request["deadline_s"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import select
 import socket
 import subprocess
@@ -29,12 +30,19 @@ class EchoChild:
     """The echo child process; `port` is its bound UDP port (0 for Zenoh)."""
 
     def __init__(self, uri: str, *extra: str) -> None:
+        # The child runs as a script, so its sys.path starts in tests/; ROOT first makes it test
+        # this checkout even where a non-editable install of the project is also present.
+        env = dict(
+            os.environ,
+            PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])),
+        )
         self.proc = subprocess.Popen(
             [sys.executable, str(CHILD), uri, *extra],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
             cwd=ROOT,
+            env=env,
         )
         readable, _, _ = select.select([self.proc.stdout], [], [], 20.0)
         line = self.proc.stdout.readline() if readable else ""

@@ -73,15 +73,17 @@ def test_latest_mode_keeps_only_the_newest_item():
         assert rx.stats.snapshot().dropped == 4
 
 
-def test_recv_returns_none_after_the_timeout():
-    with open_link("udp://127.0.0.1:0") as rx:
+@pytest.mark.parametrize("receiver", ["thread", "caller"])
+def test_recv_returns_none_after_the_timeout(receiver):
+    with open_link("udp://127.0.0.1:0", receiver=receiver) as rx:
         start = time.monotonic()
         assert rx.recv(timeout=0.05) is None
         assert time.monotonic() - start >= 0.05
 
 
-def test_close_wakes_a_reader_blocked_without_timeout():
-    link = open_link("udp://127.0.0.1:0")
+@pytest.mark.parametrize("receiver", ["thread", "caller"])
+def test_close_wakes_a_reader_blocked_without_timeout(receiver):
+    link = open_link("udp://127.0.0.1:0", receiver=receiver)
     got = []
     reader = threading.Thread(target=lambda: got.append(link.recv(timeout=None)))
     reader.start()
@@ -92,8 +94,9 @@ def test_close_wakes_a_reader_blocked_without_timeout():
     assert got == [None]
 
 
-def test_close_is_idempotent_and_wakes_a_waiting_reader():
-    link = open_link("udp://127.0.0.1:0")
+@pytest.mark.parametrize("receiver", ["thread", "caller"])
+def test_close_is_idempotent_and_wakes_a_waiting_reader(receiver):
+    link = open_link("udp://127.0.0.1:0", receiver=receiver)
     with link:
         pass
     link.close()
