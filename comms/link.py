@@ -152,6 +152,9 @@ class Link(ABC):
         self.recv_mode = recv_mode
         self.receiver = receiver
         self._closed = threading.Event()
+        # The same as a plain bool, read on every send and caller-mode read (cheaper than an
+        # Event's is_set); written only under the close lock, together with the Event.
+        self._is_closed = False
         self._close_lock = threading.Lock()
         self._thread: threading.Thread | None = None
         # The last unexpected error seen on the receive thread (a codec bug, a socket error);
@@ -161,7 +164,7 @@ class Link(ABC):
     # -- the interface -------------------------------------------------------------------------
     def send(self, data: bytes) -> None:
         """Send one datagram (already encoded). Raises `LinkClosedError` after `close`."""
-        if self._closed.is_set():
+        if self._is_closed:
             raise LinkClosedError(f"link {self.uri!r} is closed")
         self._send(data if type(data) is bytes else bytes(data))
         self.stats.note_sent()
@@ -177,6 +180,7 @@ class Link(ABC):
         with self._close_lock:
             if self._closed.is_set():
                 return
+            self._is_closed = True
             self._closed.set()
             _OPEN_LINKS.discard(self)
             try:

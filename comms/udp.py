@@ -37,6 +37,7 @@ JOIN_TIMEOUT_S = 1.0
 _SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40 if sys.platform.startswith("linux") else None)
 _DROP_COUNT = struct.Struct("=I")
 _TIMEVAL = struct.Struct("@ll")
+_DONTWAIT = socket.MSG_DONTWAIT
 
 
 def _resolve(spec: UdpSpec, host: str, port: int, what: str) -> tuple[int, tuple]:
@@ -141,65 +142,60 @@ class UdpLink(Link):
 
     # -- receiver="caller" -------------------------------------------------------------------
     def _recv_here(self, timeout: float | None) -> Any | None:
-        if self._closed.is_set():
+        if self._is_closed:
             return None
-        deadline = None if timeout is None else time.monotonic() + timeout
-        if not self._rx_lock.acquire(timeout=-1 if timeout is None else max(timeout, 0.0)):
-            return None  # another thread was reading all that time
+        if timeout is None:
+            deadline = None
+            self._rx_lock.acquire()
+        else:
+            deadline = time.monotonic() + timeout
+            if not self._rx_lock.acquire(timeout=max(timeout, 0.0)):
+                return None  # another thread was reading all that time
         try:
             item = self._next_valid(deadline)
-            if item is REJECTED:
-                return None
-            if self.recv_mode == "latest":
+            if item is not REJECTED and self.recv_mode == "latest":
                 while (newer := self._next_valid(0.0)) is not REJECTED:
                     self.stats.note_dropped()
                     item = newer
-            return item
+            return None if item is REJECTED else item
         finally:
             self._rx_lock.release()
 
     def _next_valid(self, deadline: float | None) -> Any:
         """The next accepted item read before `deadline` (monotonic s; None: no limit; 0.0:
-        only what is already waiting), or REJECTED when there is none (timeout, closed)."""
-        closed = self._closed.is_set
-        while not closed():
-            wait_s = None if deadline is None else deadline - time.monotonic()
+        only what is already waiting), or REJECTED when there is none (timeout, closed).
+
+        Everything up to the blocking read is done before it; after it only what a frame
+        needs (it is on the latency path)."""
+        sock, size, cmsg_bytes = self._sock, self._recv_bytes, self._cmsg_bytes
+        while not self._is_closed:
             try:
-                got = self._read(wait_s)
+                if deadline is not None and (wait_s := deadline - time.monotonic()) <= 0:
+                    data, ancillary, _, sender = sock.recvmsg(size, cmsg_bytes, _DONTWAIT)
+                else:
+                    # The kernel's SO_RCVTIMEO is the timeout (0 = none, so at least 1 us).
+                    wait_us = 0 if deadline is None else max(1, math.ceil(wait_s * 1e6))
+                    if wait_us != self._rcvtimeo_us:
+                        timeval = _TIMEVAL.pack(*divmod(wait_us, 1_000_000))
+                        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, timeval)
+                        self._rcvtimeo_us = wait_us
+                    data, ancillary, _, sender = sock.recvmsg(size, cmsg_bytes)
+            except BlockingIOError:  # nothing waiting, or SO_RCVTIMEO ran out
+                return REJECTED
             except OSError as exc:
-                if not closed():
+                if not self._is_closed:
                     self.receive_error = exc  # visible to the caller; the next recv tries again
                 return REJECTED
-            if got is None or closed():
+            if ancillary:
+                self._note_kernel_drops(ancillary)
+            if self._is_closed:
                 return REJECTED
-            data, sender = got
             if sender is None:
                 continue  # an empty read with no sender (ICMP error, shutdown): nothing to count
             item = self._accept(data, sender)
             if item is not REJECTED:
                 return item
         return REJECTED
-
-    def _read(self, wait_s: float | None) -> tuple[bytes, Any] | None:
-        """One datagram and its sender, or None when none came within `wait_s` (None: wait)."""
-        sock = self._sock
-        if wait_s is not None and wait_s <= 0:
-            flags = socket.MSG_DONTWAIT
-        else:
-            flags = 0
-            # 0 means "no timeout" to the kernel, so a positive wait is at least 1 us.
-            wait_us = 0 if wait_s is None else max(1, math.ceil(wait_s * 1e6))
-            if wait_us != self._rcvtimeo_us:
-                timeval = _TIMEVAL.pack(*divmod(wait_us, 1_000_000))
-                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, timeval)
-                self._rcvtimeo_us = wait_us
-        try:
-            data, ancillary, _, sender = sock.recvmsg(self._recv_bytes, self._cmsg_bytes, flags)
-        except BlockingIOError:  # nothing waiting, or SO_RCVTIMEO ran out
-            return None
-        if ancillary:
-            self._note_kernel_drops(ancillary)
-        return data, sender
 
     def _note_kernel_drops(self, ancillary: list) -> None:
         for level, kind, value in ancillary:

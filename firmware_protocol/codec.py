@@ -23,15 +23,15 @@ the sequence counter and the replay state; nothing else is shared).
 
 from __future__ import annotations
 
-import hashlib
 import hmac
-import importlib
 import struct
 import threading
 import zlib
 from dataclasses import dataclass
 from typing import Any
 
+from firmware_protocol.fastpath import Signer as _Signer
+from firmware_protocol.fastpath import build_tables
 from firmware_protocol.keys import generate_key, load_key, write_key
 from firmware_protocol.messages import MESSAGES, Identity, Reject, spec_of
 from firmware_protocol.schema import (
@@ -40,7 +40,6 @@ from firmware_protocol.schema import (
     FLAG_SIGNED,
     HEADER,
     HEADER_BYTES,
-    KEY_BYTES,
     KNOWN_FLAGS,
     MAGIC,
     MAX_FRAME_BYTES,
@@ -50,20 +49,6 @@ from firmware_protocol.schema import (
     TAG_BYTES,
 )
 from firmware_protocol.wire import fast_constructor
-
-
-def _builtin_sha256() -> Any:
-    """CPython's own SHA-256 constructor (see _Signer), else hashlib's (OpenSSL)."""
-    # Both are standard-library extension modules; the name changed in 3.12.
-    for name in ("_sha2", "_sha256"):
-        try:
-            return importlib.import_module(name).sha256
-        except ImportError:
-            continue
-    return hashlib.sha256  # a build without the built-in hashes
-
-
-_sha256 = _builtin_sha256()
 
 __all__ = [
     "DEVICE_MAX_PEERS",
@@ -88,25 +73,6 @@ _CRC = struct.Struct("<I")
 # Senders whose replay state a device keeps (the C codec's default RGB_MAX_PEERS): an emulated
 # device passes it as Codec(max_peers=...) so it refuses what the firmware refuses.
 DEVICE_MAX_PEERS = 4
-_CRC_RESIDUE = 0x2144DF1C  # CRC-32/ISO-HDLC of any data followed by its own CRC
-_MAGIC_VERSION = MAGIC + bytes([PROTOCOL_VERSION])
-# Per message id: header + payload as one struct (encode's fast path).
-_FRAME_HEAD = {
-    msg_id: struct.Struct(HEADER.format + spec.layout.format.lstrip("<"))
-    for msg_id, spec in MESSAGES.items()
-}
-# (msg_id, flags, payload_len) -> (frame size, spec, signed, end of the CRC): decode's fast path,
-# for frames whose header and size are those of a known message; all else is checked in full.
-_FAST = {
-    (msg_id, flags, spec.size): (
-        HEADER_BYTES + spec.size + CRC_BYTES + (TAG_BYTES if flags else 0),
-        spec,
-        bool(flags),
-        HEADER_BYTES + spec.size + CRC_BYTES,
-    )
-    for msg_id, spec in MESSAGES.items()
-    for flags in (0, FLAG_SIGNED)
-}
 _SEQ_MOD = 1 << 32
 _SEQ_HALF = 1 << 31
 
@@ -134,6 +100,9 @@ class Frame:
 
 _new_header = fast_constructor(Header)
 _new_frame = fast_constructor(Frame)
+# The common case in one generated function per message (see `fastpath`); each returns None for
+# anything else, which then takes the checked path below.
+_FAST_ENCODE, _FAST_DECODE = build_tables(_new_header, _new_frame)
 
 
 class DecodeError(Exception):
@@ -183,31 +152,6 @@ class EncodeError(ValueError):
     """A message or header value that cannot be put on the wire (names the field)."""
 
 
-class _Signer:
-    """HMAC-SHA256 with the key's pad blocks hashed once (twice as fast as hmac.digest).
-
-    The hash is CPython's own SHA-256 when it has one: as fast as OpenSSL's on our short frames
-    and about 40 % cheaper for a call with cold caches (a frame every 25 ms), since copying its
-    state is a plain memory copy instead of OpenSSL's EVP dispatch. Same digest either way.
-    """
-
-    __slots__ = ("_inner", "_outer")
-
-    def __init__(self, key: bytes) -> None:
-        if not isinstance(key, bytes | bytearray) or len(key) != KEY_BYTES:
-            raise ValueError(f"a protocol key is {KEY_BYTES} bytes, got {key!r:.20}")
-        block = bytes(key).ljust(64, b"\0")
-        self._inner = _sha256(bytes(b ^ 0x36 for b in block))
-        self._outer = _sha256(bytes(b ^ 0x5C for b in block))
-
-    def tag(self, data: bytes | memoryview) -> bytes:
-        inner = self._inner.copy()
-        inner.update(data)
-        outer = self._outer.copy()
-        outer.update(inner.digest())
-        return outer.digest()[:TAG_BYTES]
-
-
 def encode_frame(
     message: Any, *, sender_id: int, sequence: int, timestamp_us: int, key: bytes | None = None
 ) -> bytes:
@@ -219,21 +163,21 @@ def encode_frame(
 def _encode(
     message: Any, sender_id: int, sequence: int, timestamp_us: int, signer: _Signer | None
 ) -> bytes:
+    fast = _FAST_ENCODE.get((type(message), signer is not None))
+    if fast is not None:
+        frame = fast(message, sender_id, sequence, timestamp_us, signer)
+        if frame is not None:
+            return frame
+    return _encode_any(message, sender_id, sequence, timestamp_us, signer)
+
+
+def _encode_any(
+    message: Any, sender_id: int, sequence: int, timestamp_us: int, signer: _Signer | None
+) -> bytes:
+    """The general path: any message, every value checked (`_encode` tries the fast one)."""
     spec = spec_of(message)
     flags = FLAG_SIGNED if signer is not None else 0
-    body = None
-    values = spec.fast_values(message)
-    if values is not None:
-        # Header and payload in one struct call; any value struct refuses takes the checked path.
-        try:
-            body = _FRAME_HEAD[spec.msg_id].pack(
-                MAGIC, PROTOCOL_VERSION, flags, spec.msg_id, sender_id, spec.size, sequence,
-                timestamp_us, *values,
-            )  # fmt: skip
-        except (struct.error, OverflowError):
-            body = None
-    if body is None:
-        body = _encode_checked(spec, message, flags, sender_id, sequence, timestamp_us)
+    body = _encode_checked(spec, message, flags, sender_id, sequence, timestamp_us)
     body += _CRC.pack(zlib.crc32(body, CRC_SEED))
     if signer is not None:
         body += signer.tag(body)
@@ -269,26 +213,13 @@ def decode_frame(data: bytes | bytearray | memoryview, *, key: bytes | None = No
 def _decode(data: bytes | bytearray | memoryview, signer: _Signer | None) -> Frame:
     if type(data) is not bytes:
         data = bytes(memoryview(data))  # memoryview: an int or str is a TypeError, not zeros
-    if len(data) >= MIN_FRAME_BYTES:
-        # Keyed by (msg_id, flags, payload_len); the entry holds the size such a frame has.
-        fast = _FAST.get((data[4], data[3], data[6]))
-        if fast is not None and len(data) == fast[0] and data[:3] == _MAGIC_VERSION:
-            return _decode_fast(data, signer, fast[1:])
+    # Keyed by magic, version, flags and message id; None for anything unusual.
+    fast = _FAST_DECODE.get(data[:5])
+    if fast is not None:
+        frame = fast(data, signer)
+        if frame is not None:
+            return frame
     return _decode_checked(data, signer)
-
-
-def _decode_fast(data: bytes, signer: _Signer | None, fast: tuple) -> Frame:
-    """Decode a frame whose magic, version, flags, message id and size are already right.
-
-    What remains to check is what `_decode_checked` checks after those, in the same order:
-    CRC, signature, payload values, so both give the same result and the same reason.
-    """
-    spec, signed, tag_end = fast
-    body = data[:tag_end] if signed else data
-    # CRC-32 over data followed by its own CRC (little-endian) always gives the same residue.
-    if zlib.crc32(body, CRC_SEED) != _CRC_RESIDUE:
-        raise _crc_error()
-    return _authenticate_and_unpack(data, body, signer, spec, signed, tag_end)
 
 
 def _authenticate_and_unpack(
@@ -436,45 +367,57 @@ class Codec:
         with self._lock:
             sequence = self._next_sequence
             self._next_sequence = (sequence + 1) % _SEQ_MOD
-        return _encode(message, self.sender_id, sequence, timestamp_us, self._signer)
+        # `_encode` inlined: on the latency path a call more costs a microsecond.
+        signer = self._signer
+        fast = _FAST_ENCODE.get((type(message), signer is not None))
+        if fast is not None:
+            frame = fast(message, self.sender_id, sequence, timestamp_us, signer)
+            if frame is not None:
+                return frame
+        return _encode_any(message, self.sender_id, sequence, timestamp_us, signer)
 
     def decode(self, data: bytes | bytearray | memoryview) -> Frame:
         """The checked frame; raises a DecodeError subclass (never anything else) on refusal."""
-        frame = _decode(data, self._signer)
+        # `_decode`'s fast path inlined (see encode); anything unusual goes through `_decode`.
+        fast = _FAST_DECODE.get(data[:5]) if type(data) is bytes else None
+        frame = fast(data, self._signer) if fast is not None else None
+        if frame is None:
+            frame = _decode(data, self._signer)
         header = frame.header
-        if header.sender_id == self.sender_id:
+        sender, sequence, timestamp_us = header.sender_id, header.sequence, header.timestamp_us
+        if sender == self.sender_id:
             raise SenderError(
                 Reject.REFLECTED,
                 f"{type(frame.message).__name__} carries this side's own sender id "
-                f"{header.sender_id}: a reflected (echoed) frame",
+                f"{sender}: a reflected (echoed) frame",
             )
         with self._lock:
-            last = self._peers.get(header.sender_id)
+            last = self._peers.get(sender)
             if last is None:
                 if self.max_peers is not None and len(self._peers) >= self.max_peers:
                     raise SenderError(
                         Reject.TOO_MANY_SENDERS,
-                        f"{type(frame.message).__name__} from new sender {header.sender_id} "
+                        f"{type(frame.message).__name__} from new sender {sender} "
                         f"refused: the replay state of {self.max_peers} senders is kept and "
                         "none is forgotten (reset_peer frees a place)",
                     )
             else:
                 last_sequence, last_timestamp_us = last
-                ahead = (header.sequence - last_sequence) % _SEQ_MOD
+                ahead = (sequence - last_sequence) % _SEQ_MOD
                 if ahead == 0 or ahead >= _SEQ_HALF:
                     raise ReplayError(
-                        f"{type(frame.message).__name__} from sender {header.sender_id} replayed "
-                        f"or too old: sequence {header.sequence}, last accepted {last_sequence}",
+                        f"{type(frame.message).__name__} from sender {sender} replayed "
+                        f"or too old: sequence {sequence}, last accepted {last_sequence}",
                         frame,
                     )
-                if header.timestamp_us < last_timestamp_us:
+                if timestamp_us < last_timestamp_us:
                     raise ReplayError(
-                        f"{type(frame.message).__name__} from sender {header.sender_id} is older "
-                        f"than the last accepted: timestamp {header.timestamp_us} us < "
+                        f"{type(frame.message).__name__} from sender {sender} is older "
+                        f"than the last accepted: timestamp {timestamp_us} us < "
                         f"{last_timestamp_us} us",
                         frame,
                     )
-            self._peers[header.sender_id] = (header.sequence, header.timestamp_us)
+            self._peers[sender] = (sequence, timestamp_us)
         return frame
 
     def reset_peer(self, sender_id: int) -> None:

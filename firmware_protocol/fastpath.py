@@ -1,0 +1,227 @@
+"""Per-message encode and decode functions for the common case, generated once at import.
+
+Why: a station sends a setpoint and reads a frame every few milliseconds, sleeping in between, so
+each call runs with cold caches, where every Python function call and attribute lookup costs
+several times its tight-loop figure. The general path (`codec._encode_checked`,
+`codec._decode_checked`) walks the message spec field by field through a few layers of helpers;
+the functions here do one message type's whole job in one frame: one struct call for header and
+payload, the CRC, the HMAC, and for decoding the value checks and the constructors. Measured on a
+signed Setpoint called once per 500 us (`rgblimp bench-link`'s encode_paced_p50_us and
+decode_paced_p50_us, quiet machine): encode ~10 -> ~6.5 us, decode (with the replay check)
+~10.5 -> ~8 us; in a tight loop 2.7 -> 1.8 and 3.5 -> 2.9 us.
+
+They never decide anything the general path would decide differently: each returns None whenever
+anything is unusual (a value of another type, out of range, a CRC or tag that does not verify, a
+frame not signed as the key requires, a non-finite float, an enum value without a member), and
+the caller then runs the general path, which produces the same bytes or raises the documented
+error with its reason. tests/unit/test_protocol_fastpath.py checks that over the golden vectors,
+random messages and mutated frames.
+
+`Signer` (HMAC-SHA256 with precomputed pad states) lives here because the generated code copies
+its two hash states directly.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import importlib
+import math
+import struct
+import zlib
+from collections.abc import Callable
+from typing import Any
+
+from firmware_protocol.messages import MESSAGES
+from firmware_protocol.schema import (
+    CRC_BYTES,
+    CRC_SEED,
+    FLAG_SIGNED,
+    HEADER,
+    HEADER_BYTES,
+    KEY_BYTES,
+    MAGIC,
+    PROTOCOL_VERSION,
+    TAG_BYTES,
+)
+from firmware_protocol.wire import F32_MAX, MessageSpec
+
+CRC_RESIDUE = 0x2144DF1C  # CRC-32/ISO-HDLC of any data followed by its own CRC (little-endian)
+
+
+def _builtin_sha256() -> Any:
+    """CPython's own SHA-256 constructor (see Signer), else hashlib's (OpenSSL)."""
+    # Both are standard-library extension modules; the name changed in 3.12.
+    for name in ("_sha2", "_sha256"):
+        try:
+            return importlib.import_module(name).sha256
+        except ImportError:
+            continue
+    return hashlib.sha256  # a build without the built-in hashes
+
+
+_sha256 = _builtin_sha256()
+
+
+class Signer:
+    """HMAC-SHA256 with the key's pad blocks hashed once (twice as fast as hmac.digest).
+
+    The hash is CPython's own SHA-256 when it has one: as fast as OpenSSL's on our short frames
+    and about 40 % cheaper for a call with cold caches (a frame every 25 ms), since copying its
+    state is a plain memory copy instead of OpenSSL's EVP dispatch. Same digest either way.
+    """
+
+    __slots__ = ("inner", "outer")
+
+    def __init__(self, key: bytes) -> None:
+        if not isinstance(key, bytes | bytearray) or len(key) != KEY_BYTES:
+            raise ValueError(f"a protocol key is {KEY_BYTES} bytes, got {key!r:.20}")
+        block = bytes(key).ljust(64, b"\0")
+        self.inner = _sha256(bytes(b ^ 0x36 for b in block))
+        self.outer = _sha256(bytes(b ^ 0x5C for b in block))
+
+    def tag(self, data: bytes | memoryview) -> bytes:
+        inner = self.inner.copy()
+        inner.update(data)
+        outer = self.outer.copy()
+        outer.update(inner.digest())
+        return outer.digest()[:TAG_BYTES]
+
+
+# The HMAC of `body` into `tag`, inlined in every generated function (a call costs a frame).
+_HMAC = """\
+    inner = signer.inner.copy()
+    inner.update(body)
+    outer = signer.outer.copy()
+    outer.update(inner.digest())
+"""
+
+
+def _float_check(names: list[str]) -> str:
+    """An expression true iff the float values `names` are all finite.
+
+    A sum of float32 values cannot overflow a double, so it is finite iff every term is."""
+    return f"_isfinite({' + '.join(names)})" if names else "True"
+
+
+def _encoder_source(spec: MessageSpec, signed: bool) -> str:
+    names = [f"v{i}" for i in range(len(spec.fields))]
+    floats = [n for n, f in zip(names, spec.fields, strict=True) if f.code == "f"]
+    lines = [f"def encode_{spec.name}_{int(signed)}(message, sender_id, sequence, ts, signer):"]
+    if names:
+        lines.append(f"    {', '.join(names)} = _get(message)")  # one name: a bare value
+        # Exactly the declared types (no bool for an int, no int for a float: the general path
+        # decides those), and floats whose magnitudes sum to at most F32_MAX (finite, in range).
+        checks = [f"type({n}) is _t{i}" for i, n in enumerate(names)]
+        if floats:
+            checks.append(f"{' + '.join(f'abs({n})' for n in floats)} <= {F32_MAX!r}")
+        lines.append(f"    if not ({' and '.join(checks)}):")
+        lines.append("        return None")
+    args = ", ".join([f"{MAGIC!r}", str(PROTOCOL_VERSION), str(FLAG_SIGNED if signed else 0)])
+    args += f", {spec.msg_id}, sender_id, {spec.size}, sequence, ts"
+    lines += [
+        "    try:",
+        f"        body = _pack({args}{''.join(', ' + n for n in names)})",
+        "    except (_struct_error, OverflowError):",
+        "        return None",
+        f"    body += _crc_pack(_crc32(body, {CRC_SEED}))",
+    ]
+    if signed:
+        lines += [_HMAC.rstrip("\n"), f"    return body + outer.digest()[:{TAG_BYTES}]"]
+    else:
+        lines.append("    return body")
+    return "\n".join(lines) + "\n"
+
+
+def _decoder_source(spec: MessageSpec, signed: bool) -> str:
+    size = HEADER_BYTES + spec.size + CRC_BYTES + (TAG_BYTES if signed else 0)
+    signed_end = HEADER_BYTES + spec.size + CRC_BYTES
+    lines = [
+        f"def decode_{spec.name}_{int(signed)}(data, signer):",
+        f"    if len(data) != {size} or data[6] != {spec.size}:",
+        "        return None",
+    ]
+    if signed:
+        lines += [
+            "    if signer is None:",
+            "        return None",
+            f"    body = data[:{signed_end}]",
+            f"    if _crc32(body, {CRC_SEED}) != {CRC_RESIDUE}:",
+            "        return None",
+            _HMAC.rstrip("\n"),
+            f"    if not _compare(outer.digest()[:{TAG_BYTES}], data[{signed_end}:]):",
+            "        return None",
+        ]
+    else:
+        lines += [
+            "    if signer is not None:",
+            "        return None",
+            f"    if _crc32(data, {CRC_SEED}) != {CRC_RESIDUE}:",
+            "        return None",
+        ]
+    lines.append("    raw = _unpack(data)")
+    index, args, floats = 8, [], []  # struct values 0..7 are the header's
+    for i, f in enumerate(spec.fields):
+        if f.count != 1:
+            args.append(f"raw[{index}:{index + f.count}]")
+        elif f.enum is not None:
+            lines += [f"    e{i} = _members{i}.get(raw[{index}])", f"    if e{i} is None:"]
+            lines.append("        return None")
+            args.append(f"e{i}")
+        else:
+            args.append(f"raw[{index}]")
+        if f.code == "f":
+            floats += [f"raw[{j}]" for j in range(index, index + f.count)]
+        index += f.count
+    if floats:
+        lines += [f"    if not {_float_check(floats)}:", "        return None"]
+    # Header(version, msg_id, flags, sender_id, sequence, timestamp_us, payload_len)
+    header = "_new_header(raw[1], raw[3], raw[2], raw[4], raw[6], raw[7], raw[5])"
+    lines.append(f"    return _new_frame({header}, _build({', '.join(args)}))")
+    return "\n".join(lines) + "\n"
+
+
+def _scope(spec: MessageSpec, new_header: Callable, new_frame: Callable) -> dict[str, Any]:
+    whole = struct.Struct(HEADER.format + spec.layout.format.lstrip("<"))
+    plan = spec._plan
+    scope: dict[str, Any] = {
+        "_pack": whole.pack,
+        "_unpack": whole.unpack_from,
+        "_crc_pack": struct.Struct("<I").pack,
+        "_crc32": zlib.crc32,
+        "_compare": hmac.compare_digest,
+        "_isfinite": math.isfinite,
+        "_struct_error": struct.error,
+        "_build": plan.build,
+        "_get": plan.getter,
+        "_new_header": new_header,
+        "_new_frame": new_frame,
+    }
+    for i, (f, expected) in enumerate(zip(spec.fields, plan.types, strict=True)):
+        scope[f"_t{i}"] = expected
+        if f.enum is not None:
+            scope[f"_members{i}"] = f.enum._value2member_map_
+    return scope
+
+
+def build_tables(
+    new_header: Callable, new_frame: Callable
+) -> tuple[dict[tuple[type, bool], Callable], dict[bytes, Callable]]:
+    """(encoders, decoders): encoders by (message class, signed) for messages without arrays;
+    decoders by the frame's first five bytes (magic, version, flags, msg_id), for every message."""
+    encoders: dict[tuple[type, bool], Callable] = {}
+    decoders: dict[bytes, Callable] = {}
+    for spec in MESSAGES.values():
+        scope = _scope(spec, new_header, new_frame)
+        for signed in (False, True):
+            flags = FLAG_SIGNED if signed else 0
+            sources = [_decoder_source(spec, signed)]
+            if all(f.count == 1 for f in spec.fields):
+                sources.append(_encoder_source(spec, signed))
+            for source in sources:
+                exec(source, scope)  # noqa: S102 - generated from the message specs, not input
+            prefix = MAGIC + bytes([PROTOCOL_VERSION, flags, spec.msg_id])
+            decoders[prefix] = scope[f"decode_{spec.name}_{int(signed)}"]
+            if len(sources) == 2:
+                encoders[(spec.cls, signed)] = scope[f"encode_{spec.name}_{int(signed)}"]
+    return encoders, decoders
