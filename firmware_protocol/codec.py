@@ -350,6 +350,9 @@ class Codec:
         self.max_peers = max_peers
         self.sender_id = sender_id
         self._signer = _Signer(key) if key is not None else None
+        self._encoders = {
+            cls: fn for (cls, signed), fn in _FAST_ENCODE.items() if signed == (key is not None)
+        }
         self._next_sequence = first_sequence
         self._peers: dict[int, tuple[int, int]] = {}
         self._lock = threading.Lock()
@@ -366,15 +369,15 @@ class Codec:
         """A frame for `message` with the next sequence number (wraps at 2**32)."""
         with self._lock:
             sequence = self._next_sequence
-            self._next_sequence = (sequence + 1) % _SEQ_MOD
-        # `_encode` inlined: on the latency path a call more costs a microsecond.
-        signer = self._signer
-        fast = _FAST_ENCODE.get((type(message), signer is not None))
+            self._next_sequence = (sequence + 1) & 0xFFFFFFFF
+        # `_encode` inlined, with this codec's own table: on the latency path (a call after a
+        # sleep, cold caches) every call and lookup spared is worth a fraction of a microsecond.
+        fast = self._encoders.get(type(message))
         if fast is not None:
-            frame = fast(message, self.sender_id, sequence, timestamp_us, signer)
+            frame = fast(message, self.sender_id, sequence, timestamp_us, self._signer)
             if frame is not None:
                 return frame
-        return _encode_any(message, self.sender_id, sequence, timestamp_us, signer)
+        return _encode_any(message, self.sender_id, sequence, timestamp_us, self._signer)
 
     def decode(self, data: bytes | bytearray | memoryview) -> Frame:
         """The checked frame; raises a DecodeError subclass (never anything else) on refusal."""
