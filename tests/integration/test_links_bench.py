@@ -27,18 +27,24 @@ def test_bench_link_json_has_the_documented_shape():
         assert 0 < figures["p50_us"] <= figures["p99_us"], (transport, figures)
     assert report["encode_per_s"] > 0 and report["decode_per_s"] > 0
     assert report["udp_p50_ratio"] == report["udp"]["p50_us"] / report["raw_udp"]["p50_us"]
+    assert report["udp_receiver"] == "caller"  # as the station reads its device link
+    for key in ("loadavg_start", "loadavg_end"):
+        assert len(report[key]) == 3 and all(load >= 0 for load in report[key]), report[key]
+    assert report["cpus"] == len(os.sched_getaffinity(0))
 
 
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="--pin needs two CPUs")
-def test_bench_link_pinned_and_with_zenoh_parameters():
+def test_bench_link_pinned_with_a_udp_receive_thread_and_zenoh_parameters():
     result = subprocess.run(
         [sys.executable, "-m", "station.cli", "bench-link", "--json", "--count", "20",
-         "--warmup", "5", "--pin", "--zenoh-params", "lowlatency=0&ring=64"],
+         "--warmup", "5", "--pin", "--udp-receiver", "thread",
+         "--zenoh-params", "lowlatency=0&ring=64"],
         capture_output=True, text=True, timeout=120, cwd=ROOT,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     assert report["pinned"] is True and report["zenoh_params"] == "lowlatency=0&ring=64"
+    assert report["udp_receiver"] == "thread"
     assert all(report[t]["n"] == 20 for t in ("raw_udp", "udp", "zenoh")), report
 
 
