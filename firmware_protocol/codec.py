@@ -102,7 +102,7 @@ _new_header = fast_constructor(Header)
 _new_frame = fast_constructor(Frame)
 # The common case in one generated function per message (see `fastpath`); each returns None for
 # anything else, which then takes the checked path below.
-_FAST_ENCODE, _FAST_DECODE = build_tables(_new_header, _new_frame)
+_FAST_ENCODE, _FAST_DECODE = build_tables(Header, Frame)
 
 
 class DecodeError(Exception):

@@ -23,6 +23,7 @@ its two hash states directly.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import hmac
 import importlib
@@ -175,16 +176,33 @@ def _decoder_source(spec: MessageSpec, signed: bool) -> str:
         index += f.count
     if floats:
         lines += [f"    if not {_float_check(floats)}:", "        return None"]
-    # Header(version, msg_id, flags, sender_id, sequence, timestamp_us, payload_len)
-    header = "_new_header(raw[1], raw[3], raw[2], raw[4], raw[6], raw[7], raw[5])"
-    lines.append(f"    return _new_frame({header}, _build({', '.join(args)}))")
+    # The three objects built in place, each slot set by its descriptor (as `fast_constructor`
+    # does, without its call): Header(version, msg_id, flags, sender_id, sequence,
+    # timestamp_us, payload_len), the message, Frame(header, message).
+    header = ["raw[1]", "raw[3]", "raw[2]", "raw[4]", "raw[6]", "raw[7]", "raw[5]"]
+    for name, values in (("header", header), ("message", args), ("frame", ["header", "message"])):
+        lines.append(f"    {name} = _new(_{name}_cls)")
+        lines += [f"    _{name}_set{i}({name}, {value})" for i, value in enumerate(values)]
+    lines.append("    return frame")
     return "\n".join(lines) + "\n"
 
 
-def _scope(spec: MessageSpec, new_header: Callable, new_frame: Callable) -> dict[str, Any]:
+def _slot_setters(name: str, cls: type) -> dict[str, Any]:
+    """The class as ``_<name>_cls`` and its fields' slot setters as ``_<name>_set<i>``."""
+    scope: dict[str, Any] = {f"_{name}_cls": cls}
+    for i, f in enumerate(dataclasses.fields(cls)):
+        scope[f"_{name}_set{i}"] = cls.__dict__[f.name].__set__
+    return scope
+
+
+def _scope(spec: MessageSpec, header_cls: type, frame_cls: type) -> dict[str, Any]:
     whole = struct.Struct(HEADER.format + spec.layout.format.lstrip("<"))
     plan = spec._plan
     scope: dict[str, Any] = {
+        "_new": object.__new__,
+        **_slot_setters("header", header_cls),
+        **_slot_setters("message", spec.cls),
+        **_slot_setters("frame", frame_cls),
         "_pack": whole.pack,
         "_unpack": whole.unpack_from,
         "_crc_pack": struct.Struct("<I").pack,
@@ -192,10 +210,7 @@ def _scope(spec: MessageSpec, new_header: Callable, new_frame: Callable) -> dict
         "_compare": hmac.compare_digest,
         "_isfinite": math.isfinite,
         "_struct_error": struct.error,
-        "_build": plan.build,
         "_get": plan.getter,
-        "_new_header": new_header,
-        "_new_frame": new_frame,
     }
     for i, (f, expected) in enumerate(zip(spec.fields, plan.types, strict=True)):
         scope[f"_t{i}"] = expected
@@ -205,14 +220,15 @@ def _scope(spec: MessageSpec, new_header: Callable, new_frame: Callable) -> dict
 
 
 def build_tables(
-    new_header: Callable, new_frame: Callable
+    header_cls: type, frame_cls: type
 ) -> tuple[dict[tuple[type, bool], Callable], dict[bytes, Callable]]:
     """(encoders, decoders): encoders by (message class, signed) for messages without arrays;
-    decoders by the frame's first five bytes (magic, version, flags, msg_id), for every message."""
+    decoders by the frame's first five bytes (magic, version, flags, msg_id), for every message.
+    `header_cls` and `frame_cls` are the codec's slotted Header and Frame dataclasses."""
     encoders: dict[tuple[type, bool], Callable] = {}
     decoders: dict[bytes, Callable] = {}
     for spec in MESSAGES.values():
-        scope = _scope(spec, new_header, new_frame)
+        scope = _scope(spec, header_cls, frame_cls)
         for signed in (False, True):
             flags = FLAG_SIGNED if signed else 0
             sources = [_decoder_source(spec, signed)]
