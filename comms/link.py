@@ -130,6 +130,10 @@ class Link(ABC):
 
     # Whether the transport can be read in the caller's thread (``receiver="caller"``).
     CALLER_RECEIVER = False
+    # A transport that replies to the last valid sender (UDP without a fixed peer) sets this:
+    # `_accept` then records each accepted datagram's sender as `_peer` (a flag, not a hook
+    # method: no call per frame where there is nothing to do).
+    _reply_to_sender = False
 
     def __init__(
         self,
@@ -247,7 +251,8 @@ class Link(ABC):
         codec = self._codec
         if codec is None:
             self.stats.note_received(sender)
-            self._accepted(sender)
+            if self._reply_to_sender:
+                self._peer = sender
             return data
         try:
             frame = codec.decode(data)
@@ -267,9 +272,6 @@ class Link(ABC):
             return REJECTED
         header = frame.header
         self.stats.note_received(header.sender_id, header.sequence)
-        self._accepted(sender)
+        if self._reply_to_sender:
+            self._peer = sender
         return frame
-
-    def _accepted(self, sender: Any) -> None:  # noqa: B027 - an optional hook, empty by default
-        """A datagram from `sender` was accepted, just before it is handed over (receive thread);
-        e.g. UDP learns its reply address here."""

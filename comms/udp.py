@@ -70,7 +70,7 @@ class UdpLink(Link):
         except OSError as exc:
             self._sock.close()
             raise LinkOpenError(f"link {spec.uri!r}: cannot bind {bind_address}: {exc}") from exc
-        self._fixed_peer = spec.peer is not None
+        self._reply_to_sender = spec.peer is None
         # With a Codec no valid frame is longer than MAX_FRAME_BYTES: reading one byte more is
         # enough to refuse longer datagrams (TOO_LONG) and spares a 64 KiB buffer per datagram.
         self._recv_bytes = (
@@ -124,10 +124,6 @@ class UdpLink(Link):
             # An ICMP error or shutdown() wake-up yields an empty read with no sender.
             if sender is not None:
                 deliver(data, sender)
-
-    def _accepted(self, sender: Any) -> None:
-        if not self._fixed_peer:
-            self._peer = sender  # reply to the last valid sender
 
     def pending(self) -> int:
         """Items waiting; with ``receiver="caller"`` 1 when a datagram (not yet decoded, so

@@ -61,8 +61,9 @@ def _raw_reader(sock: socket.socket) -> Callable[[], Sample | None]:
             data = sock.recv(2048)
         except (BlockingIOError, TimeoutError):
             return None
+        now_us = _now_us()  # first, as for the links: only the receiving call is measured
         stamp_us, index = STAMP.unpack_from(data)
-        return index, _now_us() - stamp_us
+        return index, now_us - stamp_us
 
     return one
 
@@ -70,9 +71,10 @@ def _raw_reader(sock: socket.socket) -> Callable[[], Sample | None]:
 def _link_reader(link) -> Callable[[], Sample | None]:
     def one() -> Sample | None:
         frame = link.recv(timeout=POLL_S)
+        now_us = _now_us()
         if frame is None:
             return None
-        return frame.header.sequence, _now_us() - frame.header.timestamp_us
+        return frame.header.sequence, now_us - frame.header.timestamp_us
 
     return one
 
