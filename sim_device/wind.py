@@ -29,6 +29,19 @@ FAN_HEIGHT_M = 1.5
 """Fan centre height; NED z = −1.5."""
 
 
+class _FloatOps:
+    """The elementary functions `FanJet._mean_speed` needs, for Python floats."""
+
+    exp = staticmethod(math.exp)
+    sqrt = staticmethod(math.sqrt)
+    tanh = staticmethod(math.tanh)
+    fmax = staticmethod(max)
+    fmin = staticmethod(min)
+
+
+_FLOAT_OPS = _FloatOps()
+
+
 class WindScenarioError(ValueError):
     """An unknown or malformed wind scenario name."""
 
@@ -106,35 +119,49 @@ class FanJet:
         reference = self._mean_speed(NOMINAL_DISTANCE_M, 0.0, 0.0)
         object.__setattr__(self, "_scale", self.nominal_speed_mps / reference)
 
-    def _mean_speed(self, along_m: float, across_m: float, up_m: float) -> float:
-        """Unscaled mean jet speed (outlet centreline speed 1)."""
-        if along_m <= 0.0:
-            return 0.0
-        centre = 1.0 if along_m <= self.core_length_m else math.sqrt(self.core_length_m / along_m)
-        half_width = self.outlet_half_width_m + self.spread_rate * along_m
-        lateral = math.exp(-math.log(2.0) * (across_m / half_width) ** 2)
-        half_height = 0.5 * self.slot_height_m + self.vertical_spread_rate * along_m
+    def _mean_speed(self, along_m, across_m, up_m, ops=None):
+        """Unscaled mean jet speed (outlet centreline speed 1).
+
+        Written once for numbers and for symbols: `ops` supplies exp, sqrt, tanh, fmax and fmin
+        (default: Python floats; `casadi` itself works, so an optimiser sees exactly the plant's
+        field, see `mean_wind_expression`).
+        """
+        ops = ops or _FLOAT_OPS
+        ahead = ops.fmax(along_m, 0.0)
+        centre = ops.sqrt(self.core_length_m / ops.fmax(ahead, self.core_length_m))
+        half_width = self.outlet_half_width_m + self.spread_rate * ahead
+        lateral = ops.exp(-math.log(2.0) * (across_m / half_width) ** 2)
+        half_height = 0.5 * self.slot_height_m + self.vertical_spread_rate * ahead
         vertical = 0.5 * (
-            math.tanh((up_m + half_height) / self.edge_m)
-            - math.tanh((up_m - half_height) / self.edge_m)
+            ops.tanh((up_m + half_height) / self.edge_m)
+            - ops.tanh((up_m - half_height) / self.edge_m)
         )
-        # Fade in over the first 5 cm so the field is continuous at the outlet plane.
-        ramp = min(1.0, along_m / 0.05)
+        # Fade in over the first 5 cm so the field is continuous at the outlet plane (and zero
+        # behind it).
+        ramp = ops.fmin(1.0, ahead / 0.05)
         return ramp * centre * lateral * vertical
 
-    def local_coordinates(self, p_ned_m: np.ndarray) -> tuple[float, float, float]:
+    def local_coordinates(self, p_ned_m):
         """(along the jet, across it horizontally, up from the fan's centre), metres."""
         dx, dy = self.direction_ned
-        rel_x = float(p_ned_m[0]) - self.position_ned_m[0]
-        rel_y = float(p_ned_m[1]) - self.position_ned_m[1]
-        up = -(float(p_ned_m[2]) - self.position_ned_m[2])
+        rel_x = p_ned_m[0] - self.position_ned_m[0]
+        rel_y = p_ned_m[1] - self.position_ned_m[1]
+        up = -(p_ned_m[2] - self.position_ned_m[2])
         return rel_x * dx + rel_y * dy, -rel_x * dy + rel_y * dx, up
 
     def mean_wind_at(self, p_ned_m: np.ndarray) -> np.ndarray:
-        along, across, up = self.local_coordinates(p_ned_m)
+        along, across, up = self.local_coordinates([float(c) for c in p_ned_m[:3]])
         speed = self._scale * self._mean_speed(along, across, up)
         dx, dy = self.direction_ned
         return np.array([speed * dx, speed * dy, 0.0])
+
+    def mean_wind_expression(self, p_ned_m, ops):
+        """The mean wind (vx, vy, vz) at a symbolic position, e.g. ``ops = casadi`` and a
+        casadi.SX 3-vector: the same formula as `mean_wind_at`, for optimisers."""
+        along, across, up = self.local_coordinates(p_ned_m)
+        speed = self._scale * self._mean_speed(along, across, up, ops)
+        dx, dy = self.direction_ned
+        return speed * dx, speed * dy, 0.0 * speed
 
     def turbulence_intensity(self, along_m: float) -> float:
         growth = 1.0 - math.exp(-max(along_m, 0.0) / self.intensity_length_m)
@@ -145,7 +172,7 @@ class FanJet:
         speed = math.hypot(mean[0], mean[1])
         if speed == 0.0:
             return mean
-        along, _, _ = self.local_coordinates(p_ned_m)
+        along, _, _ = self.local_coordinates([float(c) for c in p_ned_m[:3]])
         sigma = self.turbulence_intensity(along) * speed
         position = np.asarray(p_ned_m, dtype=float)
         arguments = self._freqs * t_s - self._waves @ position + self._phases

@@ -77,3 +77,26 @@ def test_scenario_names_parse_and_errors_say_what_was_expected():
         parse_wind_scenario("uniform:1,2")
     with pytest.raises(WindScenarioError, match="expected uniform:vx,vy,vz"):
         parse_wind_scenario("uniform:1,nan,0")
+
+
+def test_the_symbolic_mean_field_is_the_plants_mean_field():
+    # station/performance_bound.py optimises against this expression; it must be the same field.
+    import casadi as ca
+
+    from sim_device.wind import crosswind_fan, headwind_fan
+
+    rng = np.random.default_rng(3)
+    p = ca.SX.sym("p", 3)
+    for fan in (crosswind_fan(1.0), headwind_fan(0.5)):
+        expression = ca.Function("w", [p], [ca.vertcat(*fan.mean_wind_expression(p, ca))])
+        points = np.column_stack(
+            [rng.uniform(-1, 8, 300), rng.uniform(-3, 3, 300), rng.uniform(-2.5, -0.2, 300)]
+        )
+        points[:5] = [fan.position_ned_m] * 5  # at the outlet, and behind it below
+        points[1, 0] -= 0.5 * fan.direction_ned[0] + 1e-3
+        points[1, 1] -= 0.5 * fan.direction_ned[1] + 1e-3
+        for point in points:
+            numeric = fan.mean_wind_at(point)
+            symbolic = np.asarray(expression(point)).ravel()
+            np.testing.assert_allclose(symbolic, numeric, rtol=1e-12, atol=1e-15)
+        assert np.abs([fan.mean_wind_at(q) for q in points]).max() > 0.2  # not all zero
