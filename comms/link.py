@@ -14,6 +14,7 @@ Threads (who reads the transport is chosen at open: ``receiver=``)
       are counted in `stats` when `recv` reads them, not when they arrive, so rates and
       ``last_frame_age_s`` are as fresh as the caller's last `recv`; without a fixed peer, the
       reply address is learnt then too. Concurrent `recv` calls are serialised by a lock.
+      `pending()` can only say whether a datagram waits (1 or 0: it is not decoded yet).
 
 Receive modes (chosen at open)
     * ``"queue"`` (default): a bounded FIFO. With the receive thread it holds ``queue_size``

@@ -5,10 +5,12 @@ each call runs with cold caches, where every Python function call and attribute 
 several times its tight-loop figure. The general path (`codec._encode_checked`,
 `codec._decode_checked`) walks the message spec field by field through a few layers of helpers;
 the functions here do one message type's whole job in one frame: one struct call for header and
-payload, the CRC, the HMAC, and for decoding the value checks and the constructors. Measured on a
-signed Setpoint called once per 500 us (`rgblimp bench-link`'s encode_paced_p50_us and
-decode_paced_p50_us, quiet machine): encode ~10 -> ~6.5 us, decode (with the replay check)
-~10.5 -> ~8 us; in a tight loop 2.7 -> 1.8 and 3.5 -> 2.9 us.
+payload, the CRC, the HMAC, and for decoding the value checks and the objects, built in place.
+Measured on a signed Setpoint, one call after each 500 us sleep, the old and the new codec
+alternating in one process (2 CPUs, load average 1.3-1.4): p50 `Codec.encode` 8-9 -> 5.5-6 us,
+`Codec.decode` (with the replay check) 9-9.6 -> 7-7.6 us; in a tight loop 2.7 -> 1.8 and
+3.5 -> 2.9 us. (A C codec through ctypes would not beat this: one ctypes call of a trivial C
+function already costs 3-4 us in the same cold conditions, before any Python object is built.)
 
 They never decide anything the general path would decide differently: each returns None whenever
 anything is unusual (a value of another type, out of range, a CRC or tag that does not verify, a
