@@ -96,7 +96,7 @@ def _mean_field(field: Any):
     return field.mean_wind_at if isinstance(field, FanJet) else (lambda p: field.wind_at(p, 0.0))
 
 
-def _takeoff(params: VehicleParams, wind: str, actuators: ActuatorParams) -> tuple:
+def takeoff_state(params: VehicleParams, wind: str, actuators: ActuatorParams) -> tuple:
     """The state and actuators at the end of the paper's take-off (10 gf for 1 s)."""
     estimator, controller = PoseFilterEstimator(), OpenLoopController(params)
     estimator.setup()
@@ -208,7 +208,7 @@ def run(args: argparse.Namespace) -> int:
         )
     rate = {"mass_rate_limit_mps": args.mass_rate_mmps * 1e-3}
     actuators = dataclasses.replace(DEFAULT_ACTUATORS, **rate)
-    x0, applied0 = _takeoff(params, args.wind, actuators)
+    x0, applied0 = takeoff_state(params, args.wind, actuators)
     settings = BoundSettings(
         max_abs_psi_deg=args.psi_max_deg,
         altitude_band_m=args.altitude_band_m or None,
@@ -234,6 +234,7 @@ def run(args: argparse.Namespace) -> int:
             "mass_rate_limit_mmps": args.mass_rate_mmps,
             "thrust_time_constant_s": settings.thrust_time_constant_s,
             "onset_speed_mps": args.onset_speed,
+            "floor_altitude_m": settings.floor_altitude_m,
         },
         "onset_x_m": onset,
         "target_abs_y_m": args.target_y_m,

@@ -20,7 +20,7 @@ import pytest
 
 from sim_device.actuators import DEFAULT_ACTUATORS, IDEAL_ACTUATORS
 from sim_device.wind import crosswind_fan
-from station.commands.bound import _takeoff, replay
+from station.commands.bound import replay, takeoff_state
 from station.performance_bound import BoundSettings, onset_x_m, solve_bound
 from station.vehicle import GF_TO_N, load_vehicle
 
@@ -35,7 +35,7 @@ def _wind(p):
 
 @pytest.fixture(scope="module")
 def start():
-    return _takeoff(PARAMS, "crosswind-1.0", DEFAULT_ACTUATORS)
+    return takeoff_state(PARAMS, "crosswind-1.0", DEFAULT_ACTUATORS)
 
 
 @pytest.fixture(scope="module")
