@@ -4,13 +4,15 @@
 mocap and ground-truth receivers, starts `rgblimp device-emulator --realtime` (the same
 executable's `python -m station.cli`, so it works wherever the package is installed) and reads its
 ready line. `stop()` ends it with SIGTERM (then SIGKILL after a deadline) and removes the key.
-The station talks to it only over UDP, exactly as to the vehicle; it does not import sim_device.
+The station talks to it only over the link (UDP, or Zenoh with `transport="zenoh"`), exactly as
+to the vehicle; it does not import sim_device.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import os
 import select
 import shutil
 import signal
@@ -27,6 +29,13 @@ from station.errors import UserError
 START_TIMEOUT_S = 30.0
 
 
+def free_tcp_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that was free a moment ago (for a Zenoh listener)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind((host, 0))
+        return sock.getsockname()[1]
+
+
 def free_udp_port(host: str = "127.0.0.1") -> int:
     """A port that was free a moment ago (the caller binds it next; retry on a lost race)."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
@@ -38,16 +47,28 @@ class EmulatedVehicle:
     """See the module docstring."""
 
     def __init__(self, *, wind: str = "calm", seed: int = 0, vehicle: str = "rgblimp-q",
-                 extra_args: tuple[str, ...] = ()) -> None:  # fmt: skip
+                 extra_args: tuple[str, ...] = (), transport: str = "udp") -> None:  # fmt: skip
+        if transport not in ("udp", "zenoh"):
+            raise ValueError(f"transport {transport!r}; expected udp or zenoh")
+        self.transport = transport
         self._dir = Path(tempfile.mkdtemp(prefix="rgblimp-fly-"))
         self.key = generate_key()
         self.key_path = self._dir / "emulator.key"
         write_key(self.key_path, self.key)
         self.mocap_port = free_udp_port()
         self.truth_port = free_udp_port()
+        # Zenoh: the emulator's session listens on a free loopback TCP port, the station's
+        # connects to it; a key prefix of its own so two emulated vehicles never mix.
+        self.zenoh_port = free_tcp_port() if transport == "zenoh" else None
+        self.zenoh_key = f"rgblimp/emulated-{os.getpid()}-{self.mocap_port}"
+        listen = (
+            "udp://127.0.0.1:0"
+            if transport == "udp"
+            else f"zenoh://?key={self.zenoh_key}&role=device&listen=tcp/127.0.0.1:{self.zenoh_port}"
+        )
         args = [
             sys.executable, "-m", "station.cli", "device-emulator",
-            "--listen", "udp://127.0.0.1:0", "--key", str(self.key_path), "--realtime",
+            "--listen", listen, "--key", str(self.key_path), "--realtime",
             "--vehicle", vehicle, "--wind", wind, "--seed", str(seed),
             "--mocap", f"udp://127.0.0.1:0?peer=127.0.0.1:{self.mocap_port}",
             "--truth", f"udp://127.0.0.1:0?peer=127.0.0.1:{self.truth_port}",
@@ -76,6 +97,8 @@ class EmulatedVehicle:
 
     @property
     def device_uri(self) -> str:
+        if self.transport == "zenoh":
+            return f"zenoh://tcp/127.0.0.1:{self.zenoh_port}?key={self.zenoh_key}&role=station"
         return f"udp://127.0.0.1:0?peer=127.0.0.1:{self.ready['udp_port']}"
 
     @property

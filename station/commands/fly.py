@@ -57,6 +57,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--wind", default="calm", help="calm, headwind-1.0, crosswind-0.5, uniform:vx,vy,vz"
     )
+    p.add_argument(
+        "--transport",
+        choices=("udp", "zenoh"),
+        default="udp",
+        help="the station's link to the emulated device: udp (default) or a Zenoh session on a "
+        "free loopback port (real time only)",
+    )
     p.add_argument("--duration", type=float, default=12.0, help="time limit, s (12)")
     p.add_argument("--seed", type=int, default=0, help="seeds turbulence and mocap noise")
     p.add_argument("--json", action="store_true", help="print one JSON document")
@@ -150,7 +157,9 @@ def _fly_lockstep(args: argparse.Namespace, params) -> dict:
 
 def _fly_realtime(args: argparse.Namespace) -> dict:
     human = sys.stderr if args.json else sys.stdout
-    with EmulatedVehicle(wind=args.wind, seed=args.seed, vehicle=args.vehicle) as vehicle:
+    with EmulatedVehicle(
+        wind=args.wind, seed=args.seed, vehicle=args.vehicle, transport=args.transport
+    ) as vehicle:
         config = StationConfig(
             device_uri=vehicle.device_uri, mocap_uri=vehicle.mocap_uri, key=vehicle.key,
             truth_uri=vehicle.truth_uri, controller=args.controller, log_path=args.log,

@@ -24,9 +24,10 @@ def live_station(
     log_path: str | None = None,
     mocap_flows: bool = True,
     emulator_args: tuple[str, ...] = (),
+    transport: str = "udp",
     **config: object,
 ) -> Iterator[tuple[StationRuntime, EmulatedVehicle]]:
-    vehicle = EmulatedVehicle(extra_args=emulator_args)
+    vehicle = EmulatedVehicle(extra_args=emulator_args, transport=transport)
     runtime = None
     try:
         # mocap_flows=False: the station listens where the emulator does not publish.

@@ -45,6 +45,20 @@ def test_fly_in_real_time_with_mhe_mpc_and_the_dashboard(tmp_path):
     assert log.stat().st_size > 0
 
 
+def test_fly_over_zenoh_flies_the_same_flight_through_a_zenoh_session():
+    result = _rgblimp(
+        "fly", "--transport", "zenoh", "--controller", "pid", "--duration", "3", "--linger", "0",
+        "--no-dashboard", "--json",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["exit_reason"] == "time-limit", report["station"]
+    assert report["track"][-1]["x_m"] > 1.0
+    link = report["station"]["link"]
+    assert link["frames_received"] > 100 and link["rejected_total"] == 0, link
+    assert report["emulator"]["setpoints_accepted"] >= 80
+
+
 def test_fly_without_a_c_compiler_flies_the_pid_and_says_so():
     no_compiler = {**os.environ, "PATH": "/nonexistent", "CC": ""}
     result = _rgblimp("fly", "--duration", "2", "--no-dashboard", env=no_compiler)
