@@ -1,10 +1,13 @@
 """The station's view of the world outside the device link: the mocap stream and ground truth.
 
-`PoseSources` owns the mocap link (station/mocap_stream.py) feeding the one frame adapter
-(station/mocap_input.py), and the optional ground-truth link an emulator publishes
-(sim_device/truth_wire.py's JSON, read here as plain JSON: the station may not import
-sim_device). Every sample received is handed to `write(topic, record)` (the flight log).
-Threads: the links' receive threads only enqueue; `read_*` and `close` run on the loop thread.
+`PoseSources` owns the mocap source, chosen by the URI's scheme (`open_mocap`: natnet:// is
+OptiTrack Motive, station/natnet_source.py; any other URI is a comms link carrying the mocap
+datagram, station/mocap_stream.py), feeding the one frame adapter (station/mocap_input.py), and
+the optional ground-truth link an emulator publishes (sim_device/truth_wire.py's JSON, read here
+as plain JSON: the station may not import sim_device). Every sample received is handed to
+`write(topic, record)` (the flight log). Threads: the links' receive threads only enqueue (the
+NatNet source has none: the loop thread reads its sockets); `read_*` and `close` run on the loop
+thread.
 """
 
 from __future__ import annotations
@@ -20,9 +23,18 @@ from comms import Link, open_link
 from station.flight_state import RateWindow
 from station.mocap_input import MocapInput
 from station.mocap_stream import MocapStream
+from station.natnet_source import SCHEME as NATNET_SCHEME
+from station.natnet_source import NatNetStream
 
 TRAIL_POINTS = 800
 """Positions kept for the dashboard's trail: 20 s at the 40 Hz tick."""
+
+
+def open_mocap(uri: str, queue_size: int = 1024) -> MocapStream:
+    """The mocap source `uri` names: natnet://... (Motive) or a comms link URI."""
+    if uri.startswith(f"{NATNET_SCHEME}://"):
+        return NatNetStream(uri, queue_size=queue_size)
+    return MocapStream(uri, queue_size=queue_size)
 
 
 class PoseSources:
@@ -30,7 +42,7 @@ class PoseSources:
         self, mocap_uri: str, truth_uri: str | None, write: Callable[[str, dict[str, Any]], None]
     ) -> None:
         self._write = write
-        self.mocap = MocapStream(mocap_uri, queue_size=1024)
+        self.mocap = open_mocap(mocap_uri)
         try:
             self.truth: Link | None = open_link(truth_uri, queue_size=1024) if truth_uri else None
         except BaseException:
