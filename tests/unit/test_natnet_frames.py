@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -118,3 +120,11 @@ def test_bad_uris_name_the_key_and_what_was_expected(uri, says):
     with pytest.raises(UserError, match="--mocap") as error:
         parse_natnet_uri(uri)
     assert says in str(error.value)
+
+
+def test_the_readme_natnet_example_parses():
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    uris = re.findall(r"--mocap '(natnet://[^']+)'", readme)
+    assert uris, "the README shows a natnet:// --mocap example"
+    for uri in uris:
+        assert parse_natnet_uri(uri).rigid_body >= 0
