@@ -2,7 +2,7 @@
 
     natnet://SERVER_IP[:COMMAND_PORT]?rigid_body=ID[&mode=multicast|unicast]
         [&multicast=239.255.42.99][&data_port=1511][&local=IP][&version=4.1]
-        [&up=y|z][&forward=x|-x|y|-y|z|-z][&timeout=2]
+        [&up=y|z][&forward=x|-x|y|-y|z|-z][&rate_hz=120][&timeout=2]
 
 - rigid_body: the Streaming ID of the vehicle's rigid body in Motive (required).
 - mode: Motive's "Transmission Type". multicast (default): frames arrive on `data_port` from the
@@ -21,6 +21,9 @@
   (or reset the orientation of) the rigid body with the vehicle level and its nose along the
   arena's +x, so that the body axes become FLU. `MocapInput` then makes NED of it as for every
   source. Units: Motive streams metres (leave its streaming unit at metres).
+- rate_hz: Motive's frame rate (default 120, its usual camera rate); the station's readiness
+  band for the mocap rate is half to twice it (the emulator's stream is 60 Hz, so a 120 Hz
+  Motive would sit on the edge of that band and a 240 Hz one outside it).
 
 Samples carry Motive's frame number and its frame timestamp as `capture_time_s` and the station's
 clock on reception. A frame in which the body is absent or "tracking valid" is off counts as
@@ -59,7 +62,7 @@ _RECV_BUFFER_BYTES = 1 << 20
 _MAX_DATAGRAM = 65535
 _AXES = {"x": 0, "y": 1, "z": 2}
 _OPTIONS = {"rigid_body", "mode", "multicast", "data_port", "local", "version", "up", "forward"}
-_OPTIONS |= {"timeout"}
+_OPTIONS |= {"timeout", "rate_hz"}
 
 
 def motive_to_zup(up: str = "y", forward: str = "x") -> np.ndarray:
@@ -106,6 +109,7 @@ class NatNetOptions:
     up: str
     forward: str
     timeout_s: float
+    rate_hz: float
 
 
 def _int(uri: str, key: str, text: str, low: int, high: int) -> int:
@@ -146,9 +150,12 @@ def parse_natnet_uri(uri: str) -> NatNetOptions:
     try:
         motive_to_zup(query.get("up", "y"), query.get("forward", "x"))
         timeout_s = float(query.get("timeout", "2"))
+        rate_hz = float(query.get("rate_hz", "120"))
         port = parts.port
     except ValueError as exc:
         raise UserError(f"--mocap {uri}: {exc}") from None
+    if not 1 <= rate_hz <= 1000:
+        raise UserError(f"--mocap {uri}: rate_hz={rate_hz}, expected Motive's frame rate 1..1000")
     if not 0 < timeout_s <= 60:
         raise UserError(f"--mocap {uri}: timeout={timeout_s}, expected 0 < s <= 60")
     for host_key in ("multicast", "local"):
@@ -171,6 +178,7 @@ def parse_natnet_uri(uri: str) -> NatNetOptions:
         up=query.get("up", "y"),
         forward=query.get("forward", "x"),
         timeout_s=timeout_s,
+        rate_hz=rate_hz,
     )
 
 
@@ -208,6 +216,11 @@ class NatNetStream(MocapStream):
         except BaseException:
             self.close()
             raise
+
+    @property
+    def nominal_rate_hz(self) -> float:
+        """The rate Motive is set to stream at (the URI's rate_hz)."""
+        return self.options.rate_hz
 
     @property
     def version(self) -> tuple[int, int]:

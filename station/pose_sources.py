@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from comms import Link, open_link
-from station.flight_state import RateWindow
+from station.flight_state import MOCAP_RATE_HZ, RateBand, RateWindow
 from station.mocap_input import MocapInput
 from station.mocap_stream import MocapStream
 from station.natnet_source import SCHEME as NATNET_SCHEME
@@ -35,6 +35,11 @@ def open_mocap(uri: str, queue_size: int = 1024) -> MocapStream:
     if uri.startswith(f"{NATNET_SCHEME}://"):
         return NatNetStream(uri, queue_size=queue_size)
     return MocapStream(uri, queue_size=queue_size)
+
+
+def with_mocap_band(bands: tuple[RateBand, ...], nominal_hz: float) -> tuple[RateBand, ...]:
+    """The readiness bands with the mocap band centred on the mocap source's nominal rate."""
+    return tuple(RateBand.around("mocap", nominal_hz) if b.name == "mocap" else b for b in bands)
 
 
 class PoseSources:
@@ -54,6 +59,11 @@ class PoseSources:
         self.frames = 0
         self.truth_state: dict[str, tuple[float, ...]] | None = None
         self.truth_malformed = 0
+
+    @property
+    def mocap_rate_hz(self) -> float:
+        """The mocap source's nominal rate: Motive's rate_hz, or the emulator's 60 Hz."""
+        return getattr(self.mocap, "nominal_rate_hz", MOCAP_RATE_HZ)
 
     def read_mocap(self, t_s: float) -> np.ndarray | None:
         """Every waiting sample into the adapter and the log; the newest pose (NED) or None."""

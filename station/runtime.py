@@ -50,7 +50,7 @@ from station.flight_log import FlightLog
 from station.flight_state import FlightState, FlightStateMachine, Intent, IntentKind, RateWindow
 from station.lifecycle import SolveStats
 from station.pairs import make_pair
-from station.pose_sources import PoseSources
+from station.pose_sources import PoseSources, with_mocap_band
 from station.safety import SafetyLimits, SafetySupervisor
 from station.snapshot import SnapshotBox, StationSnapshot
 from station.vehicle import GF_TO_N, VehicleParams, arm_command_si, arm_command_wire
@@ -143,6 +143,9 @@ class StationRuntime:
         try:
             self.session = DeviceSession(c.device_uri, c.key)
             self.sources = PoseSources(c.mocap_uri, c.truth_uri, self._write)
+            # Readiness judges the mocap rate against what this source streams (Motive: 120+ Hz).
+            m = self.machine
+            m.bands = with_mocap_band(m.bands, self.sources.mocap_rate_hz)
             self.log = FlightLog(c.log_path) if c.log_path else None
         except BaseException:
             self._close_all()

@@ -88,6 +88,7 @@ def test_pose_sources_open_natnet_by_scheme_and_count_what_they_drop():
                 poses.append(pose)
             time.sleep(0.025)  # the station's 40 Hz tick: several frames wait per read
         assert sources.frames == len(EXPECTED_FRAMES)
+        assert sources.mocap_rate_hz == 120.0
         last = records[-1][1]
         assert records[-1][0] == "/mocap" and last["frame_number"] == 149
         assert np.asarray(last["pose_ned"]) == pytest.approx(fake.expected_ned(149), abs=2e-6)

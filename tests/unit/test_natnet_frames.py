@@ -13,8 +13,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from station.errors import UserError
+from station.flight_state import DEFAULT_BANDS, readiness_reasons
 from station.mocap_input import pose_ned_from_zup, rotation_from_quaternion
 from station.natnet_source import motive_to_zup, parse_natnet_uri, zup_pose
+from station.pose_sources import with_mocap_band
 
 
 def _ned(up: str, forward: str, p, q) -> np.ndarray:
@@ -128,3 +130,19 @@ def test_the_readme_natnet_example_parses():
     assert uris, "the README shows a natnet:// --mocap example"
     for uri in uris:
         assert parse_natnet_uri(uri).rigid_body >= 0
+
+
+def test_mocap_readiness_band_follows_motives_rate():
+    """A 120 Hz Motive sits on the edge of the emulator's 30-120 Hz band; its own band fits it."""
+    rates = {"device heartbeat": 10.0, "telemetry": 50.0, "mocap": 121.0}
+    assert any("mocap" in r for r in readiness_reasons(rates, DEFAULT_BANDS))
+    natnet_rate = parse_natnet_uri("natnet://10.0.0.2?rigid_body=1").rate_hz
+    assert natnet_rate == 120.0
+    assert readiness_reasons(rates, with_mocap_band(DEFAULT_BANDS, natnet_rate)) == []
+    bands = with_mocap_band(
+        DEFAULT_BANDS, parse_natnet_uri("natnet://h?rigid_body=1&rate_hz=240").rate_hz
+    )
+    assert readiness_reasons({**rates, "mocap": 240.0}, bands) == []
+    assert [b.name for b in bands] == [b.name for b in DEFAULT_BANDS]
+    with pytest.raises(UserError, match="rate_hz"):
+        parse_natnet_uri("natnet://h?rigid_body=1&rate_hz=0")
