@@ -1,9 +1,10 @@
 """The station's motion-capture input: one sample type and the ONE frame conversion.
 
-Any source of rigid-body poses (the emulator in sim_device, a later OptiTrack/VRPN adapter) hands
-the station `MocapSample`s in the OptiTrack-like z-up convention, and `MocapInput` turns them into
-the pose the estimators take: [p_ned_m (3), euler_rad (φ, θ, ψ; ZYX) (3)]. No other station code
-converts frames.
+Any source of rigid-body poses (the emulator in sim_device, OptiTrack Motive through
+station/natnet_source.py) hands the station `MocapSample`s in the z-up convention below, and
+`MocapInput` turns them into the pose the estimators take: [p_ned_m (3), euler_rad (φ, θ, ψ; ZYX)
+(3)]. The only other frame change in the station is at the NatNet boundary: one fixed rotation of
+Motive's configurable axes (y-up or z-up) into this z-up world.
 
 The convention (mirrored, not imported, by sim_device/mocap.py; a round-trip test checks both):
 world z-up = x forward along the arena (= NED north), y left (= −east), z up (= −down); body FLU

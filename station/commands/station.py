@@ -54,7 +54,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--device", required=True, metavar="URI", help="device link URI")
-    p.add_argument("--mocap", required=True, metavar="URI", help="mocap datagrams arrive here")
+    p.add_argument(
+        "--mocap", required=True, metavar="URI",
+        help="where mocap datagrams arrive (a link URI), or natnet://SERVER_IP?rigid_body=ID for"
+        " OptiTrack Motive (README: Flying with OptiTrack)",
+    )  # fmt: skip
     p.add_argument("--key", required=True, metavar="FILE", help="the vehicle's protocol key file")
     p.add_argument("--truth", metavar="URI", help="ground truth from an emulator (optional)")
     p.add_argument("--controller", choices=CONTROLLER_CHOICES, default="mhe-mpc")
