@@ -18,6 +18,7 @@ from station.natnet_source import NatNetStream
 from station.pose_sources import PoseSources
 from tests.integration import natnet_fake_motive as fake
 from tests.integration.natnet_fake_motive import FakeMotive
+from tests.natnet_packets import Body, FrameSpec, frame_packet
 
 DEADLINE_S = 20.0
 """Upper bound for a stream of ~1.3 s to arrive, for loaded machines; never a speed check."""
@@ -150,3 +151,33 @@ def test_a_server_streaming_an_unsupported_version_is_refused():
             NatNetStream(uri)
     finally:
         motive.close()
+
+
+def test_bad_datagrams_are_counted_and_the_stream_goes_on():
+    """Truncated, garbage and NaN frames count as malformed, a missing body as untracked."""
+    server = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    server.bind(("127.0.0.1", 0))
+    server.settimeout(5.0)
+    uri = (
+        f"natnet://127.0.0.1:{server.getsockname()[1]}?rigid_body=2&mode=unicast"
+        "&local=127.0.0.1&version=4.1"
+    )
+    try:
+        with NatNetStream(uri) as stream:
+            _, client = server.recvfrom(65535)  # the NAT_CONNECT tells where to stream
+            version = (4, 1)
+            good = frame_packet(FrameSpec(7, [Body(1), Body(2, (1.0, 2.0, 3.0))]), version)
+            nan = frame_packet(FrameSpec(8, [Body(2, (float("nan"), 0.0, 0.0))]), version)
+            absent = frame_packet(FrameSpec(9, [Body(1)]), version)
+            other = bytes((8, 0, 3, 0)) + b"hi\0"  # NAT_MESSAGESTRING: not a frame, ignored
+            for data in (good[:-9], b"\xff" * 3, nan, absent, other, good):
+                server.sendto(data, client)
+            deadline = time.monotonic() + DEADLINE_S
+            sample = None
+            while sample is None and time.monotonic() < deadline:
+                sample = stream.read(timeout=0.2)
+            assert sample is not None and sample.frame_number == 7
+            assert sample.position_zup_m == pytest.approx((1.0, -3.0, 2.0))
+            assert (stream.malformed, stream.untracked) == (3, 1)
+    finally:
+        server.close()
