@@ -101,8 +101,9 @@ class Frame:
 _new_header = fast_constructor(Header)
 _new_frame = fast_constructor(Frame)
 # The common case in one generated function per message (see `fastpath`); each returns None for
-# anything else, which then takes the checked path below.
-_FAST_ENCODE, _FAST_DECODE = build_tables(Header, Frame)
+# anything else, which then takes the checked path below. _FAST_DECODE_REPLAY's functions also
+# do Codec.decode's replay check on the codec they are given (accepting only the usual frame).
+_FAST_ENCODE, _FAST_DECODE, _FAST_DECODE_REPLAY = build_tables(Header, Frame)
 
 
 class DecodeError(Exception):
@@ -381,11 +382,20 @@ class Codec:
 
     def decode(self, data: bytes | bytearray | memoryview) -> Frame:
         """The checked frame; raises a DecodeError subclass (never anything else) on refusal."""
-        # `_decode`'s fast path inlined (see encode); anything unusual goes through `_decode`.
-        fast = _FAST_DECODE.get(data[:5]) if type(data) is bytes else None
-        frame = fast(data, self._signer) if fast is not None else None
-        if frame is None:
-            frame = _decode(data, self._signer)
+        # The usual frame (a known sender's next one) in one generated function that checks it,
+        # updates the replay window and builds the Frame (see `fastpath`): on the latency path
+        # (a call after a sleep, cold caches) every call and lookup spared is worth a fraction
+        # of a microsecond. Anything else (None) is decided, and refused, below.
+        fast = _FAST_DECODE_REPLAY.get(data[:5]) if type(data) is bytes else None
+        if fast is not None:
+            frame = fast(data, self)
+            if frame is not None:
+                return frame
+        return self._decode_any(data)
+
+    def _decode_any(self, data: bytes | bytearray | memoryview) -> Frame:
+        """`decode` for any frame: every check, the replay window, the documented errors."""
+        frame = _decode(data, self._signer)
         header = frame.header
         sender, sequence, timestamp_us = header.sender_id, header.sequence, header.timestamp_us
         if sender == self.sender_id:

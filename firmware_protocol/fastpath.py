@@ -100,6 +100,25 @@ _HMAC = """\
 """
 
 
+# The replay check of `Codec.decode` for the usual frame only: a known sender other than this
+# codec, whose frame is newer in sequence (1..2**31-1 ahead, mod 2**32) and not older in time.
+# Anything else (own id, a new sender, a replay) returns None before any state changes, and the
+# codec's general path then decides and raises. raw[4], raw[6], raw[7]: sender, sequence, time.
+_REPLAY = """\
+    sender = raw[4]
+    if sender == codec.sender_id:
+        return None
+    with codec._lock:
+        last = codec._peers.get(sender)
+        if last is None:
+            return None
+        ahead = (raw[6] - last[0]) & 0xFFFFFFFF
+        if not 0 < ahead < 0x80000000 or raw[7] < last[1]:
+            return None
+        codec._peers[sender] = (raw[6], raw[7])
+"""
+
+
 def _float_check(names: list[str]) -> str:
     """An expression true iff the float values `names` are all finite.
 
@@ -136,11 +155,15 @@ def _encoder_source(spec: MessageSpec, signed: bool) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _decoder_source(spec: MessageSpec, signed: bool) -> str:
+def _decoder_source(spec: MessageSpec, signed: bool, replay: bool = False) -> str:
+    """``decode_<name>_<signed>(data, signer)``, or with `replay` ``decode_<name>_<signed>r(data,
+    codec)``: the same checks followed by the replay check of `Codec.decode` on the codec's own
+    state (see `_REPLAY`)."""
     size = HEADER_BYTES + spec.size + CRC_BYTES + (TAG_BYTES if signed else 0)
     signed_end = HEADER_BYTES + spec.size + CRC_BYTES
+    head = "(data, codec):\n    signer = codec._signer" if replay else "(data, signer):"
     lines = [
-        f"def decode_{spec.name}_{int(signed)}(data, signer):",
+        f"def decode_{spec.name}_{int(signed)}{'r' if replay else ''}{head}",
         f"    if len(data) != {size} or data[6] != {spec.size}:",
         "        return None",
     ]
@@ -178,6 +201,8 @@ def _decoder_source(spec: MessageSpec, signed: bool) -> str:
         index += f.count
     if floats:
         lines += [f"    if not {_float_check(floats)}:", "        return None"]
+    if replay:
+        lines.append(_REPLAY.rstrip("\n"))
     # The three objects built in place, each slot set by its descriptor (as `fast_constructor`
     # does, without its call): Header(version, msg_id, flags, sender_id, sequence,
     # timestamp_us, payload_len), the message, Frame(header, message).
@@ -223,23 +248,26 @@ def _scope(spec: MessageSpec, header_cls: type, frame_cls: type) -> dict[str, An
 
 def build_tables(
     header_cls: type, frame_cls: type
-) -> tuple[dict[tuple[type, bool], Callable], dict[bytes, Callable]]:
-    """(encoders, decoders): encoders by (message class, signed) for messages without arrays;
-    decoders by the frame's first five bytes (magic, version, flags, msg_id), for every message.
+) -> tuple[dict[tuple[type, bool], Callable], dict[bytes, Callable], dict[bytes, Callable]]:
+    """(encoders, decoders, replay_decoders): encoders by (message class, signed) for messages
+    without arrays; decoders ``(data, signer)`` and replay-checking decoders ``(data, codec)`` by
+    the frame's first five bytes (magic, version, flags, msg_id), for every message.
     `header_cls` and `frame_cls` are the codec's slotted Header and Frame dataclasses."""
     encoders: dict[tuple[type, bool], Callable] = {}
     decoders: dict[bytes, Callable] = {}
+    replay_decoders: dict[bytes, Callable] = {}
     for spec in MESSAGES.values():
         scope = _scope(spec, header_cls, frame_cls)
         for signed in (False, True):
             flags = FLAG_SIGNED if signed else 0
-            sources = [_decoder_source(spec, signed)]
+            sources = [_decoder_source(spec, signed), _decoder_source(spec, signed, replay=True)]
             if all(f.count == 1 for f in spec.fields):
                 sources.append(_encoder_source(spec, signed))
             for source in sources:
                 exec(source, scope)  # noqa: S102 - generated from the message specs, not input
             prefix = MAGIC + bytes([PROTOCOL_VERSION, flags, spec.msg_id])
             decoders[prefix] = scope[f"decode_{spec.name}_{int(signed)}"]
-            if len(sources) == 2:
+            replay_decoders[prefix] = scope[f"decode_{spec.name}_{int(signed)}r"]
+            if len(sources) == 3:
                 encoders[(spec.cls, signed)] = scope[f"encode_{spec.name}_{int(signed)}"]
-    return encoders, decoders
+    return encoders, decoders, replay_decoders
