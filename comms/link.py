@@ -21,8 +21,9 @@ Receive modes (chosen at open)
       items; when full the OLDEST item is dropped (counted in ``stats.snapshot().dropped``) so a
       slow reader sees recent data. With ``receiver="caller"`` the queue is the kernel's socket
       receive buffer (``queue_size`` does not apply): when it is full the kernel drops the
-      NEWEST datagrams; those drops are counted in ``dropped`` too (read from the socket with
-      each datagram), so a reader that falls behind sees it in the stats either way.
+      NEWEST datagrams; those drops are counted in ``dropped`` too (the socket's own counter,
+      read by each stats snapshot), so a reader that falls behind sees it in the stats either
+      way.
     * ``"latest"``: only the newest item is wanted (a setpoint or pose stream where stale values
       are useless). With the receive thread a single slot is overwritten; with
       ``receiver="caller"``, `recv` drains every datagram waiting and returns the newest valid
@@ -257,22 +258,27 @@ class Link(ABC):
             return data
         try:
             frame = codec.decode(data)
-        except ReplayError as exc:
-            # Authentic but not newer: still tells whether the network reordered or duplicated.
-            self.stats.note_rejected(exc.reason.name)
-            self.stats.note_late(exc.frame.header.sender_id, exc.frame.header.sequence)
-            return REJECTED
-        except DecodeError as exc:
-            self.stats.note_rejected(exc.reason.name)
-            return REJECTED
         except Exception as exc:
-            # The codec promises DecodeError only; anything else is a codec bug. Keep the link
-            # receiving but make the bug visible in the stats and in `receive_error`.
-            self.receive_error = exc
-            self.stats.note_rejected("CODEC_EXCEPTION")
+            note_refused(self, exc)
             return REJECTED
         header = frame.header
         self.stats.note_received(header.sender_id, header.sequence)
         if self._reply_to_sender:
             self._peer = sender
         return frame
+
+
+def note_refused(link: Link, exc: Exception) -> None:
+    """Count a datagram the link's codec refused with `exc` (what `decode` raised)."""
+    stats = link.stats
+    if isinstance(exc, ReplayError):
+        # Authentic but not newer: still tells whether the network reordered or duplicated.
+        stats.note_rejected(exc.reason.name)
+        stats.note_late(exc.frame.header.sender_id, exc.frame.header.sequence)
+    elif isinstance(exc, DecodeError):
+        stats.note_rejected(exc.reason.name)
+    else:
+        # The codec promises DecodeError only; anything else is a codec bug. Keep the link
+        # receiving but make the bug visible in the stats and in `receive_error`.
+        link.receive_error = exc
+        stats.note_rejected("CODEC_EXCEPTION")

@@ -10,7 +10,12 @@ Cost: `note_sent`, `note_received` and `note_late` are on the latency path of ev
 only read the clock and append one entry to a log (a `deque`, whose append is atomic: no lock).
 The counting (rates, per-sender sequence tracking) happens when the log is folded in: by
 `snapshot()`, and by the feeding thread itself every `FOLD_EVERY` entries, which bounds the log
-(a link nobody reads costs one fold per `FOLD_EVERY` frames, each entry O(1)).
+(a link nobody reads costs one fold per `FOLD_EVERY` frames, each entry O(1)). A Link may go one
+step further on its latency path with `received_log()`: it appends the entry itself (no call of
+`note_received`) and bounds the log with `fold_if_long()` where it has time, before it blocks.
+
+Drop counts kept elsewhere (a socket's kernel counter) are added by a source registered with
+`add_drop_source`, which `snapshot()` asks, so nothing is paid for them per frame.
 """
 
 from __future__ import annotations
@@ -159,6 +164,35 @@ class LinkStats:
         # time None for a `note_late` (tracked for reorder/duplicates, not received).
         self._sent_log: deque[float] = deque()
         self._rx_log: deque[tuple[float | None, Hashable | None, int | None]] = deque()
+        self._drop_sources: list[Callable[[], int]] = []
+
+    def received_log(self) -> tuple[Callable[[tuple], None], Callable[[], float]]:
+        """(append, clock) for a feeder on the latency path: ``append((clock(), sender,
+        sequence))`` counts what `note_received(sender, sequence)` counts, without its call. The
+        feeder must call `fold_if_long()` between such appends (off the latency path) so the log
+        stays bounded as `note_received` keeps it."""
+        return self._rx_log.append, self._clock
+
+    def fold_if_long(self) -> None:
+        """Fold the logs in if one holds `FOLD_EVERY` entries or more (see `received_log`)."""
+        if len(self._rx_log) >= FOLD_EVERY or len(self._sent_log) >= FOLD_EVERY:
+            with self._lock:
+                self._fold()
+
+    def add_drop_source(self, new_drops: Callable[[], int]) -> None:
+        """Count drops kept elsewhere: `new_drops()` returns how many items were dropped since
+        its previous call (e.g. from a socket's kernel counter); `snapshot()` calls it, under
+        this object's lock, as does `remove_drop_source` one last time."""
+        with self._lock:
+            self._drop_sources.append(new_drops)
+
+    def remove_drop_source(self, new_drops: Callable[[], int]) -> None:
+        """Take the last count from `new_drops` and stop asking it (e.g. before its socket
+        closes)."""
+        with self._lock:
+            if new_drops in self._drop_sources:
+                self._drop_sources.remove(new_drops)
+                self._dropped += new_drops()
 
     def note_sent(self) -> None:
         """A frame left the link. Called on the thread that called `Link.send`."""
@@ -240,6 +274,8 @@ class LinkStats:
     def snapshot(self) -> LinkStatsSnapshot:
         with self._lock:
             self._fold()
+            for new_drops in self._drop_sources:
+                self._dropped += new_drops()
             now = self._clock()
             trackers = list(self._senders.items())
             lost = sum(t.lost for _, t in trackers)

@@ -5,13 +5,16 @@ plain ``recvfrom`` (no poll before each read: lowest latency); `close` wakes it 
 and, as a second wake-up, an empty datagram addressed to the socket itself, then joins it with a
 deadline.
 
-With ``receiver="caller"`` there is no receive thread: `recv` blocks in one ``recvmsg`` per
-datagram in the caller's thread, its timeout given to the kernel (``SO_RCVTIMEO``, set only when
-it changes; a poll is a ``MSG_DONTWAIT`` read), so a frame costs the same system calls as a raw
-socket's. On Linux ``SO_RXQ_OVFL`` makes each datagram carry the socket's count of datagrams the
-kernel dropped for a full buffer, which is added to ``stats.dropped``. `close` wakes a blocked
-`recv` the same two ways and waits (with a deadline) for it to leave the socket before closing it,
-so the descriptor is never closed under a reader.
+With ``receiver="caller"`` there is no receive thread: `recv` blocks in one read per datagram in
+the caller's thread (``recv`` with a fixed peer, ``recvfrom`` when the sender is needed for the
+reply), its timeout given to the kernel (``SO_RCVTIMEO``, set only when it changes; a poll is a
+``MSG_DONTWAIT`` read), so a frame costs the same system calls as a raw socket's, and after the
+read only what the frame needs runs (the codec, one log entry for the stats). On Linux the
+datagrams the kernel dropped for a full buffer are added to ``stats.dropped`` from the socket's
+own counter (``SO_MEMINFO``), read when the stats are snapshotted and once more before the socket
+closes, so a frame pays nothing for it. `close` wakes a blocked `recv` the same two ways and waits
+(with a deadline) for it to leave the socket before closing it, so the descriptor is never closed
+under a reader.
 """
 
 from __future__ import annotations
@@ -27,15 +30,16 @@ import time
 from typing import Any
 
 from comms.errors import LinkOpenError, LinkSendError, NoPeerError
-from comms.link import REJECTED, Link
+from comms.link import REJECTED, Link, note_refused
 from comms.uri import UdpSpec
 from firmware_protocol.codec import MAX_FRAME_BYTES, Codec
 
 RECV_BUFFER_BYTES = 65535
 JOIN_TIMEOUT_S = 1.0
-# SO_RXQ_OVFL (Linux; not every Python names it): datagrams carry the socket's drop count.
-_SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40 if sys.platform.startswith("linux") else None)
-_DROP_COUNT = struct.Struct("=I")
+# SO_MEMINFO (Linux >= 4.6; Python does not name it): the socket's memory counters, of which
+# SK_MEMINFO_DROPS (the ninth u32) counts the datagrams the kernel dropped for this socket.
+_SO_MEMINFO = getattr(socket, "SO_MEMINFO", 55 if sys.platform.startswith("linux") else None)
+_MEMINFO = struct.Struct("=9I")
 _TIMEVAL = struct.Struct("@ll")
 _DONTWAIT = socket.MSG_DONTWAIT
 
@@ -78,12 +82,11 @@ class UdpLink(Link):
         )
         self._rx_lock = threading.Lock()  # receiver="caller": held by the `recv` reading
         self._rcvtimeo_us: int | None = None  # SO_RCVTIMEO as last set (None: never, blocks)
-        self._cmsg_bytes = 0
-        self._kernel_drops = 0
-        if self.receiver == "caller" and _SO_RXQ_OVFL is not None:
-            with contextlib.suppress(OSError):
-                self._sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
-                self._cmsg_bytes = socket.CMSG_SPACE(_DROP_COUNT.size)
+        self._kernel_drops: int | None = None  # SK_MEMINFO_DROPS as last read (None: never)
+        if self.receiver == "caller" and _SO_MEMINFO is not None:
+            self._new_kernel_drops()  # the baseline; None still if the kernel has no SO_MEMINFO
+            if self._kernel_drops is not None:
+                self.stats.add_drop_source(self._new_kernel_drops)
         self._start()
 
     @property
@@ -96,6 +99,19 @@ class UdpLink(Link):
         """Where `send` goes: the fixed peer, or the last valid sender (None before any)."""
         return self._peer
 
+    def send(self, data: bytes) -> None:
+        """`Link.send` with `_send` written out: what runs before the datagram leaves is on the
+        latency path of every frame (one call fewer there)."""
+        peer = self._peer
+        if self._is_closed or peer is None:
+            super().send(data)  # raises what is wrong (closed, no peer)
+            return
+        try:
+            self._sock.sendto(data if type(data) is bytes else bytes(data), peer)
+        except OSError as exc:
+            raise self._send_error(data, exc) from exc
+        self.stats.note_sent()
+
     def _send(self, data: bytes) -> None:
         peer = self._peer
         if peer is None:
@@ -105,9 +121,10 @@ class UdpLink(Link):
         try:
             self._sock.sendto(data, peer)
         except OSError as exc:
-            raise LinkSendError(
-                f"link {self.uri!r}: sending {len(data)} bytes failed: {exc}"
-            ) from exc
+            raise self._send_error(data, exc) from exc
+
+    def _send_error(self, data: bytes, exc: OSError) -> LinkSendError:
+        return LinkSendError(f"link {self.uri!r}: sending {len(data)} bytes failed: {exc}")
 
     def _receive_loop(self) -> None:
         recvfrom, deliver, closed = self._sock.recvfrom, self._deliver, self._closed.is_set
@@ -162,12 +179,22 @@ class UdpLink(Link):
         only what is already waiting), or REJECTED when there is none (timeout, closed).
 
         Everything up to the blocking read is done before it; after it only what a frame
-        needs (it is on the latency path)."""
-        sock, size, cmsg_bytes = self._sock, self._recv_bytes, self._cmsg_bytes
+        needs (it is on the latency path): `Link._accept` written out, the stats entry appended
+        directly (`LinkStats.received_log`)."""
+        sock, size, stats = self._sock, self._recv_bytes, self.stats
+        # With a fixed peer the sender is not needed: ``recv`` builds no address for it.
+        fixed_peer = not self._reply_to_sender
+        codec = self._codec
+        decode = None if codec is None else codec.decode
+        log_received, clock = stats.received_log()
         while not self._is_closed:
+            stats.fold_if_long()
             try:
                 if deadline is not None and (wait_s := deadline - time.monotonic()) <= 0:
-                    data, ancillary, _, sender = sock.recvmsg(size, cmsg_bytes, _DONTWAIT)
+                    if fixed_peer:
+                        data, sender = sock.recv(size, _DONTWAIT), True
+                    else:
+                        data, sender = sock.recvfrom(size, _DONTWAIT)
                 else:
                     # The kernel's SO_RCVTIMEO is the timeout (0 = none, so at least 1 us).
                     wait_us = 0 if deadline is None else max(1, math.ceil(wait_s * 1e6))
@@ -175,32 +202,46 @@ class UdpLink(Link):
                         timeval = _TIMEVAL.pack(*divmod(wait_us, 1_000_000))
                         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, timeval)
                         self._rcvtimeo_us = wait_us
-                    data, ancillary, _, sender = sock.recvmsg(size, cmsg_bytes)
+                    if fixed_peer:
+                        data, sender = sock.recv(size), True
+                    else:
+                        data, sender = sock.recvfrom(size)
             except BlockingIOError:  # nothing waiting, or SO_RCVTIMEO ran out
                 return REJECTED
             except OSError as exc:
                 if not self._is_closed:
                     self.receive_error = exc  # visible to the caller; the next recv tries again
                 return REJECTED
-            if ancillary:
-                self._note_kernel_drops(ancillary)
             if self._is_closed:
                 return REJECTED
             if sender is None:
                 continue  # an empty read with no sender (ICMP error, shutdown): nothing to count
-            item = self._accept(data, sender)
-            if item is not REJECTED:
-                return item
+            if decode is None:
+                log_received((clock(), None if fixed_peer else sender, None))
+                if not fixed_peer:
+                    self._peer = sender
+                return data
+            try:
+                frame = decode(data)
+            except Exception as exc:
+                note_refused(self, exc)
+                continue
+            header = frame.header
+            log_received((clock(), header.sender_id, header.sequence))
+            if not fixed_peer:
+                self._peer = sender
+            return frame
         return REJECTED
 
-    def _note_kernel_drops(self, ancillary: list) -> None:
-        for level, kind, value in ancillary:
-            if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL:
-                (total,) = _DROP_COUNT.unpack(value[: _DROP_COUNT.size])
-                new = (total - self._kernel_drops) % (1 << 32)
-                self._kernel_drops = total
-                if new:
-                    self.stats.note_dropped(new)
+    def _new_kernel_drops(self) -> int:
+        """Datagrams the kernel dropped for this socket since the last call (a drop source of
+        `stats`, called under its lock); 0 once the socket is closed."""
+        try:
+            total = _MEMINFO.unpack(self._sock.getsockopt(socket.SOL_SOCKET, _SO_MEMINFO, 36))[8]
+        except (OSError, struct.error):
+            return 0
+        last, self._kernel_drops = self._kernel_drops, total
+        return 0 if last is None else (total - last) % (1 << 32)
 
     def _shutdown(self) -> None:
         # Unconnected UDP sockets report ENOTCONN but a blocked recvfrom still wakes on Linux.
@@ -212,6 +253,7 @@ class UdpLink(Link):
         # receiver="caller": a woken recv leaves the socket at once; close it only after that.
         reading_done = self._rx_lock.acquire(timeout=JOIN_TIMEOUT_S)
         try:
+            self.stats.remove_drop_source(self._new_kernel_drops)  # its last count
             self._sock.close()
         finally:
             if reading_done:

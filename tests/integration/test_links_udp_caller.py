@@ -143,7 +143,7 @@ def _wait_pending(link, timeout: float = 5.0) -> None:
 
 def test_queue_mode_keeps_order_and_counts_what_the_full_kernel_buffer_dropped():
     if not sys.platform.startswith("linux"):
-        pytest.skip("drop counts come from Linux's SO_RXQ_OVFL")
+        pytest.skip("drop counts come from Linux's SO_MEMINFO")
     sent = 3000
     with (
         open_link("udp://127.0.0.1:0?receiver=caller") as rx,
@@ -158,13 +158,43 @@ def test_queue_mode_keeps_order_and_counts_what_the_full_kernel_buffer_dropped()
         got = []
         while (item := rx.recv(timeout=0.2)) is not None:
             got.append(int.from_bytes(item[:4], "little"))
-        # A datagram carries the drop count as of its own arrival: one more reports them all.
+        # The snapshot reads the kernel's count itself: no later datagram is needed to report it.
+        drained = rx.stats.snapshot()
         tx.sendto(b"last", ("127.0.0.1", port))
         assert rx.recv(timeout=5.0) == b"last"
         snap = rx.stats.snapshot()
     assert got == sorted(got) and got[0] == 0
-    assert snap.dropped > 0
+    assert drained.frames_received + drained.dropped == sent
+    assert snap.dropped == drained.dropped > 0
     assert snap.frames_received + snap.dropped == sent + 1
+    # Closing took the kernel's last count and stopped reading it; later snapshots still work.
+    assert rx.stats.snapshot().dropped == snap.dropped
+
+
+def test_a_fixed_peer_link_counts_what_it_reads_and_its_drops_in_both_modes():
+    sender = Codec(1)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+        tx.bind(("127.0.0.1", 0))
+        peer = f"peer=127.0.0.1:{tx.getsockname()[1]}"
+        with (
+            open_link(f"udp://127.0.0.1:0?{peer}&receiver=caller", codec=Codec(9)) as rx,
+            open_link(f"udp://127.0.0.1:0?{peer}&receiver=caller") as raw,
+        ):
+            for i in range(3):
+                tx.sendto(sender.encode(SETPOINT, timestamp_us=10 + i), rx.local_address)
+            tx.sendto(b"", rx.local_address)  # an empty datagram is refused, not skipped
+            tx.sendto(b"", raw.local_address)  # and raw, it is an item like any other
+            assert [rx.recv(timeout=5.0).header.sequence for _ in range(3)] == [0, 1, 2]
+            assert rx.recv(timeout=0.5) is None
+            assert raw.recv(timeout=5.0) == b""
+            rx.send(b"reply")  # to the fixed peer
+            assert tx.recv(64) == b"reply"
+            snap, raw_snap = rx.stats.snapshot(), raw.stats.snapshot()
+    assert (snap.frames_received, snap.frames_sent, snap.rejected) == (3, 1, {"TOO_SHORT": 1})
+    assert snap.per_sender == {
+        "1": {"received": 3, "lost": 0, "reordered": 0, "duplicates": 0, "restarts": 0}
+    }
+    assert (raw_snap.frames_received, raw_snap.per_sender, raw_snap.dropped) == (1, {}, 0)
 
 
 def test_a_second_reader_waits_for_the_first_and_both_get_a_datagram():

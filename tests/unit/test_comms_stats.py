@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from comms.stats import LinkStats, RateMeter
+from comms.stats import FOLD_EVERY, LinkStats, RateMeter
 
 
 class Clock:
@@ -165,3 +165,30 @@ def test_counting_is_deferred_but_bounded_and_exact_across_threads():
     assert (snap.frames_received, snap.frames_sent) == (2 * per_thread, 2 * per_thread)
     assert (snap.lost, snap.reordered, snap.duplicates) == (0, 0, 0)
     assert snap.per_sender["2"]["received"] == per_thread
+
+
+def test_entries_appended_through_received_log_count_as_note_received_does():
+    clock = Clock()
+    noted, appended = LinkStats(clock=clock), LinkStats(clock=clock)
+    append, stats_clock = appended.received_log()
+    for i, sequence in enumerate([5, 6, 8, 7, 7, *range(9, 9 + 3 * FOLD_EVERY)]):
+        clock.now_s = 100.0 + i * 0.001
+        noted.note_received(3, sequence)
+        append((stats_clock(), 3, sequence))
+        appended.fold_if_long()
+        assert len(appended._rx_log) < FOLD_EVERY  # bounded as note_received keeps it
+    noted.note_received("peer")
+    append((stats_clock(), "peer", None))
+    assert appended.snapshot() == noted.snapshot()
+
+
+def test_a_drop_source_is_asked_by_each_snapshot_and_once_more_when_removed():
+    stats, drops = LinkStats(clock=Clock()), [4, 0, 2, 5, 7]
+    source = lambda: drops.pop(0)  # noqa: E731 - new drops since the previous call
+    stats.note_dropped(1)
+    stats.add_drop_source(source)
+    assert [stats.snapshot().dropped for _ in range(3)] == [5, 5, 7]
+    stats.remove_drop_source(source)
+    stats.remove_drop_source(source)  # a second time: nothing more is taken
+    assert stats.snapshot().dropped == 12
+    assert drops == [7]
