@@ -17,13 +17,15 @@ person can read. `ReplayError.frame` is the authenticated frame that was only to
 station can accept an Identity answering its own Hello nonce from a rebooted device
 (`accept_reboot(error, nonce)`, or `reset_peer(sender_id)` and decode again).
 
-Threads: `encode` may be called from any thread; `decode` and `reset_peer` too (one lock guards
-the sequence counter and the replay state; nothing else is shared).
+Threads: `encode` may be called from any thread; `decode` and `reset_peer` too (the sequence
+counter is an itertools.count, advanced atomically; one lock guards the replay state; nothing
+else is shared).
 """
 
 from __future__ import annotations
 
 import hmac
+import itertools
 import struct
 import threading
 import zlib
@@ -354,7 +356,10 @@ class Codec:
         self._encoders = {
             cls: fn for (cls, signed), fn in _FAST_ENCODE.items() if signed == (key is not None)
         }
-        self._next_sequence = first_sequence
+        # The sequence counter: `next` on an itertools.count is one C call, atomic under the GIL,
+        # so encoders on several threads never share a number without a lock (a lock's acquire
+        # and release cost a call after a sleep ~1 us more). Taken modulo 2**32 when used.
+        self._sequences = itertools.count(first_sequence)
         self._peers: dict[int, tuple[int, int]] = {}
         self._lock = threading.Lock()
 
@@ -364,13 +369,13 @@ class Codec:
 
     @property
     def next_sequence(self) -> int:
-        return self._next_sequence
+        """The sequence number the next `encode` will use."""
+        # itertools.count cannot be peeked at; its repr is "count(N)" for an int N.
+        return int(repr(self._sequences)[6:-1]) & 0xFFFFFFFF
 
     def encode(self, message: Any, *, timestamp_us: int) -> bytes:
         """A frame for `message` with the next sequence number (wraps at 2**32)."""
-        with self._lock:
-            sequence = self._next_sequence
-            self._next_sequence = (sequence + 1) & 0xFFFFFFFF
+        sequence = next(self._sequences) & 0xFFFFFFFF
         # `_encode` inlined, with this codec's own table: on the latency path (a call after a
         # sleep, cold caches) every call and lookup spared is worth a fraction of a microsecond.
         fast = self._encoders.get(type(message))

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import random
+import threading
 from pathlib import Path
 
 import pytest
@@ -140,3 +141,63 @@ def test_a_codec_encodes_and_decodes_a_signed_setpoint_through_the_fast_path():
     frame = device.decode(data)
     assert frame == codec_module._decode_checked(data, SIGNER)
     assert frame.message == setpoint and frame.header.sequence == 0
+
+
+def _replay_stream(rng: random.Random) -> list[bytes]:
+    """Signed frames from four senders (one of them the decoder's own id) in a shuffled order,
+    with repeats, and timestamps that now and then go backwards."""
+    encoders = [
+        codec_module.Codec(sender, key=KEY, first_sequence=rng.choice([0, 2**32 - 5]))
+        for sender in (1, 2, 3, 9)
+    ]
+    order = []
+    for i in range(60):
+        message = Setpoint(thrust_gf=float(i), delta_x_mm=0.0, delta_y_mm=1.0, valid_for_ms=5)
+        timestamp_us = 1000 + i * 10 - (25 if rng.random() < 0.1 else 0)
+        order += [encoder.encode(message, timestamp_us=timestamp_us) for encoder in encoders]
+    for i in rng.sample(range(len(order) - 5), 20):
+        order[i], order[i + 5] = order[i + 5], order[i]  # reordered
+    for i in rng.sample(range(len(order)), 40):
+        order.insert(i, order[max(0, i - rng.randint(1, 8))])  # repeats (replays)
+    return order
+
+
+@pytest.mark.parametrize("max_peers", [None, 2])
+def test_the_replay_checking_fast_decoder_gives_the_general_paths_verdicts_and_state(max_peers):
+    rng = random.Random(max_peers or 5)
+    fast, general = (codec_module.Codec(9, key=KEY, max_peers=max_peers) for _ in range(2))
+    accepted = taken = 0
+    for data in _replay_stream(rng):
+        expected = _outcome(general._decode_any, data)
+        prefix_decoder = codec_module._FAST_DECODE_REPLAY[data[:5]]
+        before = {s: fast.last_accepted(s) for s in range(256)}
+        took = prefix_decoder(data, fast)  # the fast decoder alone, on `fast`'s own state
+        if took is None:
+            assert {s: fast.last_accepted(s) for s in range(256)} == before  # nothing changed
+            assert _outcome(fast.decode, data) == expected
+        else:
+            assert took == expected
+            taken += 1
+        accepted += isinstance(expected, Frame)
+        assert fast._peers == general._peers
+    assert taken > 50 and accepted > taken  # usual frames fast; first of each sender general
+
+
+def test_encoders_on_several_threads_never_share_a_sequence_and_the_counter_wraps():
+    codec = codec_module.Codec(1, key=KEY, first_sequence=2**32 - 3000)
+    setpoint = Setpoint(thrust_gf=1.0, delta_x_mm=0.0, delta_y_mm=0.0, valid_for_ms=5)
+    frames: list[list[bytes]] = [[] for _ in range(4)]
+
+    def encode_many(out: list[bytes]) -> None:
+        for _ in range(1500):
+            out.append(codec.encode(setpoint, timestamp_us=1))
+
+    threads = [threading.Thread(target=encode_many, args=(out,)) for out in frames]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    sequences = [codec_module.decode_frame(f, key=KEY).header.sequence for o in frames for f in o]
+    expected = {(2**32 - 3000 + i) % 2**32 for i in range(6000)}
+    assert len(sequences) == 6000 and set(sequences) == expected
+    assert codec.next_sequence == 3000
