@@ -177,3 +177,19 @@ def test_lqr_preset_keeps_off_the_floor_for_60_s_in_the_repeated_crosswind():
     )
     assert result.exit_reason == "time-limit"
     assert np.min(-result.x_true[result.t_s >= 1.0, 2]) > 1.0
+
+
+@pytest.mark.parametrize("rate_hz", [120.0, 240.0])
+def test_a_faster_mocap_such_as_motive_at_120_or_240_hz_flies_the_same_flight(rate_hz):
+    # The station takes the newest pose each 25 ms tick; Motive streams 120-240 Hz (NatNet source).
+    from sim_device.mocap import MocapEmulatorConfig
+
+    base = _fly_pair("mhe-mpc-fast", wind="calm")
+    fast = _fly_pair("mhe-mpc-fast", wind="calm", mocap=MocapEmulatorConfig(rate_hz=rate_hz))
+    assert fast.exit_reason == base.exit_reason == "arena-end"
+    expected_frames = rate_hz * fast.t_s[-1]
+    assert abs(fast.mocap_frames_received - expected_frames) < 0.02 * expected_frames
+    failures = [s for s in fast.controller_stats + fast.estimator_stats if s and not s.success]
+    assert not failures
+    assert abs(fast.metrics.final_y_m) < 0.05 and fast.metrics.rmse_y_m < 0.03
+    assert fast.metrics.closed_loop_cost == pytest.approx(base.metrics.closed_loop_cost, rel=0.05)
