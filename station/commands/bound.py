@@ -221,6 +221,8 @@ def run(args: argparse.Namespace) -> int:
     wind = _wind_expression(field)
     bounds = {}
     for kind, onset_x in (("anticipating", None), ("non_anticipating", onset)):
+        # A solve takes seconds to minutes: say what is running (stderr keeps --json clean).
+        print(f"solving the {kind.replace('_', '-')} bound ...", file=sys.stderr, flush=True)
         kind_settings = dataclasses.replace(settings, onset_x_m=onset_x)
         result = solve_bound(params, wind, x0, applied0, kind_settings)
         bounds[kind] = _bound_entry(params, field, result, x0, args.target_y_m, rate)
