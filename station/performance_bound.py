@@ -174,10 +174,11 @@ def solve_bound(
     """The bound from `start_state` (12, the plant's state) with the actuators at `start_applied`
     ([F N, δx m, δy m]).
 
-    Local optima are real here (measured: 150 intervals from a straight guess ended 3 cm worse
-    than 90), so: straight guesses of each duration on a grid a third as fine, then the full
-    grid from the best of those and from the first straight guess; the best converged solution
-    is returned."""
+    Local optima are real here (measured, the non-anticipating crosswind bound: 0.335, 0.356 and
+    0.366 m from different starts), so the full grid is solved from a straight guess and, when it
+    is fine enough to coarsen (≥ 3 × MIN_COARSE_STEPS intervals), once more from the best of the
+    straight guesses of each duration solved on a grid a third as fine; the best converged
+    solution is returned."""
     if params.arm is None:
         raise ValueError("the performance bound needs a vehicle with the moving-mass arm")
     args = (params, wind, start_state, start_applied)
