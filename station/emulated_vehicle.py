@@ -134,6 +134,12 @@ class EmulatedVehicle:
                 record = json.loads(line)
                 if record.get("stopped"):
                     summary = record
+        if not summary and self.proc.returncode not in (None, 0, -signal.SIGTERM):
+            # It ended without its summary: keep why, for the report and the operator.
+            last = self.stderr_text.strip().splitlines()
+            summary = {"error": last[-1] if last else f"exit code {self.proc.returncode}"}
+        if self.proc.returncode not in (None, 0):
+            summary.setdefault("exit_code", self.proc.returncode)
         return summary
 
     def __enter__(self) -> EmulatedVehicle:

@@ -208,10 +208,15 @@ def run(args: argparse.Namespace) -> int:
             "wind": faults.wind,
         })  # fmt: skip
         stop = lambda: bool(stopping)  # noqa: E731
-        if args.lockstep:
-            figures = run_lockstep(emulator, device, stop, sys.stdin, sys.stdout)
-        else:
-            figures = run_realtime(emulator, device, stop)
+        try:
+            if args.lockstep:
+                figures = run_lockstep(emulator, device, stop, sys.stdin, sys.stdout)
+            else:
+                figures = run_realtime(emulator, device, stop)
+        except Exception as exc:
+            # Whoever started us reads the summary: say why the device stopped, then fail.
+            _print({"stopped": True, **emulator.summary(), "error": f"{type(exc).__name__}: {exc}"})
+            raise
         _print({"stopped": True, **emulator.summary(), **figures})
     finally:
         for link in links:

@@ -208,7 +208,11 @@ def _realtime_report(args: argparse.Namespace, runtime, emulator: dict, how: str
         "track": [],
         "metrics": {},
         "station": summary(runtime, args.stats),
-        "emulator": {k: emulator.get(k) for k in ("setpoints_accepted", "mocap_sent", "state")},
+        "emulator": {
+            k: emulator.get(k)
+            for k in ("setpoints_accepted", "mocap_sent", "state")
+            + tuple(k for k in ("error", "exit_code") if k in emulator)
+        },
     }
     if samples:
         t = np.array([s.t_s for s in samples])

@@ -40,7 +40,7 @@ def test_fly_in_real_time_with_mhe_mpc_and_the_dashboard(tmp_path):
     station = report["station"]
     assert station["counters"]["setpoints sent"] >= 100
     assert station["counters"].get("controller failures", 0) == 0, station
-    assert report["emulator"]["setpoints_accepted"] >= 100
+    assert report["emulator"]["setpoints_accepted"] >= 100, report["emulator"]
     print("mhe-mpc control loop:", station["loop"])
     assert log.stat().st_size > 0
 
@@ -56,7 +56,7 @@ def test_fly_over_zenoh_flies_the_same_flight_through_a_zenoh_session():
     assert report["track"][-1]["x_m"] > 1.0
     link = report["station"]["link"]
     assert link["frames_received"] > 100 and link["rejected_total"] == 0, link
-    assert report["emulator"]["setpoints_accepted"] >= 80
+    assert report["emulator"]["setpoints_accepted"] >= 80, report["emulator"]
 
 
 def test_fly_without_a_c_compiler_flies_the_pid_and_says_so():
@@ -135,3 +135,12 @@ def test_a_killed_station_leaves_a_readable_log_of_what_it_received(tmp_path):
     frames = [r["frame_number"] for r in records["/mocap"]]
     assert len(frames) >= 90 and frames == sorted(set(frames))
     assert records["/telemetry"] and records["/events"]
+
+
+def test_an_emulator_that_dies_says_so_instead_of_an_empty_summary():
+    vehicle = EmulatedVehicle()
+    vehicle.proc.kill()
+    vehicle.proc.wait(timeout=10)
+    summary = vehicle.stop()
+    assert summary["exit_code"] == -9 and summary["error"], summary
+    assert "setpoints_accepted" not in summary
