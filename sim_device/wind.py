@@ -150,10 +150,14 @@ class FanJet:
         return rel_x * dx + rel_y * dy, -rel_x * dy + rel_y * dx, up
 
     def mean_wind_at(self, p_ned_m: np.ndarray) -> np.ndarray:
+        return self._mean_and_along(p_ned_m)[0]
+
+    def _mean_and_along(self, p_ned_m: np.ndarray) -> tuple[np.ndarray, float]:
+        """The mean wind and the distance along the jet (the plant asks both each substep)."""
         along, across, up = self.local_coordinates([float(c) for c in p_ned_m[:3]])
         speed = self._scale * self._mean_speed(along, across, up)
         dx, dy = self.direction_ned
-        return np.array([speed * dx, speed * dy, 0.0])
+        return np.array([speed * dx, speed * dy, 0.0]), along
 
     def mean_wind_expression(self, p_ned_m, ops):
         """The mean wind (vx, vy, vz) at a symbolic position, e.g. ``ops = casadi`` and a
@@ -168,11 +172,10 @@ class FanJet:
         return self.intensity_near + (self.intensity_far - self.intensity_near) * growth
 
     def wind_at(self, p_ned_m: np.ndarray, t_s: float) -> np.ndarray:
-        mean = self.mean_wind_at(p_ned_m)
+        mean, along = self._mean_and_along(p_ned_m)
         speed = math.hypot(mean[0], mean[1])
         if speed == 0.0:
             return mean
-        along, _, _ = self.local_coordinates([float(c) for c in p_ned_m[:3]])
         sigma = self.turbulence_intensity(along) * speed
         position = np.asarray(p_ned_m, dtype=float)
         arguments = self._freqs * t_s - self._waves @ position + self._phases

@@ -121,7 +121,7 @@ def replay(
 ) -> np.ndarray:
     """Fly the bound's inputs on the plant (mean wind): with ideal actuators the solved actuator
     path itself (linear between nodes, finely sampled); with lagged ones `replay_commands`."""
-    mean = _MeanWind(field)
+    mean = _MeanWind(_mean_field(field))
     ideal = not actuators.enabled
     plant = Plant(params, x0, u0=result.applied[0], actuator_params=actuators, wind=mean)
     states = [plant.state]
@@ -142,19 +142,26 @@ def replay(
 
 @dataclasses.dataclass(frozen=True)
 class _MeanWind:
-    field: Any
+    """A field's mean (no turbulence) as a plant wind."""
+
+    mean_at: Any
 
     def wind_at(self, p_ned_m: np.ndarray, t_s: float) -> np.ndarray:
-        return _mean_field(self.field)(p_ned_m)
+        return self.mean_at(p_ned_m)
 
 
 def _bound_entry(
-    params: VehicleParams, field: Any, result: BoundResult, x0: np.ndarray, target: float, rate
+    params: VehicleParams,
+    field: Any,
+    result: BoundResult,
+    x0: np.ndarray,
+    target: float,
+    actuators: ActuatorParams,
 ) -> dict[str, Any]:
     entry = result.summary()
     entry["meets_target"] = bool(result.success and abs(result.final_y_m) < target)
     ideal = replay(params, field, result, x0, IDEAL_ACTUATORS)
-    lagged = replay(params, field, result, x0, dataclasses.replace(DEFAULT_ACTUATORS, **rate))
+    lagged = replay(params, field, result, x0, actuators)
     entry["replay"] = {
         "ideal_actuators_final_y_m": float(ideal[-1, 1]),
         "plant_actuators_final_y_m": float(lagged[-1, 1]),
@@ -206,8 +213,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(
             f"--vehicle {args.vehicle}: the bound needs the moving-mass arm (rgblimp-q)"
         )
-    rate = {"mass_rate_limit_mps": args.mass_rate_mmps * 1e-3}
-    actuators = dataclasses.replace(DEFAULT_ACTUATORS, **rate)
+    actuators = dataclasses.replace(
+        DEFAULT_ACTUATORS, mass_rate_limit_mps=args.mass_rate_mmps * 1e-3
+    )
     x0, applied0 = takeoff_state(params, args.wind, actuators)
     settings = BoundSettings(
         max_abs_psi_deg=args.psi_max_deg,
@@ -225,7 +233,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"solving the {kind.replace('_', '-')} bound ...", file=sys.stderr, flush=True)
         kind_settings = dataclasses.replace(settings, onset_x_m=onset_x)
         result = solve_bound(params, wind, x0, applied0, kind_settings)
-        bounds[kind] = _bound_entry(params, field, result, x0, args.target_y_m, rate)
+        bounds[kind] = _bound_entry(params, field, result, x0, args.target_y_m, actuators)
     report = {
         "vehicle": args.vehicle,
         "wind": args.wind,
