@@ -32,8 +32,9 @@ import zlib
 from dataclasses import dataclass
 from typing import Any
 
+from firmware_protocol import native
 from firmware_protocol.fastpath import Signer as _Signer
-from firmware_protocol.fastpath import build_tables
+from firmware_protocol.fastpath import build_tables, native_layouts
 from firmware_protocol.keys import generate_key, load_key, write_key
 from firmware_protocol.messages import MESSAGES, Identity, Reject, spec_of
 from firmware_protocol.schema import (
@@ -106,6 +107,11 @@ _new_frame = fast_constructor(Frame)
 # anything else, which then takes the checked path below. _FAST_DECODE_REPLAY's functions also
 # do Codec.decode's replay check on the codec they are given (accepting only the usual frame).
 _FAST_ENCODE, _FAST_DECODE, _FAST_DECODE_REPLAY = build_tables(Header, Frame)
+# The same common case in C when it could be built (see `native`): one call per frame. It too
+# returns None for anything else, and the Python paths then decide.
+_NATIVE = native.load()
+if _NATIVE is not None:
+    _NATIVE.setup(*native_layouts(Header, Frame))
 
 
 class DecodeError(Exception):
@@ -334,6 +340,8 @@ class Codec:
     since a peer keeps refusing sequences it has already seen from this sender id. `max_peers`
     bounds how many senders' replay state is kept (None: all 256 ids); a new sender beyond it is
     refused (TOO_MANY_SENDERS) until `reset_peer` frees a place, never admitted by forgetting one.
+    `native=False` keeps this codec on the Python paths even where the C fast path is built
+    (`native.status()`); frames and verdicts are the same either way.
     """
 
     def __init__(
@@ -343,6 +351,7 @@ class Codec:
         *,
         first_sequence: int = 0,
         max_peers: int | None = None,
+        native: bool = True,
     ):
         if not 0 <= sender_id <= 255:
             raise ValueError(f"sender_id {sender_id} outside 0..255")
@@ -360,6 +369,8 @@ class Codec:
         # so encoders on several threads never share a number without a lock (a lock's acquire
         # and release cost a call after a sleep ~1 us more). Taken modulo 2**32 when used.
         self._sequences = itertools.count(first_sequence)
+        # The C fast path (see `native`) unless asked not to (comparisons) or not built.
+        self._native = _NATIVE.Key(key) if native and _NATIVE is not None else None
         self._peers: dict[int, tuple[int, int]] = {}
         self._lock = threading.Lock()
 
@@ -376,6 +387,10 @@ class Codec:
     def encode(self, message: Any, *, timestamp_us: int) -> bytes:
         """A frame for `message` with the next sequence number (wraps at 2**32)."""
         sequence = next(self._sequences) & 0xFFFFFFFF
+        if self._native is not None:
+            frame = self._native.encode(message, self.sender_id, sequence, timestamp_us)
+            if frame is not None:
+                return frame
         # `_encode` inlined, with this codec's own table: on the latency path (a call after a
         # sleep, cold caches) every call and lookup spared is worth a fraction of a microsecond.
         fast = self._encoders.get(type(message))
@@ -391,6 +406,23 @@ class Codec:
         # updates the replay window and builds the Frame (see `fastpath`): on the latency path
         # (a call after a sleep, cold caches) every call and lookup spared is worth a fraction
         # of a microsecond. Anything else (None) is decided, and refused, below.
+        if self._native is not None:
+            # The C fast path checks and builds the frame; the replay check is `_REPLAY`'s.
+            frame = self._native.decode(data)
+            if frame is None:
+                return self._decode_any(data)
+            header = frame.header
+            sender = header.sender_id
+            if sender != self.sender_id:
+                with self._lock:
+                    last = self._peers.get(sender)
+                    if last is not None:
+                        sequence, timestamp_us = header.sequence, header.timestamp_us
+                        ahead = (sequence - last[0]) & 0xFFFFFFFF
+                        if 0 < ahead < 0x80000000 and timestamp_us >= last[1]:
+                            self._peers[sender] = (sequence, timestamp_us)
+                            return frame
+            return self._decode_any(data)
         fast = _FAST_DECODE_REPLAY.get(data[:5]) if type(data) is bytes else None
         if fast is not None:
             frame = fast(data, self)

@@ -19,6 +19,11 @@ the caller then runs the general path, which produces the same bytes or raises t
 error with its reason. tests/unit/test_protocol_fastpath.py checks that over the golden vectors,
 random messages and mutated frames.
 
+Where a C compiler is available the codec goes one step further: the same common case as one C
+call per frame (native_codec.c, loaded by native.py, its layouts from `native_layouts` below), a
+CPython extension rather than ctypes. These functions remain the fallback, and the general path
+remains the judge of everything either declines.
+
 `Signer` (HMAC-SHA256 with precomputed pad states) lives here because the generated code copies
 its two hash states directly.
 """
@@ -271,3 +276,33 @@ def build_tables(
             if len(sources) == 3:
                 encoders[(spec.cls, signed)] = scope[f"encode_{spec.name}_{int(signed)}"]
     return encoders, decoders, replay_decoders
+
+
+def native_layouts(header_cls: type, frame_cls: type) -> tuple:
+    """The arguments of the C fast path's `setup` (see native_codec.c): the Header and Frame
+    classes with their slot descriptors, and per message (msg_id, class, payload size, fields),
+    each field (struct code, count, slot descriptor, enum type or None, value -> member or None).
+    """
+
+    def descriptors(cls: type) -> tuple:
+        return tuple(cls.__dict__[f.name] for f in dataclasses.fields(cls))
+
+    messages = tuple(
+        (
+            spec.msg_id,
+            spec.cls,
+            spec.size,
+            tuple(
+                (
+                    f.code,
+                    f.count,
+                    spec.cls.__dict__[f.name],
+                    f.enum,
+                    None if f.enum is None else dict(f.enum._value2member_map_),
+                )
+                for f in spec.fields
+            ),
+        )
+        for spec in MESSAGES.values()
+    )
+    return header_cls, descriptors(header_cls), frame_cls, descriptors(frame_cls), messages

@@ -37,6 +37,8 @@ JSON (`--json`, one document; keys may be added, never renamed):
     also: frame_bytes, interval_us, encode_paced_p50_us / decode_paced_p50_us,
     udp_added_p50_us / zenoh_added_p50_us (p50 minus raw_udp's), udp_p50_ratio /
     zenoh_p50_ratio (p50 over raw_udp's), rounds, pinned, zenoh_params, udp_receiver,
+    codec ("c": the C fast path of firmware_protocol.native, as the station runs where it is
+    built; "python": without it, `--codec python` or not built) and codec_detail (why),
     loadavg_start / loadavg_end ([1, 5, 15] minute load averages, `os.getloadavg`, before and
     after the run: how busy the machine was), cpus (CPUs this process may use)
 """
@@ -56,6 +58,7 @@ import time
 from typing import Any
 
 from comms import LinkError, open_link
+from firmware_protocol import native as native_codec
 from firmware_protocol.codec import Codec
 from firmware_protocol.messages import Setpoint
 from station.errors import UserError
@@ -83,6 +86,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=("caller", "thread"),
         default="caller",
         help="who reads the UDP link's socket (see the module docstring and comms.link)",
+    )
+    p.add_argument(
+        "--codec",
+        choices=("auto", "python"),
+        default="auto",
+        help="auto: the C fast path where it is built (as the station runs); python: without it",
     )
     p.add_argument(
         "--zenoh-params",
@@ -118,13 +127,13 @@ def summarize(latencies_us: list[float], expected: int) -> dict[str, Any]:
     }
 
 
-def codec_rates(iterations: int) -> tuple[float, float, int]:
+def codec_rates(iterations: int, native: bool) -> tuple[float, float, int]:
     """(encode_per_s, decode_per_s, frame_bytes) of signed Setpoints."""
-    encoder = Codec(STATION_ID, key=BENCH_KEY)
+    encoder = Codec(STATION_ID, key=BENCH_KEY, native=native)
     start = time.perf_counter()
     frames = [encoder.encode(SETPOINT, timestamp_us=i) for i in range(iterations)]
     encode_s = time.perf_counter() - start
-    decoder = Codec(DEVICE_ID, key=BENCH_KEY)
+    decoder = Codec(DEVICE_ID, key=BENCH_KEY, native=native)
     start = time.perf_counter()
     for frame in frames:
         decoder.decode(frame)
@@ -132,13 +141,14 @@ def codec_rates(iterations: int) -> tuple[float, float, int]:
     return iterations / encode_s, iterations / decode_s, len(frames[0])
 
 
-def codec_paced_us(samples: int, interval_us: int) -> tuple[float, float]:
+def codec_paced_us(samples: int, interval_us: int, native: bool) -> tuple[float, float]:
     """p50 cost in us of one encode and one decode when called at the latency pacing.
 
     A call after a sleep runs with cold caches and costs several times the tight-loop figure;
     this is the share of the link latency the codec itself explains.
     """
-    encoder, decoder = Codec(STATION_ID, key=BENCH_KEY), Codec(DEVICE_ID, key=BENCH_KEY)
+    encoder = Codec(STATION_ID, key=BENCH_KEY, native=native)
+    decoder = Codec(DEVICE_ID, key=BENCH_KEY, native=native)
     encode_ns, decode_ns = [], []
     frame = b""
     # Encode and decode in alternate slots, so each call comes right after a sleep.
@@ -214,7 +224,9 @@ def _paced(items, interval_us: int):
 class Senders(contextlib.ExitStack):
     """The three sending ends, open together (see the module docstring)."""
 
-    def __init__(self, ready: dict, frame_bytes: int, zenoh_params: str, udp_receiver: str) -> None:
+    def __init__(
+        self, ready: dict, frame_bytes: int, zenoh_params: str, udp_receiver: str, native: bool
+    ) -> None:
         super().__init__()
         self._raw = self.enter_context(socket.socket(socket.AF_INET, socket.SOCK_DGRAM))
         self._raw_to = ("127.0.0.1", ready["raw_udp"])
@@ -225,7 +237,7 @@ class Senders(contextlib.ExitStack):
         }
         self._links = {}
         for transport, uri in uris.items():
-            codec = Codec(STATION_ID, key=BENCH_KEY)
+            codec = Codec(STATION_ID, key=BENCH_KEY, native=native)
             link = self.enter_context(open_link(uri, codec=codec))
             wait_matched = getattr(link, "wait_matched", None)
             if wait_matched is not None and not wait_matched(10.0):
@@ -253,9 +265,11 @@ def measure(
             "cpu": receiver_cpu,
             "zenoh_params": zenoh_params,
             "udp_receiver": args.udp_receiver,
+            "native": args.codec == "auto",
         }
         ready = receiver.ask(request, 30.0)
-        with Senders(ready, frame_bytes, zenoh_params, args.udp_receiver) as senders:
+        native = args.codec == "auto"
+        with Senders(ready, frame_bytes, zenoh_params, args.udp_receiver, native) as senders:
             receiver.ask({"op": "collect", "total": total, "deadline_s": deadline_s}, 10.0)
             for transport, index in _paced(_schedule(total, args.rounds), args.interval_us):
                 senders.send(transport, index)
@@ -284,8 +298,11 @@ def run(args: argparse.Namespace) -> int:
             raise UserError("bench-link: --pin needs at least 2 CPUs (one left to the sender)")
         receiver_cpu = cpus[1]
     loadavg_start = list(os.getloadavg())
-    encode_per_s, decode_per_s, frame_bytes = codec_rates(max(2000, 10 * args.count))
-    encode_paced_us, decode_paced_us = codec_paced_us(min(args.count, 500), args.interval_us)
+    native = args.codec == "auto"
+    encode_per_s, decode_per_s, frame_bytes = codec_rates(max(2000, 10 * args.count), native)
+    encode_paced_us, decode_paced_us = codec_paced_us(
+        min(args.count, 500), args.interval_us, native
+    )
     report: dict[str, Any] = measure(args, frame_bytes, receiver_cpu)
     report.update(
         encode_per_s=encode_per_s,
@@ -298,6 +315,8 @@ def run(args: argparse.Namespace) -> int:
         rounds=args.rounds,
         zenoh_params=args.zenoh_params,
         udp_receiver=args.udp_receiver,
+        codec="c" if native and native_codec.status()[0] == "c" else "python",
+        codec_detail=native_codec.status()[1] if native else "--codec python",
         loadavg_start=loadavg_start,
         loadavg_end=list(os.getloadavg()),
         cpus=len(cpus),
@@ -330,7 +349,7 @@ def _print_table(report: dict[str, Any]) -> None:
         f"one-way latency on loopback, one frame every {report['interval_us']} us, "
         f"{report['rounds']} rounds per transport"
         f"{', receiver pinned' if report['pinned'] else ''}, "
-        f"UDP link read by the {report['udp_receiver']}:"
+        f"UDP link read by the {report['udp_receiver']}, {report['codec']} codec:"
     )
     print(
         f"{'transport':10} {'p50 us':>9} {'p99 us':>9} {'mean us':>9} {'max us':>9} {'n':>6} lost"

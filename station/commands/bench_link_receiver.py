@@ -1,9 +1,10 @@
 """The receiving process of `rgblimp bench-link` (not a subcommand; started by bench_link).
 
 Protocol over stdin/stdout, one JSON object per line. ``{"op": "open", "cpu": c,
-"zenoh_params": "&k=v...", "udp_receiver": "caller"|"thread"}`` opens the three receiving ends
-(a raw UDP socket, a UDP Link read by that receiver and a Zenoh Link with those extra URI
-parameters, each Link with a Codec; the process is pinned to CPU c when c is not null) and
+"zenoh_params": "&k=v...", "udp_receiver": "caller"|"thread", "native": true|false}`` opens
+the three receiving ends (a raw UDP socket, a UDP Link read by that receiver and a Zenoh Link
+with those extra URI parameters, each Link with a Codec, on the C fast path unless native is
+false); the process is pinned to CPU c when c is not null) and
 answers ``{"raw_udp": port, "udp": port,
 "zenoh": port, "key": k}``. ``{"op": "collect", "total": n, "deadline_s": s}`` answers
 ``{"collecting": true}`` at once, then one reader thread per transport collects until it has n
@@ -87,7 +88,7 @@ class Ends(contextlib.ExitStack):
         self.readers: dict[str, Callable[[], Sample | None]] = {}
         self.ready: dict[str, object] = {}
 
-    def open(self, zenoh_params: str, udp_receiver: str) -> None:
+    def open(self, zenoh_params: str, udp_receiver: str, native: bool) -> None:
         sock = self.enter_context(socket.socket(socket.AF_INET, socket.SOCK_DGRAM))
         # A kernel receive timeout keeps recv a single blocking syscall, like a tight C loop.
         timeout = struct.pack("ll", 0, int(POLL_S * 1e6))
@@ -98,7 +99,7 @@ class Ends(contextlib.ExitStack):
         udp = self.enter_context(
             open_link(
                 f"udp://127.0.0.1:0?receiver={udp_receiver}",
-                codec=Codec(DEVICE_ID, key=BENCH_KEY),
+                codec=Codec(DEVICE_ID, key=BENCH_KEY, native=native),
                 queue_size=1024,
             )
         )
@@ -109,7 +110,8 @@ class Ends(contextlib.ExitStack):
             port = _free_tcp_port()
             uri = f"zenoh://?key={key}&role=device&listen=tcp/127.0.0.1:{port}{zenoh_params}"
             try:
-                link = open_link(uri, codec=Codec(DEVICE_ID, key=BENCH_KEY), queue_size=1024)
+                codec = Codec(DEVICE_ID, key=BENCH_KEY, native=native)
+                link = open_link(uri, codec=codec, queue_size=1024)
                 break
             except LinkError:
                 if attempt == 4:
@@ -144,7 +146,11 @@ def serve() -> int:
                 if op == "open":
                     if request.get("cpu") is not None:
                         os.sched_setaffinity(0, {request["cpu"]})
-                    ends.open(request.get("zenoh_params", ""), request["udp_receiver"])
+                    ends.open(
+                        request.get("zenoh_params", ""),
+                        request["udp_receiver"],
+                        request.get("native", True),
+                    )
                     _reply(ends.ready)
                 elif op == "collect":
                     end_s = time.monotonic() + request["deadline_s"]

@@ -9,6 +9,7 @@ import sys
 
 import pytest
 
+from firmware_protocol import native
 from tests.integration.conftest import ROOT
 
 
@@ -31,20 +32,22 @@ def test_bench_link_json_has_the_documented_shape():
     for key in ("loadavg_start", "loadavg_end"):
         assert len(report[key]) == 3 and all(load >= 0 for load in report[key]), report[key]
     assert report["cpus"] == len(os.sched_getaffinity(0))
+    assert (report["codec"], report["codec_detail"]) == native.status()
 
 
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="--pin needs two CPUs")
-def test_bench_link_pinned_with_a_udp_receive_thread_and_zenoh_parameters():
+def test_bench_link_pinned_with_a_udp_receive_thread_zenoh_parameters_and_the_python_codec():
     result = subprocess.run(
         [sys.executable, "-m", "station.cli", "bench-link", "--json", "--count", "20",
          "--warmup", "5", "--pin", "--udp-receiver", "thread",
-         "--zenoh-params", "lowlatency=0&ring=64"],
+         "--zenoh-params", "lowlatency=0&ring=64", "--codec", "python"],
         capture_output=True, text=True, timeout=120, cwd=ROOT,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     assert report["pinned"] is True and report["zenoh_params"] == "lowlatency=0&ring=64"
     assert report["udp_receiver"] == "thread"
+    assert report["codec"] == "python" and report["codec_detail"] == "--codec python"
     assert all(report[t]["n"] == 20 for t in ("raw_udp", "udp", "zenoh")), report
 
 

@@ -114,10 +114,10 @@ def test_random_and_awkward_messages_encode_to_the_same_bytes_or_error_on_both_p
     assert fast_frames > 500
 
 
-def test_mutated_frames_get_the_same_verdict_on_both_paths():
-    rng = random.Random(11)
+def _mutated_frames(rng: random.Random, count: int):
+    """`count` golden frames each with 1-3 bit flips, cuts or appended bytes."""
     frames = _golden_frames()
-    for _ in range(20000):
+    for _ in range(count):
         data = bytearray(rng.choice(frames))
         for _ in range(rng.randint(1, 3)):
             kind = rng.random()
@@ -127,7 +127,11 @@ def test_mutated_frames_get_the_same_verdict_on_both_paths():
                 del data[rng.randrange(len(data) + 1) :]
             else:
                 data += bytes([rng.randrange(256)])
-        data = bytes(data)
+        yield bytes(data)
+
+
+def test_mutated_frames_get_the_same_verdict_on_both_paths():
+    for data in _mutated_frames(random.Random(11), 20000):
         for signer in (SIGNER, None):
             general = _outcome(codec_module._decode_checked, data, signer)
             assert _outcome(codec_module._decode, data, signer) == general
