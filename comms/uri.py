@@ -40,11 +40,14 @@ Zenoh
                         never stalls; right for setpoints) or ``block`` (wait for room; Zenoh
                         takes the transport down after its wait_before_close, so still bounded)
     ring=N              capacity of the Zenoh receive ring (default 256; oldest dropped when full)
-    lowlatency=0        use Zenoh's standard transport (default 1: its LowLatency transport, which
+    lowlatency=1        use Zenoh's LowLatency transport (default 0: the standard transport). It
                         writes each message on the link from the sending thread instead of going
-                        through the transmit queue and its thread; it needs QoS off, so Zenoh
-                        priorities are not kept. A peer with lowlatency=0, e.g. a plain zenohd,
-                        still connects: the pair falls back to the standard transport)
+                        through the transmit queue and its thread, and needs QoS off, so Zenoh
+                        priorities are not kept; a peer without it (e.g. a plain zenohd) makes
+                        the pair fall back to the standard transport. Measured with `rgblimp
+                        bench-link`, 20 alternating runs each on loopback: p50 median 136 us
+                        (LowLatency) vs 145 us, but p99 over 1 ms in 2 of 20 runs (up to
+                        2.5 ms) vs never (at most 0.81 ms): the standard transport is the default
     shm=1               allow Zenoh shared memory (default off: our frames are far below its size
                         threshold, and it adds a segment per process for nothing)
     ==================  ===========================================================================
@@ -121,7 +124,7 @@ class ZenohSpec:
     express: bool
     ring_capacity: int
     congestion: str = "drop"
-    lowlatency: bool = True
+    lowlatency: bool = False
     shared_memory: bool = False
 
 
@@ -275,6 +278,6 @@ def _parse_zenoh(uri: str, rest: str) -> ZenohSpec:
         express=_flag(uri, params, "express", True),
         ring_capacity=_positive_int(uri, params, "ring", 256),
         congestion=congestion,
-        lowlatency=_flag(uri, params, "lowlatency", True),
+        lowlatency=_flag(uri, params, "lowlatency", False),
         shared_memory=_flag(uri, params, "shm", False),
     )

@@ -97,7 +97,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--zenoh-params",
         default="",
         metavar="K=V&...",
-        help="extra zenoh:// URI parameters for both ends, e.g. lowlatency=0 (see comms.uri)",
+        help="extra zenoh:// URI parameters for both ends, e.g. lowlatency=1 (see comms.uri)",
     )
     p.add_argument("--json", action="store_true", help="one JSON document on stdout")
     p.set_defaults(run=run)

@@ -40,12 +40,12 @@ def test_bench_link_pinned_with_a_udp_receive_thread_zenoh_parameters_and_the_py
     result = subprocess.run(
         [sys.executable, "-m", "station.cli", "bench-link", "--json", "--count", "20",
          "--warmup", "5", "--pin", "--udp-receiver", "thread",
-         "--zenoh-params", "lowlatency=0&ring=64", "--codec", "python"],
+         "--zenoh-params", "lowlatency=1&ring=64", "--codec", "python"],
         capture_output=True, text=True, timeout=120, cwd=ROOT,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
-    assert report["pinned"] is True and report["zenoh_params"] == "lowlatency=0&ring=64"
+    assert report["pinned"] is True and report["zenoh_params"] == "lowlatency=1&ring=64"
     assert report["udp_receiver"] == "thread"
     assert report["codec"] == "python" and report["codec_detail"] == "--codec python"
     assert all(report[t]["n"] == 20 for t in ("raw_udp", "udp", "zenoh")), report

@@ -25,9 +25,9 @@ def test_zenoh_station_defaults():
     assert (spec.tx_key, spec.rx_key) == ("rgblimp/1/cmd", "rgblimp/1/telemetry")
     assert spec.mode == "peer"
     assert spec.multicast is False
-    assert (spec.lowlatency, spec.shared_memory) == (True, False)
-    tuned = parse_uri("zenoh://tcp/127.0.0.1:7447?key=rgblimp/1&lowlatency=0&shm=1")
-    assert (tuned.lowlatency, tuned.shared_memory) == (False, True)
+    assert (spec.lowlatency, spec.shared_memory) == (False, False)
+    tuned = parse_uri("zenoh://tcp/127.0.0.1:7447?key=rgblimp/1&lowlatency=1&shm=1")
+    assert (tuned.lowlatency, tuned.shared_memory) == (True, True)
 
 
 def test_zenoh_device_role_listen_and_overrides():
