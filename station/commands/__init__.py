@@ -16,6 +16,7 @@ from station.commands import (
     fly,
     keygen,
     station,
+    tune,
     validate_model,
     zenoh_router,
 )
@@ -29,6 +30,7 @@ COMMANDS: list = [
     bench_link,
     compare,
     bound,
+    tune,
     device_emulator,
     bench_emulator,
     station,
