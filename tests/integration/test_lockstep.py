@@ -113,7 +113,9 @@ def test_mhe_mpc_beats_pid_and_open_loop_in_a_crosswind(crosswind_flights):
     "LQR preset (holds 1.5 m, in the core: peak wind 1.1 m/s) max |ψ| 28°, final |y| 0.40 m. "
     "No setting tried held |ψ| < 5° at 1.5 m in this jet. `rgblimp bound`: even an optimiser "
     "that knows the future wind from the moment it is first felt ends at 0.34-0.37 m (|ψ| ≤ 5°, "
-    "altitude 1.5 ± 0.3 m); remove this marker when it passes",
+    "altitude 1.5 ± 0.3 m). `rgblimp tune --configurations 200 --seeds 0,1,2`: no MPC "
+    "configuration meets it; |ψ| ≤ 7.8° costs final |y| ≥ 0.79 m, |y| < 0.35 m costs |ψ| ≥ 29°. "
+    "Remove this marker when it passes",
 )
 def test_mhe_mpc_holds_heading_within_5_deg_and_ends_within_0p35_m(crosswind_flights):
     mpc = crosswind_flights["mhe-mpc-fast"].metrics
