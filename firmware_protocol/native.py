@@ -110,6 +110,15 @@ def _load(path: Path) -> ModuleType:
     return module
 
 
+def target_path(command: list[str]) -> Path:
+    """Where the build of these sources with `command` for this Python is cached."""
+    digest = hashlib.sha256(repr((command, sys.version)).encode())
+    for source in SOURCES:
+        digest.update(source.read_bytes())
+    suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
+    return cache_dir() / f"native-codec-{digest.hexdigest()[:16]}{suffix}"
+
+
 def load() -> ModuleType | None:
     """The compiled module (building it on first use), or None; `status()` says why not."""
     global _loaded, _reason
@@ -122,23 +131,26 @@ def load() -> ModuleType | None:
     if command is None:
         _reason = "no C compiler found (set CC or install gcc)"
         return None
-    digest = hashlib.sha256(repr((command, sys.version)).encode())
-    for source in SOURCES:
-        digest.update(source.read_bytes())
-    suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
-    target = cache_dir() / f"native-codec-{digest.hexdigest()[:16]}{suffix}"
-    if not target.exists():
-        failure = _build(command, target)
-        if failure is not None:
-            _reason = failure
-            return None
     try:
-        _loaded = _load(target)
-    except (ImportError, OSError) as exc:
-        _reason = f"the compiled codec would not load: {exc}"
+        target = target_path(command)
+    except (OSError, RuntimeError) as exc:  # unreadable sources, no home directory
+        _reason = f"no place to build the C codec: {exc}"
         return None
-    _reason = f"compiled ({target})"
-    return _loaded
+    # A cached file that does not load (truncated, from another build) is rebuilt once.
+    for attempt in ("cached", "rebuilt"):
+        if attempt == "rebuilt" or not target.exists():
+            failure = _build(command, target)
+            if failure is not None:
+                _reason = failure
+                return None
+        try:
+            _loaded = _load(target)
+        except (ImportError, OSError) as exc:
+            _reason = f"the compiled codec would not load: {exc}"
+            continue
+        _reason = f"compiled ({target})"
+        return _loaded
+    return None
 
 
 def status() -> tuple[str, str]:

@@ -211,3 +211,15 @@ def test_two_processes_building_into_an_empty_cache_at_once_both_load_it(tmp_pat
     assert outputs == ["c", "c"]
     built = [p.name for p in tmp_path.iterdir()]
     assert len(built) == 1 and built[0].startswith("native-codec-"), built
+
+
+def test_a_cached_build_that_does_not_load_is_rebuilt(tmp_path):
+    if not CAN_BUILD:
+        pytest.skip(f"no C fast path here: {native.status()[1]}")
+    env = {"RGBLIMP_CACHE_DIR": str(tmp_path), "RGBLIMP_NATIVE_CODEC": "1"}
+    where = _child(env, "from firmware_protocol import native\nprint(native.status()[1])")
+    target = Path(where.removeprefix("compiled (").removesuffix(")"))
+    assert target.parent == tmp_path and target.exists()
+    target.write_bytes(b"not a shared library")  # damaged on disk, or written by another tool
+    assert _child(env, CHILD) == "c"
+    assert target.read_bytes() != b"not a shared library"
