@@ -90,20 +90,26 @@ def _awkward_values(spec, rng: random.Random) -> dict:
     return values
 
 
+def _awkward_message(rng: random.Random) -> tuple:
+    """(spec, message, (sender_id, sequence, timestamp_us)) with now and then awkward values."""
+    spec = rng.choice(list(MESSAGES.values()))
+    message = object.__new__(spec.cls)  # bypass __init__: frozen dataclasses allow any value
+    for name, value in _awkward_values(spec, rng).items():
+        object.__setattr__(message, name, value)
+    header = (
+        rng.choice([0, 7, 255, 256, -1]),
+        rng.choice([0, 1, 2**32 - 1, 2**32]),
+        rng.choice([0, 123456789, 2**64 - 1, 2**64]),
+    )
+    return spec, message, header
+
+
 def test_random_and_awkward_messages_encode_to_the_same_bytes_or_error_on_both_paths():
     rng = random.Random(7)
     fast_frames = 0
     for _ in range(3000):
-        spec = rng.choice(list(MESSAGES.values()))
-        message = object.__new__(spec.cls)  # bypass __init__: frozen dataclasses allow any value
-        for name, value in _awkward_values(spec, rng).items():
-            object.__setattr__(message, name, value)
+        spec, message, header = _awkward_message(rng)
         signer = rng.choice([SIGNER, None])
-        header = (
-            rng.choice([0, 7, 255, 256, -1]),
-            rng.choice([0, 1, 2**32 - 1, 2**32]),
-            rng.choice([0, 123456789, 2**64 - 1, 2**64]),
-        )
         general = _outcome(codec_module._encode_any, message, *header, signer)
         assert _outcome(codec_module._encode, message, *header, signer) == general
         fast = codec_module._FAST_ENCODE.get((spec.cls, signer is not None))

@@ -22,11 +22,11 @@ import pytest
 from firmware_protocol import codec as codec_module
 from firmware_protocol import native
 from firmware_protocol.codec import Codec, Frame
-from firmware_protocol.messages import MESSAGES, Setpoint
+from firmware_protocol.messages import Setpoint
 from tests.unit.test_protocol_fastpath import (
     KEY,
     SIGNER,
-    _awkward_values,
+    _awkward_message,
     _golden_frames,
     _mutated_frames,
     _outcome,
@@ -89,16 +89,8 @@ def test_random_and_awkward_messages_encode_to_the_general_paths_bytes_or_none(c
     keys = {True: c_module.Key(KEY), False: c_module.Key(None)}
     taken = 0
     for _ in range(4000):
-        spec = rng.choice(list(MESSAGES.values()))
-        message = object.__new__(spec.cls)  # bypass __init__: frozen dataclasses allow any value
-        for name, value in _awkward_values(spec, rng).items():
-            object.__setattr__(message, name, value)
+        _, message, header = _awkward_message(rng)
         signed = rng.random() < 0.5
-        header = (
-            rng.choice([0, 7, 255, 256, -1]),
-            rng.choice([0, 1, 2**32 - 1, 2**32]),
-            rng.choice([0, 123456789, 2**64 - 1, 2**64]),
-        )
         general = _outcome(codec_module._encode_any, message, *header, SIGNER if signed else None)
         result = keys[signed].encode(message, *header)
         assert result is None or result == general
