@@ -119,9 +119,11 @@ class EmulatedVehicle:
         """End the child (idempotent); its final summary line, if it printed one."""
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
+        hung = False
         try:
             out, err = self.proc.communicate(timeout=timeout)
         except subprocess.TimeoutExpired:
+            hung = True
             self.proc.kill()
             out, err = self.proc.communicate()
         except ValueError:  # already collected by an earlier stop
@@ -134,10 +136,16 @@ class EmulatedVehicle:
                 record = json.loads(line)
                 if record.get("stopped"):
                     summary = record
-        if not summary and self.proc.returncode not in (None, 0, -signal.SIGTERM):
+        if not summary and self.proc.returncode not in (None, 0):
             # It ended without its summary: keep why, for the report and the operator.
             last = self.stderr_text.strip().splitlines()
-            summary = {"error": last[-1] if last else f"exit code {self.proc.returncode}"}
+            if hung:
+                why = f"did not stop within {timeout:g} s of SIGTERM; killed"
+            elif self.proc.returncode == -signal.SIGTERM:
+                why = "ended by SIGTERM before it reported (the signal itself ended it)"
+            else:
+                why = last[-1] if last else f"exit code {self.proc.returncode}"
+            summary = {"error": why}
         if self.proc.returncode not in (None, 0):
             summary.setdefault("exit_code", self.proc.returncode)
         return summary

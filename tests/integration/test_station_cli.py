@@ -80,7 +80,7 @@ def test_station_flies_nothing_until_told_and_stops_cleanly(tmp_path):
     summary = json.loads(result.stdout)
     assert summary["state"] == "READY", summary
     assert summary["counters"].get("setpoints sent", 0) == 0
-    assert emulator["state"] == "DISARMED"
+    assert emulator.get("state") == "DISARMED", (emulator, vehicle.stderr_text[-3000:])
 
 
 def test_station_errors_are_worded(tmp_path):
