@@ -387,8 +387,9 @@ class Codec:
     def encode(self, message: Any, *, timestamp_us: int) -> bytes:
         """A frame for `message` with the next sequence number (wraps at 2**32)."""
         sequence = next(self._sequences) & 0xFFFFFFFF
-        if self._native is not None:
-            frame = self._native.encode(message, self.sender_id, sequence, timestamp_us)
+        native = self._native
+        if native is not None:
+            frame = native.encode(message, self.sender_id, sequence, timestamp_us)
             if frame is not None:
                 return frame
         # `_encode` inlined, with this codec's own table: on the latency path (a call after a
@@ -406,9 +407,11 @@ class Codec:
         # updates the replay window and builds the Frame (see `fastpath`): on the latency path
         # (a call after a sleep, cold caches) every call and lookup spared is worth a fraction
         # of a microsecond. Anything else (None) is decided, and refused, below.
-        if self._native is not None:
-            # The C fast path checks and builds the frame; the replay check is `_REPLAY`'s.
-            frame = self._native.decode(data)
+        native = self._native
+        if native is not None:
+            # The C fast path checks and builds the frame; the replay check is fastpath's
+            # `_REPLAY` written out on the Header's fields (a call here would cost a frame).
+            frame = native.decode(data)
             if frame is None:
                 return self._decode_any(data)
             header = frame.header

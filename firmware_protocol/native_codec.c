@@ -362,9 +362,11 @@ static PyObject *Key_decode(KeyObject *self, PyObject *data)
     }
     if ((frame = new_object(frame_cls)) == NULL)
         goto error;
-    Py_INCREF(header);
+    Py_INCREF(header); /* each reference given to set_slot is its own, whatever happens */
+    if (set_slot(frame_descr[0], frame, header) != 0)
+        goto error;
     Py_INCREF(message);
-    if (set_slot(frame_descr[0], frame, header) != 0 || set_slot(frame_descr[1], frame, message) != 0)
+    if (set_slot(frame_descr[1], frame, message) != 0)
         goto error;
     Py_DECREF(header);
     Py_DECREF(message);
