@@ -79,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
         args.configurations, args.search_seed, args.vehicle, args.wind, seeds, args.jobs
     )
     meeting = [o for o in outcomes if o.meets(args.target_y_m, args.psi_max_deg)]
+    front = pareto_front(outcomes)
     report = {
         "vehicle": args.vehicle,
         "wind": args.wind,
@@ -86,14 +87,14 @@ def run(args: argparse.Namespace) -> int:
         "configurations": len(outcomes),
         "target": {"final_abs_y_m": args.target_y_m, "max_abs_psi_deg": args.psi_max_deg},
         "paper": outcomes[0].as_dict(),
-        "front": [o.as_dict() for o in pareto_front(outcomes)],
+        "front": [o.as_dict() for o in front],
         "meeting_target": [o.as_dict() for o in meeting],
         "failed": sum(o.error is not None for o in outcomes),
     }
     if args.json:
         print(json.dumps(report))
     else:
-        _print(report, outcomes[0], pareto_front(outcomes), meeting)
+        _print(report, outcomes[0], front, meeting)
     return 0
 
 
