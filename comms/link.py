@@ -41,10 +41,11 @@ promptly with a `LinkOpenError` naming the URI.
 from __future__ import annotations
 
 import atexit
-import queue
 import threading
+import time
 import weakref
 from abc import ABC, abstractmethod
+from collections import deque
 from typing import Any
 
 from comms.errors import LinkClosedError, LinkOpenError
@@ -77,8 +78,14 @@ REJECTED = object()  # returned by `Link._accept` for a datagram that was refuse
 class Inbox:
     """Bounded hand-over from the receive thread to the caller (drop-oldest or latest-value).
 
-    Built on `queue.SimpleQueue` (implemented in C) because the hand-over is on the latency path
-    of every frame; the bound is enforced by the single producer, which discards from the head.
+    A deque and a lock that is released while the deque may hold items (the scheme of
+    `queue.SimpleQueue`, written out): the single producer discards from the head to keep the
+    bound. Why not `queue.SimpleQueue` itself: in CPython 3.11 its ``get(timeout=...)`` waits
+    forever when a signal arrives just as the timeout runs out (it then recomputes a negative
+    timeout, which means "block"): a device emulator stuck in it ignored SIGTERM in about 1 run
+    in 40, and 500 ``get(timeout=0.002)`` calls under a 0.5 ms SIGALRM never return
+    (tests/unit/test_link_inbox.py; a SimpleQueue hangs within 5-30 of them).
+    ``threading.Lock.acquire(timeout=...)`` handles that case.
     """
 
     def __init__(self, mode: str, size: int, stats: LinkStats) -> None:
@@ -86,45 +93,68 @@ class Inbox:
             raise ValueError(f"receive mode {mode!r}; expected one of {', '.join(RECV_MODES)}")
         if size < 1:
             raise ValueError(f"queue_size {size}; expected at least 1")
-        self._items: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._items: deque[Any] = deque()
+        self._may_have_items = threading.Lock()
+        self._may_have_items.acquire()  # held: empty, a reader waits on it
         self._limit = 1 if mode == "latest" else size
         self._stats = stats
         self._closed = False
+
+    def _wake(self) -> None:
+        # try/except rather than contextlib.suppress: this runs for every frame.
+        try:  # noqa: SIM105
+            self._may_have_items.release()
+        except RuntimeError:
+            pass  # already released: a reader will find the items without waiting
 
     def put(self, item: Any) -> None:
         """Called on the receive thread only (the one producer)."""
         if self._closed:
             return  # a straggler after close must not displace the wake-up marker
         items = self._items
-        items.put(item)
-        while items.qsize() > self._limit:
+        items.append(item)
+        while len(items) > self._limit:
             try:
-                items.get_nowait()
-            except queue.Empty:
+                items.popleft()
+            except IndexError:
                 break  # the reader took it meanwhile
             self._stats.note_dropped()
+        self._wake()
 
     def get(self, timeout: float | None) -> Any | None:
         """Next item, waiting at most `timeout` s (None: until one arrives or the link closes)."""
-        try:
+        items = self._items
+        if not items:
             if timeout is not None and timeout <= 0:
-                item = self._items.get_nowait()
-            else:
-                item = self._items.get(timeout=timeout)
-        except queue.Empty:
-            return None
+                return None
+            deadline = None if timeout is None else time.monotonic() + timeout
+            while not items:
+                if deadline is None:
+                    self._may_have_items.acquire()
+                else:
+                    remaining = deadline - time.monotonic()
+                    if remaining <= 0 or not self._may_have_items.acquire(timeout=remaining):
+                        return None
+        try:
+            item = items.popleft()
+        except IndexError:
+            return None  # a concurrent reader took it
+        if items:
+            self._wake()  # more waiting: let a concurrent reader have the next one
         if item is _CLOSED:
-            self._items.put(_CLOSED)  # leave it for every later (or concurrent) reader
+            items.appendleft(_CLOSED)  # leave it for every later (or concurrent) reader
+            self._wake()
             return None
         return item
 
     def close(self) -> None:
         if not self._closed:
             self._closed = True
-            self._items.put(_CLOSED)
+            self._items.append(_CLOSED)
+            self._wake()
 
     def __len__(self) -> int:
-        return max(self._items.qsize() - self._closed, 0)
+        return max(len(self._items) - self._closed, 0)
 
 
 class Link(ABC):
