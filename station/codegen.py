@@ -22,6 +22,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from firmware_protocol import native
+
 _CFLAGS = ("-O2", "-fPIC", "-shared", "-march=native")
 """-O2 rather than -O3: same speed here for this straight-line code, much shorter builds."""
 
@@ -30,13 +32,8 @@ class CodegenError(RuntimeError):
     """No C compiler, or the generated code did not compile."""
 
 
-def cache_dir() -> Path:
-    explicit = os.environ.get("RGBLIMP_CACHE_DIR")
-    if explicit:
-        return Path(explicit)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    base = Path(xdg) if xdg else Path.home() / ".cache"
-    return base / "rgblimp"
+# One cache for every compiled piece: the codec's C fast path lives there too.
+cache_dir = native.cache_dir
 
 
 def compiler() -> str:
