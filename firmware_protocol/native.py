@@ -11,7 +11,7 @@ Build: `native_codec.c` (which includes `c/rgblimp_protocol.c`) is compiled with
 and flags Python was built with (sysconfig's LDSHARED, else `cc -shared`) against this Python's
 headers, once per content hash of the sources, the Python version and the command, into
 `$RGBLIMP_CACHE_DIR` (else `$XDG_CACHE_HOME/rgblimp`, else `~/.cache/rgblimp`: the same place
-as the station's compiled solvers: station/codegen.py uses this `cache_dir`). A process
+as the station's compiled solvers: station/model/codegen.py uses this `cache_dir`). A process
 compiles to its own temporary name and renames it into place, so concurrent first starts are
 safe. No compiler or no Python headers: the Python paths are used, and `status()` says why.
 

@@ -1,9 +1,9 @@
 """The plant's continuous dynamics: the "truth" physics of MODEL.md, numpy at the boundary.
 
 `derivatives(params, x, u, wind_ned_mps)` is a pure function of the state, the input and the wind.
-It is written independently of the controller's CasADi model (station/model.py) from the same page
-of physics, so a test can check that the two agree. Unlike the controller's model it does not
-saturate α or β: the plant is the truth, and the fits are extrapolated as they are.
+It is written independently of the controller's CasADi model (station/model/dynamics.py) from the
+same page of physics, so a test can check that the two agree. Unlike the controller's model it does
+not saturate α or β: the plant is the truth, and the fits are extrapolated as they are.
 
 State x (12): p_ned_m (3), euler ZYX (φ, θ, ψ) rad (3), v_body_mps (3), ω_body_radps (3).
 Input u (3), SI: paper vehicle (params.arm) [F_n, δx_m, δy_m]; original vehicle (params.gondola)

@@ -2,7 +2,7 @@
 dropouts; device reboots; the wind scenario. Seeded, so a run with the same seed repeats.
 
 `FaultConfig` is a frozen dataclass (the command line loads it strictly from TOML with
-station.settings; sim_device may not import station, so validation of values lives here):
+station.common.settings; sim_device may not import station, so validation of values lives here):
 
     wind = "headwind-0.5"        # a scenario of sim_device/wind.py (default "calm")
     reboot_at_s = [4.0]          # the device reboots at these emulator times (s since start)

@@ -3,10 +3,10 @@
 Pure and clock-free: the caller owns time. It asks `next_capture_s` when the next camera frame is
 exposed, passes the true state at that instant to `capture(...)`, and collects with
 `delivered(t_s)` the frames whose (latency + jitter) delivery time has come. The network
-publisher (a later piece) and the lockstep runner (station/lockstep.py) are the two shells around
-it.
+publisher (a later piece) and the lockstep runner (station/simulation/lockstep.py) are the two
+shells around it.
 
-Frame convention (the contract with the station's adapter, station/mocap_input.py; a round-trip
+Frame convention (the contract with the station's adapter, station/mocap/adapter.py; a round-trip
 test in tests/unit/test_mocap.py keeps the two sides in agreement without either importing the
 other):
 

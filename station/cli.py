@@ -11,7 +11,7 @@ import sys
 from collections.abc import Sequence
 
 from station.commands import COMMANDS
-from station.errors import UserError
+from station.common.errors import UserError
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,4 +1,4 @@
-"""Test-side NatNet packet writer, written from the layout documented in station/natnet.py.
+"""Test-side NatNet packet writer, written from the layout documented in station/mocap/natnet.py.
 
 It stands in for Motive (the mocap hardware): NAT_FRAMEOFDATA in the NatNet 3.x/4.0 layout and the
 4.1 layout with byte counts before each section, and NAT_SERVERINFO. It shares no code with the

@@ -8,7 +8,7 @@
 
 Threads: viser runs its own server thread; button and dropdown callbacks run on it and only
 enqueue an `Intent` with `station.submit` (never any work). The "dashboard-update" thread reads
-`station.snapshot()` at `update_hz` and moves the scene (ui/scene.py) and the GUI texts; it
+`station.runtime.snapshot()` at `update_hz` and moves the scene (ui/scene.py) and the GUI texts; it
 sends a text only when it changed, so an idle dashboard costs little.
 """
 
@@ -22,9 +22,9 @@ from typing import Protocol
 
 import viser
 
-from station.errors import UserError
-from station.flight_state import Intent, IntentKind
-from station.snapshot import StationSnapshot
+from station.common.errors import UserError
+from station.runtime.flight_state import Intent, IntentKind
+from station.runtime.snapshot import StationSnapshot
 from ui.scene import ArenaScene
 
 

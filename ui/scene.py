@@ -14,7 +14,7 @@ import numpy as np
 import viser
 import viser.transforms as tf
 
-from station.snapshot import StationSnapshot
+from station.runtime.snapshot import StationSnapshot
 
 ARENA_LENGTH_M = 6.0
 ARENA_WIDTH_M = 4.0

@@ -1,7 +1,7 @@
 """The `rgblimp` subcommands, one module each, each with `register(subparsers)`.
 
-These modules are the composition root: they alone (with `station.lockstep` and
-`station.validation`) may wire the station to the emulated vehicle in `sim_device`.
+These modules are the composition root: they alone (with `station.simulation.lockstep` and
+`station.experiments.validation`) may wire the station to the emulated vehicle in `sim_device`.
 """
 
 from __future__ import annotations

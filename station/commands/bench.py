@@ -3,7 +3,7 @@
 Each back end flies the same flight (same plant, wind, seed and mocap noise) with its MHE and its
 MPC; the command reports the solve times the solvers give in their statistics (p50, p90, p99 and
 max, ms), the mean iterations and the failures, for the MHE, the MPC and both together per tick,
-and the closed-loop cost (station/flight_metrics.py) and final |y| of each flight. Back end
+and the closed-loop cost (station/flight/metrics.py) and final |y| of each flight. Back end
 "pid" (pose filter + PID) is accepted too, as a baseline that needs no solver.
 
 The paper's arena is 6 m long and the vehicle flies ≈ 1 m/s, so a long flight (60 s by default)
@@ -32,11 +32,11 @@ from typing import Any
 import numpy as np
 
 from sim_device.wind import WindScenarioError, parse_wind_scenario
-from station.errors import UserError
-from station.lifecycle import SolveStats
-from station.lockstep import FlightResult, FlightSettings, run_flight
-from station.pairs import make_pair
-from station.vehicle import load_vehicle
+from station.common.errors import UserError
+from station.common.lifecycle import SolveStats
+from station.flight.catalogue import make_pair
+from station.params.vehicle import load_vehicle
+from station.simulation.lockstep import FlightResult, FlightSettings, run_flight
 
 REFERENCE = "dompc"
 FAST = "fast"

@@ -44,7 +44,7 @@ from firmware_protocol.messages import (
     Telemetry,
     WatchdogState,
 )
-from station.errors import UserError
+from station.common.errors import UserError
 
 SETPOINT_PERIOD_S = 0.025
 HEARTBEAT_EVERY = 4

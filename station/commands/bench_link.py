@@ -61,7 +61,7 @@ from comms import LinkError, open_link
 from firmware_protocol import native as native_codec
 from firmware_protocol.codec import Codec
 from firmware_protocol.messages import Setpoint
-from station.errors import UserError
+from station.common.errors import UserError
 
 TRANSPORTS = ("raw_udp", "udp", "zenoh")
 BENCH_KEY = bytes(range(32))  # a fixed bench-only key: the figures need a signed frame, not secrecy

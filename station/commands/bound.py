@@ -3,7 +3,7 @@
 Before tuning a controller against a target ("|ψ| ≤ 5° and final |y| < 0.35 m in the 1.0 m/s
 crosswind"), ask whether the target is reachable at all on this vehicle, with these actuators and
 this wind. The command flies the take-off in lockstep (as `rgblimp compare` does), then solves
-station/performance_bound.py from there to the arena's end: the smallest final |y| with the
+station/problems/flight_bound.py from there to the arena's end: the smallest final |y| with the
 heading and altitude constraints, once allowed to anticipate the wind and once not (the line held
 until the wind is first felt). It checks the optimum by replaying it on the plant (mean wind, no
 turbulence), and flies the given controllers in the same scenario to show how far they are from it.
@@ -31,19 +31,19 @@ import numpy as np
 from sim_device.actuators import DEFAULT_ACTUATORS, IDEAL_ACTUATORS, ActuatorParams
 from sim_device.plant import Plant
 from sim_device.wind import FanJet, UniformWind, WindScenarioError, parse_wind_scenario
-from station.errors import UserError
-from station.lockstep import FlightSettings, run_flight, start_state
-from station.open_loop import OpenLoopController
-from station.pairs import PAIRS, make_pair
-from station.performance_bound import (
+from station.common.errors import UserError
+from station.control.open_loop import OpenLoopController
+from station.estimation.pose_filter import PoseFilterEstimator
+from station.flight.catalogue import PAIRS, make_pair
+from station.params.vehicle import GF_TO_N, VehicleParams, load_vehicle
+from station.problems.flight_bound import (
     BoundResult,
     BoundSettings,
     onset_x_m,
     replay_commands,
     solve_bound,
 )
-from station.pose_filter import PoseFilterEstimator
-from station.vehicle import GF_TO_N, VehicleParams, load_vehicle
+from station.simulation.lockstep import FlightSettings, run_flight, start_state
 
 REPLAY_SUBSTEPS = 5
 

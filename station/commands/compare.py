@@ -1,9 +1,9 @@
 """`rgblimp compare`: the paper's closed-loop comparison, in lockstep on the simulated plant.
 
-Flies each controller (see station/pairs.py: open-loop, pid, mhe-mpc-fast, mhe-mpc-dompc) in each
-wind scenario (default calm, headwind-1.0, crosswind-1.0) in the paper's 6 m arena, same seeds
-for all, and prints per flight: final y, RMSE of y and ψ, cRMSE of y, max |ψ| under control, the
-closed-loop cost (station/flight_metrics.py) and why the flight ended. With `--trials N` each
+Flies each controller (see station/flight/catalogue.py: open-loop, pid, mhe-mpc-fast, mhe-mpc-dompc)
+in each wind scenario (default calm, headwind-1.0, crosswind-1.0) in the paper's 6 m arena, same
+seeds for all, and prints per flight: final y, RMSE of y and ψ, cRMSE of y, max |ψ| under control,
+the closed-loop cost (station/flight/metrics.py) and why the flight ended. With `--trials N` each
 cell is the mean over seeds 0..N−1.
 
 JSON (`--json`): {"flights": [{"controller", "wind", "trials", "metrics": {...}, "exit_reasons"}]}
@@ -19,10 +19,10 @@ from typing import Any
 import numpy as np
 
 from sim_device.wind import WindScenarioError, parse_wind_scenario
-from station.errors import UserError
-from station.lockstep import FlightSettings, run_flight
-from station.pairs import PAIRS, make_pair
-from station.vehicle import load_vehicle
+from station.common.errors import UserError
+from station.flight.catalogue import PAIRS, make_pair
+from station.params.vehicle import load_vehicle
+from station.simulation.lockstep import FlightSettings, run_flight
 
 DEFAULT_WINDS = "calm,headwind-1.0,crosswind-1.0"
 

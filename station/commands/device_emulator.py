@@ -13,7 +13,7 @@ open (with the bound port when ``--listen`` asked for port 0), last ``{"stopped"
 with counters. With ``--lockstep`` the lines in between answer the lockstep protocol of
 sim_device/runner.py, read from stdin.
 SIGINT and SIGTERM stop it cleanly, closing every link. This module is the composition root: it
-may import sim_device and station.vehicle.
+may import sim_device and station.params.vehicle.
 """
 
 from __future__ import annotations
@@ -36,9 +36,9 @@ from sim_device.mocap import MocapEmulatorConfig
 from sim_device.runner import run_lockstep, run_realtime
 from sim_device.wind import WindScenarioError, parse_wind_scenario
 from sim_device.world import World
-from station.errors import UserError
-from station.settings import load_toml
-from station.vehicle import load_vehicle
+from station.common.errors import UserError
+from station.common.settings import load_toml
+from station.params.vehicle import load_vehicle
 
 _LINK_FLAGS = {
     "loss_percent": "--loss-percent",

@@ -2,14 +2,14 @@
 
 By default the flight is REAL-TIME, the product's main job end to end: a temporary key, the device
 emulator (`rgblimp device-emulator --realtime`, a child process on free loopback ports, with its
-mocap and ground-truth streams), the real-time station (station/runtime.py) against it over UDP
+mocap and ground-truth streams), the real-time station (station/runtime/loop.py) against it over UDP
 and the live dashboard (ui/dashboard.py; its URL is printed). Once the vehicle is READY the
 station arms and releases it (`--manual`: wait for the operator's buttons), flies until |y| ≥ 2 m
 (a safety abort), x ≥ 6 m, the floor or `--duration`, prints the track, keeps the dashboard up for
 `--linger` seconds and shuts everything down (child ended, links closed, log flushed).
 
 `--lockstep` flies the same estimator and controller against the plant in simulated time
-(station.lockstep), far faster than real time, with the same printed track and JSON.
+(station.simulation.lockstep), far faster than real time, with the same printed track and JSON.
 """
 
 from __future__ import annotations
@@ -23,15 +23,15 @@ from dataclasses import replace
 import numpy as np
 
 from sim_device.wind import parse_wind_scenario
-from station.codegen import CodegenError, compiler
 from station.commands.station import add_live_arguments, start_live, summary, wait_live
-from station.emulated_vehicle import EmulatedVehicle
-from station.errors import UserError
-from station.flight_metrics import FlightMetrics, flight_metrics
-from station.lockstep import FlightSettings, run_flight
-from station.pairs import make_pair
-from station.runtime import StationConfig, controller_pair_name
-from station.vehicle import load_vehicle
+from station.common.errors import UserError
+from station.flight.catalogue import make_pair
+from station.flight.metrics import FlightMetrics, flight_metrics
+from station.model.codegen import CodegenError, compiler
+from station.params.vehicle import load_vehicle
+from station.runtime.loop import StationConfig, controller_pair_name
+from station.simulation.emulated_vehicle import EmulatedVehicle
+from station.simulation.lockstep import FlightSettings, run_flight
 
 CONTROLLERS = ("open-loop", "pid", "mhe-mpc")
 START_ALTITUDE_M = 1.5

@@ -10,7 +10,7 @@ import argparse
 import json
 
 from firmware_protocol.keys import KeyFileError, generate_key, load_key, write_key
-from station.errors import UserError
+from station.common.errors import UserError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

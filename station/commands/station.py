@@ -4,8 +4,8 @@
         --key blimp.key [--controller mhe-mpc|pid|open-loop] [--truth URI] [--log flight.mcap] \\
         [--dashboard-port 8080] [--dashboard-host 127.0.0.1] [--no-dashboard] [--duration S]
 
-It runs station/runtime.py (40 Hz control, 10 Hz heartbeat, readiness, safety supervisor, flight
-log) and, unless --no-dashboard, the viser dashboard (ui/dashboard.py) on 127.0.0.1:8080; the
+It runs station/runtime/loop.py (40 Hz control, 10 Hz heartbeat, readiness, safety supervisor,
+flight log) and, unless --no-dashboard, the viser dashboard (ui/dashboard.py) on 127.0.0.1:8080; the
 operator arms, releases, aborts and changes the controller there. It runs until Ctrl-C, SIGTERM or
 --duration, then leaves the device safe (Abort in flight, Disarm when armed), closes every link
 and flushes the log. This module is part of the composition root: it wires the dashboard in.
@@ -24,10 +24,10 @@ from typing import Any
 
 from comms import LinkError
 from firmware_protocol.keys import KeyFileError, load_key
-from station.codegen import CodegenError
-from station.errors import UserError
-from station.runtime import CONTROLLER_CHOICES, StationConfig, StationRuntime
-from station.vehicle import load_vehicle
+from station.common.errors import UserError
+from station.model.codegen import CodegenError
+from station.params.vehicle import load_vehicle
+from station.runtime.loop import CONTROLLER_CHOICES, StationConfig, StationRuntime
 
 
 def add_live_arguments(p: argparse.ArgumentParser) -> None:

@@ -1,6 +1,6 @@
 """`rgblimp tune`: fly many MPC configurations in a wind and show what they trade.
 
-Uses station/tuning.py. Prints the Pareto front of final |y| against max |ψ| (each
+Uses station/experiments/tuning.py. Prints the Pareto front of final |y| against max |ψ| (each
 configuration judged by its worst flight over `--seeds`), the paper's configuration beside it,
 and the configurations that meet the target, if any. Each lockstep flight of the fast MHE-MPC
 takes about a second per process.
@@ -8,7 +8,7 @@ takes about a second per process.
 JSON (`--json`): {"vehicle", "wind", "seeds", "configurations", "target": {"final_abs_y_m",
 "max_abs_psi_deg"}, "paper": O, "front": [O], "meeting_target": [O], "failed": n} with
 O = {"index", "overrides", "final_abs_y_m", "max_abs_psi_deg", "min_altitude_m",
-"max_altitude_m", "exit_reasons", "error"}; `overrides` are station.ocp.MpcSettings fields.
+"max_altitude_m", "exit_reasons", "error"}; `overrides` are station.problems.ocp.MpcSettings fields.
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ import sys
 from typing import Any
 
 from sim_device.wind import WindScenarioError, parse_wind_scenario
-from station.errors import UserError
-from station.tuning import Outcome, pareto_front, search
-from station.vehicle import load_vehicle
+from station.common.errors import UserError
+from station.experiments.tuning import Outcome, pareto_front, search
+from station.params.vehicle import load_vehicle
 
 
 def register(subparsers: Any) -> None:

@@ -6,8 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
-from station.validation import METRICS, validate_directory
-from station.vehicle import load_vehicle
+from station.experiments.validation import METRICS, validate_directory
+from station.params.vehicle import load_vehicle
 
 _LABELS = {"speed_mps": "speed m/s", "pitch_deg": "pitch deg", "turn_rate_dps": "turn deg/s"}
 

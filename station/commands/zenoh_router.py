@@ -15,7 +15,7 @@ import time
 
 from comms import LinkOpenError
 from comms.zenoh_link import open_router
-from station.errors import UserError
+from station.common.errors import UserError
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 

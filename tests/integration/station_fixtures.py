@@ -1,8 +1,9 @@
 """The real-time station against a real emulator process over real UDP, for the station tests.
 
-`live_station(...)` starts `rgblimp device-emulator --realtime` (station/emulated_vehicle.py) and a
-StationRuntime against it, yields both, and always stops the runtime and ends the child.
-`wait_for(runtime, predicate, timeout, what)` polls the runtime's snapshot.
+`live_station(...)` starts `rgblimp device-emulator --realtime`
+(station/simulation/emulated_vehicle.py) and a StationRuntime against it, yields both, and always
+stops the runtime and ends the child. `wait_for(runtime, predicate, timeout, what)` polls the
+runtime's snapshot.
 """
 
 from __future__ import annotations
@@ -11,10 +12,10 @@ import contextlib
 import time
 from collections.abc import Callable, Iterator
 
-from station.emulated_vehicle import EmulatedVehicle, free_udp_port
-from station.runtime import StationConfig, StationRuntime
-from station.snapshot import StationSnapshot
-from station.vehicle import load_vehicle
+from station.params.vehicle import load_vehicle
+from station.runtime.loop import StationConfig, StationRuntime
+from station.runtime.snapshot import StationSnapshot
+from station.simulation.emulated_vehicle import EmulatedVehicle, free_udp_port
 
 
 @contextlib.contextmanager

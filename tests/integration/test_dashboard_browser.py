@@ -12,7 +12,7 @@ import shutil
 
 import pytest
 
-from station.runtime import CONTROLLER_CHOICES
+from station.runtime.loop import CONTROLLER_CHOICES
 from tests.integration.station_fixtures import live_station, wait_for
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"

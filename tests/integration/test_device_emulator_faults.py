@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from firmware_protocol.keys import load_key
 from firmware_protocol.messages import Ack, Arm, Heartbeat, Reject, Release, Setpoint, Telemetry
-from station.mocap_input import MocapInput
-from station.mocap_stream import MocapStream
+from station.mocap.adapter import MocapInput
+from station.mocap.datagram import MocapStream
 from tests.integration.device_client import DeviceClient
 from tests.integration.emulator_fixtures import emulator, fly, key_file
 

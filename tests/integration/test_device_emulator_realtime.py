@@ -17,8 +17,8 @@ import pytest
 from firmware_protocol.keys import load_key
 from firmware_protocol.messages import Arm, DeviceState, Heartbeat, Release, Setpoint
 from firmware_protocol.timing import TELEMETRY_PERIOD_MS
-from station.mocap_input import MocapInput
-from station.mocap_stream import MocapStream
+from station.mocap.adapter import MocapInput
+from station.mocap.datagram import MocapStream
 from tests.integration.device_client import ROOT, DeviceClient
 from tests.integration.emulator_fixtures import emulator, key_file
 

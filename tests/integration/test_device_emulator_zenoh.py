@@ -27,8 +27,8 @@ from firmware_protocol.messages import (
     Telemetry,
     WatchdogState,
 )
-from station.mocap_input import MocapInput
-from station.mocap_stream import MocapStream
+from station.mocap.adapter import MocapInput
+from station.mocap.datagram import MocapStream
 from tests.integration.conftest import free_tcp_port
 from tests.integration.device_checks import (
     check_abort_latches_until_reset_abort,

@@ -7,11 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from station.lockstep import FlightSettings, run_flight
-from station.open_loop import OpenLoopController
-from station.pid import PidController
-from station.pose_filter import PoseFilterEstimator
-from station.vehicle import load_vehicle
+from station.control.open_loop import OpenLoopController
+from station.control.pid import PidController
+from station.estimation.pose_filter import PoseFilterEstimator
+from station.params.vehicle import load_vehicle
+from station.simulation.lockstep import FlightSettings, run_flight
 
 PARAMS = load_vehicle("rgblimp-q")
 
@@ -81,7 +81,7 @@ def test_mocap_dropouts_do_not_break_the_loop():
 
 @pytest.fixture(scope="module")
 def crosswind_flights():
-    from station.pairs import make_pair
+    from station.flight.catalogue import make_pair
 
     flights = {}
     for name in ("open-loop", "pid", "mhe-mpc-fast"):
@@ -125,7 +125,7 @@ def test_mhe_mpc_holds_heading_within_5_deg_and_ends_within_0p35_m(crosswind_fli
 
 @pytest.mark.parametrize("direction_deg", [0, 90, 225])
 def test_mhe_wind_estimate_within_0p1_mps_2_s_after_a_constant_wind_starts(direction_deg):
-    from station.pairs import make_pair
+    from station.flight.catalogue import make_pair
 
     a = np.radians(direction_deg)
     estimator, controller = make_pair("mhe-mpc-fast", PARAMS)
@@ -147,7 +147,7 @@ def test_mhe_wind_estimate_within_0p1_mps_2_s_after_a_constant_wind_starts(direc
 
 
 def _fly_pair(name, **settings):
-    from station.pairs import make_pair
+    from station.flight.catalogue import make_pair
 
     estimator, controller = make_pair(name, PARAMS)
     estimator.setup()

@@ -12,10 +12,10 @@ import time
 import numpy as np
 import pytest
 
-from station.errors import UserError
-from station.mocap_input import MocapInput
-from station.natnet_source import NatNetStream
-from station.pose_sources import PoseSources
+from station.common.errors import UserError
+from station.mocap.adapter import MocapInput
+from station.mocap.natnet_source import NatNetStream
+from station.runtime.pose_sources import PoseSources
 from tests.integration import natnet_fake_motive as fake
 from tests.integration.natnet_fake_motive import FakeMotive
 from tests.natnet_packets import Body, FrameSpec, frame_packet

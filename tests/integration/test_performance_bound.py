@@ -1,4 +1,4 @@
-"""The performance bound (station/performance_bound.py): a real optimum of the plant's flight.
+"""The performance bound (station/problems/flight_bound.py): a real optimum of the plant's flight.
 
 Small grids keep these quick; `rgblimp bound` uses finer ones. What is checked: the solutions meet
 every constraint they claim, they fly as solved when replayed on the plant (so the optimiser's
@@ -21,8 +21,8 @@ import pytest
 from sim_device.actuators import DEFAULT_ACTUATORS, IDEAL_ACTUATORS
 from sim_device.wind import crosswind_fan
 from station.commands.bound import replay, takeoff_state
-from station.performance_bound import BoundSettings, onset_x_m, solve_bound
-from station.vehicle import GF_TO_N, load_vehicle
+from station.params.vehicle import GF_TO_N, load_vehicle
+from station.problems.flight_bound import BoundSettings, onset_x_m, solve_bound
 
 PARAMS = load_vehicle("rgblimp-q")
 FAN = crosswind_fan(1.0)

@@ -11,8 +11,8 @@ import time
 
 import pytest
 
-from station.emulated_vehicle import EmulatedVehicle
-from station.flight_log import read_log
+from station.runtime.flight_log import read_log
+from station.simulation.emulated_vehicle import EmulatedVehicle
 from tests.integration.device_client import ROOT
 
 

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import time
 
-from station.flight_log import read_log
-from station.flight_state import Intent, IntentKind
+from station.runtime.flight_log import read_log
+from station.runtime.flight_state import Intent, IntentKind
 from tests.integration.station_fixtures import live_station, wait_for
 
 

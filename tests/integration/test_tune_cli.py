@@ -8,9 +8,9 @@ import sys
 
 import pytest
 
-from station.lockstep import FlightSettings, run_flight
-from station.pairs import make_pair
-from station.vehicle import load_vehicle
+from station.flight.catalogue import make_pair
+from station.params.vehicle import load_vehicle
+from station.simulation.lockstep import FlightSettings, run_flight
 from tests.integration.conftest import ROOT
 
 

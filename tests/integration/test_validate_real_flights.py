@@ -23,8 +23,8 @@ import pytest
 
 from sim_device.dynamics import derivatives
 from station.cli import main
-from station.validation import load_flight
-from station.vehicle import load_vehicle
+from station.experiments.validation import load_flight
+from station.params.vehicle import load_vehicle
 
 FLIGHTS = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "rgblimp-flights"
 

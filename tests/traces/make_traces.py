@@ -30,9 +30,9 @@ def flight_name(controller: str, wind: str) -> str:
 
 def fly(controller: str, wind: str) -> dict[str, np.ndarray]:
     """One lockstep flight as arrays (the keys every trace file has)."""
-    from station.lockstep import FlightSettings, run_flight
-    from station.pairs import make_pair
-    from station.vehicle import load_vehicle
+    from station.flight.catalogue import make_pair
+    from station.params.vehicle import load_vehicle
+    from station.simulation.lockstep import FlightSettings, run_flight
 
     params = load_vehicle("rgblimp-q")
     estimator, ctl = make_pair(controller, params)

@@ -12,13 +12,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from station import ocp
-from station.backends.types import MheWindow
-from station.lifecycle import StateEstimate
-from station.model import VehicleModel
-from station.mpc import Mpc
-from station.ocp import MheSettings, MpcSettings, SolverSettings
-from station.vehicle import GF_TO_N, load_vehicle
+from station.common.lifecycle import StateEstimate
+from station.control.mpc import Mpc
+from station.model.dynamics import VehicleModel
+from station.params.vehicle import GF_TO_N, load_vehicle
+from station.problems import ocp
+from station.problems.backends.types import MheWindow
+from station.problems.ocp import MheSettings, MpcSettings, SolverSettings
 
 pytest.importorskip("do_mpc")
 
@@ -46,8 +46,8 @@ def _snapshot_states() -> list[tuple[np.ndarray, np.ndarray]]:
     ids=["paper", "lqr-preset", "lqr-longitudinal-trim"],
 )
 def test_mpc_fast_and_reference_reach_the_same_solution(params, settings):
-    from station.backends.dompc import DompcMpc
-    from station.backends.fast import FastMpc
+    from station.problems.backends.dompc import DompcMpc
+    from station.problems.backends.fast import FastMpc
 
     fast, reference = FastMpc(params, settings), DompcMpc(params, settings)
     u_prev = np.array([10 * GF_TO_N, 0.002, -0.004])
@@ -84,8 +84,8 @@ def _mhe_window(params, settings: MheSettings, seed: int) -> MheWindow:
 
 
 def test_mhe_fast_and_reference_reach_the_same_solution(params):
-    from station.backends.dompc import DompcMhe
-    from station.backends.fast import FastMhe
+    from station.problems.backends.dompc import DompcMhe
+    from station.problems.backends.fast import FastMhe
 
     settings = MheSettings()
     fast, reference = FastMhe(params, settings), DompcMhe(params, settings)

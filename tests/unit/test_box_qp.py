@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from station.backends.shooting import box_qp
+from station.problems.backends.shooting import box_qp
 
 
 def _problem(rng: np.random.Generator, n: int):

@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from station import codegen
+from station.model import codegen
 
 
 def _function(scale: float) -> ca.Function:
@@ -46,7 +46,7 @@ def test_concurrent_builds_of_the_same_function_agree(cache):
     here = str(Path(__file__).parent)
     script = (
         f"import sys; sys.path.insert(0, {here!r}); import numpy as np;"
-        "from station import codegen;"
+        "from station.model import codegen;"
         "from test_codegen import _function; f = codegen.compiled(_function(5.0));"
         "print(float(np.asarray(f([0.1, 0.2, 0.3])[0]).ravel()[1]))"
     )

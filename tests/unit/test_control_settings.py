@@ -4,18 +4,18 @@ from __future__ import annotations
 
 import pytest
 
-from station.errors import UserError
-from station.mhe import Mhe
-from station.mpc import Mpc
-from station.registry import (
+from station.common.errors import UserError
+from station.common.settings import SettingsError
+from station.control.mpc import Mpc
+from station.estimation.mhe import Mhe
+from station.flight.registry import (
     CONTROLLERS,
     ESTIMATORS,
     load_control_settings,
     make_controller,
     make_estimator,
 )
-from station.settings import SettingsError
-from station.vehicle import load_vehicle
+from station.params.vehicle import load_vehicle
 
 
 def test_a_partial_file_keeps_the_paper_defaults(tmp_path):

@@ -12,7 +12,7 @@ from sim_device.firmware import FirmwareConfig
 from sim_device.mocap import MocapEmulatorConfig
 from sim_device.wind import parse_wind_scenario
 from sim_device.world import World
-from station.vehicle import load_vehicle
+from station.params.vehicle import load_vehicle
 
 KEY = bytes(range(32))
 PARAMS = load_vehicle("rgblimp-q")

@@ -17,7 +17,7 @@ from sim_device.faults import (
 )
 from sim_device.mocap import MocapEmulator, MocapEmulatorConfig
 from station.commands.device_emulator import fault_config
-from station.errors import UserError
+from station.common.errors import UserError
 
 
 def _bursts(losses: list[bool]) -> list[int]:

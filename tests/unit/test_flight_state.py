@@ -1,11 +1,12 @@
-"""The flight state machine (station/flight_state.py): readiness, arming, the abort latch."""
+"""The flight state machine (station/runtime/flight_state.py): readiness, arming, the abort
+latch."""
 
 from __future__ import annotations
 
 import pytest
 
 from firmware_protocol.messages import DeviceState
-from station.flight_state import (
+from station.runtime.flight_state import (
     FlightState,
     FlightStateMachine,
     Intent,

@@ -19,7 +19,11 @@ ALLOWED = {
 }
 # The composition root: the CLI commands and the lockstep/validation runners put the station and
 # the emulated vehicle together. No other station module may import sim_device.
-COMPOSITION_ROOT = ("station.commands", "station.lockstep", "station.validation")
+COMPOSITION_ROOT = (
+    "station.commands",
+    "station.simulation.lockstep",
+    "station.experiments.validation",
+)
 
 
 def _modules(package: str):
@@ -81,5 +85,5 @@ def test_every_module_has_a_docstring():
 
 def test_the_checker_catches_a_violation(tmp_path):
     bad = tmp_path / "bad.py"
-    bad.write_text('"""x"""\nimport station.model\nfrom ui import dashboard\n')
-    assert {"station.model", "ui"} <= _imports(bad)
+    bad.write_text('"""x"""\nimport station.model.dynamics\nfrom ui import dashboard\n')
+    assert {"station.model.dynamics", "ui"} <= _imports(bad)

@@ -9,11 +9,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from station.lifecycle import ControlOutput
-from station.mhe import Mhe
-from station.modelloop import ModelFlight, fly
-from station.ocp import MheSettings
-from station.vehicle import GF_TO_N, load_vehicle
+from station.common.lifecycle import ControlOutput
+from station.estimation.mhe import Mhe
+from station.params.vehicle import GF_TO_N, load_vehicle
+from station.problems.ocp import MheSettings
+from tests.unit.model_loop import ModelFlight, fly
 
 OPEN_LOOP_U = np.array([10 * GF_TO_N, 0.0, 0.0])
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sim_device.mocap import MocapEmulator, MocapEmulatorConfig, pose_zup_from_ned
-from station.mocap_input import MocapInput, MocapSample, pose_ned_from_zup
+from station.mocap.adapter import MocapInput, MocapSample, pose_ned_from_zup
 
 QUIET = MocapEmulatorConfig(position_noise_rms_m=0.0, orientation_noise_rms_rad=0.0, jitter_s=0.0)
 

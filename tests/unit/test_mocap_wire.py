@@ -9,8 +9,8 @@ import pytest
 
 from sim_device import mocap_wire
 from sim_device.mocap import MocapEmulator, MocapEmulatorConfig
-from station import mocap_stream
-from station.mocap_input import MocapInput
+from station.mocap import datagram as mocap_stream
+from station.mocap.adapter import MocapInput
 
 
 def test_station_reader_mirrors_the_emulator_layout():

@@ -6,8 +6,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from station.model import NX, VehicleModel
-from station.vehicle import GF_TO_N, load_vehicle
+from station.model.dynamics import NX, VehicleModel
+from station.params.vehicle import GF_TO_N, load_vehicle
 
 
 @pytest.fixture(scope="module")

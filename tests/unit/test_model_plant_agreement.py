@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from sim_device.dynamics import derivatives
-from station.model import NX, VehicleModel
-from station.vehicle import load_vehicle
+from station.model.dynamics import NX, VehicleModel
+from station.params.vehicle import load_vehicle
 
 
 def _random_case(rng, params):

@@ -9,13 +9,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from station import ocp
-from station.lifecycle import StateEstimate
-from station.mhe import Mhe
-from station.modelloop import ModelFlight, fly
-from station.mpc import Mpc
-from station.ocp import MheSettings, MpcSettings
-from station.vehicle import GF_TO_N, load_vehicle
+from station.common.lifecycle import StateEstimate
+from station.control.mpc import Mpc
+from station.estimation.mhe import Mhe
+from station.params.vehicle import GF_TO_N, load_vehicle
+from station.problems import ocp
+from station.problems.ocp import MheSettings, MpcSettings
+from tests.unit.model_loop import ModelFlight, fly
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from station import natnet
+from station.mocap import natnet
 from tests.natnet_packets import Body, FrameSpec, frame_packet, frame_payload, server_info_packet
 
 VERSIONS = [(3, 0), (3, 1), (4, 0), (4, 1), (4, 2)]

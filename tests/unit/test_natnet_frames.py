@@ -12,11 +12,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from station.errors import UserError
-from station.flight_state import DEFAULT_BANDS, readiness_reasons
-from station.mocap_input import pose_ned_from_zup, rotation_from_quaternion
-from station.natnet_source import motive_to_zup, parse_natnet_uri, zup_pose
-from station.pose_sources import with_mocap_band
+from station.common.errors import UserError
+from station.mocap.adapter import pose_ned_from_zup, rotation_from_quaternion
+from station.mocap.natnet_source import motive_to_zup, parse_natnet_uri, zup_pose
+from station.runtime.flight_state import DEFAULT_BANDS, readiness_reasons
+from station.runtime.pose_sources import with_mocap_band
 
 
 def _ned(up: str, forward: str, p, q) -> np.ndarray:

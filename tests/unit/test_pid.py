@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from station.lifecycle import StateEstimate
-from station.open_loop import OpenLoopController
-from station.pid import PidController, PidSettings
-from station.vehicle import GF_TO_N, load_vehicle
+from station.common.lifecycle import StateEstimate
+from station.control.open_loop import OpenLoopController
+from station.control.pid import PidController, PidSettings
+from station.params.vehicle import GF_TO_N, load_vehicle
 
 PARAMS = load_vehicle("rgblimp-q")
 LOWER, UPPER = (np.array(b) for b in PARAMS.input_bounds_si())
@@ -95,8 +95,8 @@ def test_a_non_finite_estimate_gives_the_trim_command_and_a_status():
 
 
 def test_pid_and_flight_settings_load_strictly_from_toml(tmp_path):
-    from station.lockstep import FlightSettings
-    from station.settings import SettingsError, load_toml
+    from station.common.settings import SettingsError, load_toml
+    from station.simulation.lockstep import FlightSettings
 
     path = tmp_path / "pid.toml"
     path.write_text("lateral_kp_rad_per_m = 0.5\nthrust_trim_gf = 9\n")

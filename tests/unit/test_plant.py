@@ -8,7 +8,7 @@ import pytest
 from sim_device.actuators import GF_TO_N, IDEAL_ACTUATORS, ActuatorParams
 from sim_device.plant import Plant, PlantError
 from sim_device.wind import parse_wind_scenario
-from station.vehicle import load_vehicle
+from station.params.vehicle import load_vehicle
 
 
 @pytest.fixture(scope="module")

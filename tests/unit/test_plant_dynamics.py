@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sim_device import dynamics
-from station.vehicle import load_vehicle
+from station.params.vehicle import load_vehicle
 
 VEHICLES = ("rgblimp", "rgblimp-q")
 

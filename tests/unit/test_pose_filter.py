@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from station.pose_filter import PoseFilterEstimator
+from station.estimation.pose_filter import PoseFilterEstimator
 
 
 def _pose(t):

@@ -14,7 +14,7 @@ import pytest
 from sim_device.actuators import GF_TO_N, IDEAL_ACTUATORS
 from sim_device.dynamics import air_data, rotation_body_to_ned
 from sim_device.plant import Plant
-from station.vehicle import load_vehicle
+from station.params.vehicle import load_vehicle
 
 DT_S = 0.05
 

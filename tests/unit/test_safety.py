@@ -1,4 +1,5 @@
-"""The safety supervisor (station/safety.py): clamps, vetoes with fallbacks, abort and end rules."""
+"""The safety supervisor (station/flight/safety.py): clamps, vetoes with fallbacks, abort and end
+rules."""
 
 from __future__ import annotations
 
@@ -7,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from station.lifecycle import SolveStats
-from station.safety import SafetyLimits, SafetySupervisor
-from station.vehicle import arm_command_wire, load_vehicle
+from station.common.lifecycle import SolveStats
+from station.flight.safety import SafetyLimits, SafetySupervisor
+from station.params.vehicle import arm_command_wire, load_vehicle
 
 
 @pytest.fixture

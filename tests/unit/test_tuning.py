@@ -1,11 +1,12 @@
-"""station/tuning.py: the configurations it draws, the front it keeps, the failures it reports."""
+"""station/experiments/tuning.py: the configurations it draws, the front it keeps, the failures it
+reports."""
 
 from __future__ import annotations
 
 import math
 
-from station.ocp import MpcSettings
-from station.tuning import Outcome, configurations, evaluate, pareto_front
+from station.experiments.tuning import Outcome, configurations, evaluate, pareto_front
+from station.problems.ocp import MpcSettings
 
 
 def _outcome(index: int, y: float, psi: float, error: str | None = None) -> Outcome:

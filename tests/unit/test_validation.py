@@ -11,9 +11,9 @@ import pytest
 
 from sim_device.actuators import IDEAL_ACTUATORS
 from sim_device.plant import Plant
-from station import validation
 from station.cli import main
-from station.vehicle import load_vehicle
+from station.experiments import validation
+from station.params.vehicle import load_vehicle
 
 HEADER = [*validation.STATE_COLUMNS, "rb_series_1", "rb_series_2", "rb_series_3"]
 HEADER += ["Fl_series", "Fr_series", "alpha"]

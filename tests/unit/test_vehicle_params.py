@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from station.settings import SettingsError
-from station.vehicle import GF_TO_N, available_vehicles, load_vehicle, vehicle_path
+from station.common.settings import SettingsError
+from station.params.vehicle import GF_TO_N, available_vehicles, load_vehicle, vehicle_path
 
 
 def test_both_shipped_vehicles_load_with_their_actuation():

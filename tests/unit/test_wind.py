@@ -80,7 +80,7 @@ def test_scenario_names_parse_and_errors_say_what_was_expected():
 
 
 def test_the_symbolic_mean_field_is_the_plants_mean_field():
-    # station/performance_bound.py optimises against this expression; it must be the same field.
+    # station/problems/flight_bound.py optimises against this expression; it must be the same field.
     import casadi as ca
 
     from sim_device.wind import crosswind_fan, headwind_fan

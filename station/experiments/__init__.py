@@ -1,0 +1,2 @@
+"""Offline experiments on the simulation shells: model validation against recorded
+flights, MPC and PID tuning."""

@@ -1,0 +1,138 @@
+"""The safety supervisor between the controller and the device link: clamp, veto, abort.
+
+Pure and clock-free (times passed in). Every command the controller proposes passes
+`SafetySupervisor.command`: a non-finite or malformed command, or one from a failed solve, is
+vetoed and replaced by a safe command (the previous one for up to `hold_ticks` ticks, then
+neutral: minimum thrust, moving mass centred); every command is clamped to the vehicle's limits.
+`SafetySupervisor.check` says when the flight must be aborted (|y| at the arena's lateral limit,
+altitude out of its band, mocap lost, device link lost) or is over (arena end, floor). Every veto
+and clamp is counted by reason, and the last one is kept in words for the dashboard.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from station.common.lifecycle import SolveStats
+from station.params.vehicle import VehicleParams
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    lateral_limit_m: float = 2.0
+    """The arena rule: abort when |y| reaches it."""
+    arena_length_m: float = 6.0
+    """The flight is over when x reaches it."""
+    altitude_min_m: float = -0.1
+    """Below this the pose is nonsense (under the floor): abort."""
+    altitude_max_m: float = 3.5
+    """The arena's ceiling: abort above it."""
+    floor_m: float = 0.05
+    """At or below this altitude the vehicle has landed: the flight is over."""
+    mocap_timeout_s: float = 0.5
+    link_timeout_s: float = 1.0
+    hold_ticks: int = 3
+    """A vetoed command repeats the previous one this many ticks, then goes neutral."""
+
+    def __post_init__(self) -> None:
+        if not (self.lateral_limit_m > 0 and self.mocap_timeout_s > 0 and self.link_timeout_s > 0):
+            raise ValueError("SafetyLimits: lateral_limit_m, mocap/link timeouts must be > 0")
+        if not self.altitude_min_m < self.floor_m < self.altitude_max_m:
+            raise ValueError("SafetyLimits: need altitude_min_m < floor_m < altitude_max_m")
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What `check` decided: abort (latched), end (the flight is over), or carry on (both "")."""
+
+    abort: str = ""
+    end: str = ""
+    code: str = ""
+    """A short name of the cause (lateral-limit, arena-end, floor, mocap-lost, ...)."""
+
+
+class SafetySupervisor:
+    """See the module docstring; one per flight, called from the control loop's thread."""
+
+    def __init__(self, params: VehicleParams, limits: SafetyLimits | None = None) -> None:
+        self.limits = limits or SafetyLimits()
+        lower, upper = params.input_bounds_si()
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        self.neutral = np.array([self.lower[0], 0.0, 0.0])
+        """Minimum thrust, moving mass centred."""
+        self.vetoes: Counter[str] = Counter()
+        self.clamps = 0
+        self.last_veto = ""
+        self.vetoed = False
+        """Whether the last `command` call vetoed the proposal."""
+        self._previous: np.ndarray | None = None
+        self._held = 0
+
+    def command(self, u: object, stats: SolveStats | None) -> np.ndarray:
+        """The command to send for the controller's proposal `u` (SI) and its solve stats."""
+        reason = ""
+        try:
+            proposal = np.asarray(u, dtype=float).reshape(3)
+        except (TypeError, ValueError):
+            proposal, reason = None, "malformed command"
+        if proposal is not None and not np.all(np.isfinite(proposal)):
+            reason = "non-finite command"
+        elif stats is not None and not stats.success:
+            reason = f"solver failed ({stats.status})"
+        self.vetoed = bool(reason)
+        if reason:
+            self.vetoes[reason.split(" (")[0]] += 1
+            if self._previous is not None and self._held < self.limits.hold_ticks:
+                self._held += 1
+                self.last_veto = f"{reason}: holding the previous command"
+                return self._previous.copy()
+            self.last_veto = f"{reason}: neutral command (minimum thrust, mass centred)"
+            safe = self.neutral.copy()
+        else:
+            self._held = 0
+            safe = np.clip(proposal, self.lower, self.upper)
+            if not np.array_equal(safe, proposal):
+                self.clamps += 1
+        self._previous = safe
+        return safe.copy()
+
+    def check(self, pose_ned: np.ndarray | None, mocap_age_s: float, link_age_s: float) -> Verdict:
+        """Abort or end the flight? pose = [p_ned_m, euler] (None before any mocap)."""
+        lim = self.limits
+        if link_age_s >= lim.link_timeout_s:
+            return Verdict(
+                abort=f"device link lost: nothing received for {link_age_s:.1f} s",
+                code="link-lost",
+            )
+        if pose_ned is None or mocap_age_s >= lim.mocap_timeout_s:
+            age = "never received" if not math.isfinite(mocap_age_s) else f"{mocap_age_s:.2f} s"
+            return Verdict(
+                abort=f"mocap lost: last pose {age} (limit {lim.mocap_timeout_s} s)",
+                code="mocap-lost",
+            )
+        x_m, y_m, altitude_m = float(pose_ned[0]), float(pose_ned[1]), -float(pose_ned[2])
+        if abs(y_m) >= lim.lateral_limit_m:
+            return Verdict(
+                abort=f"lateral limit: |y| = {abs(y_m):.2f} m >= {lim.lateral_limit_m} m",
+                code="lateral-limit",
+            )
+        if not lim.altitude_min_m <= altitude_m <= lim.altitude_max_m:
+            return Verdict(
+                abort=f"altitude {altitude_m:.2f} m outside"
+                f" {lim.altitude_min_m}-{lim.altitude_max_m} m",
+                code="altitude",
+            )
+        if x_m >= lim.arena_length_m:
+            return Verdict(end="arena-end", code="arena-end")
+        if altitude_m <= lim.floor_m:
+            return Verdict(end="floor", code="floor")
+        return Verdict()
+
+    def note_abort(self, reason: str) -> None:
+        self.vetoes["abort"] += 1
+        self.last_veto = reason

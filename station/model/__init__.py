@@ -1,0 +1,2 @@
+"""The controller's model of the vehicle (MODEL.md in CasADi) and the C code generation of
+its functions."""

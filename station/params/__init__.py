@@ -1,0 +1,1 @@
+"""Vehicle parameter sets (data files in `vehicles/`) and their strict loader."""

@@ -1,0 +1,340 @@
+"""The MHE and MPC problems of the paper (§IV), stated once for every back end.
+
+Both back ends (the do-mpc reference and the fast real-time iteration) build their problems from
+the functions here, so they solve the same mathematics: the same RK4 step, the same costs, the same
+bounds. Units: the state is SI (m, rad, m/s, rad/s; see `station.model.dynamics`), inputs SI (N, m,
+m), wind m/s in NED. Every weight below is "per unit² of that SI quantity" unless its name says
+otherwise; the MPC's input-rate weights Qu can be read in gf/mm instead (`weight_units`), see
+MpcSettings.
+
+Conventions shared with do-mpc (so the reference is a faithful do-mpc configuration):
+- MHE window: states x_0..x_N (x_N is the estimate now), inputs u_0..u_{N-1} known (applied),
+  measurements y_1..y_N of the pose of x_1..x_N; arrival cost on x_0 against the previous
+  solution's x_1 and on the wind against the previous estimate. Slots before the first measurement
+  get measurement weight 0 (start-up with fewer than N measurements).
+- MPC: stage cost on x_0..x_{M-1} (x_0 = x̂ is fixed, its term a constant), terminal cost on x_M,
+  input-rate cost on u_k − u_{k−1} for k = 0..M−1 with u_{−1} the controller's previous command.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+
+from station.model.dynamics import NU, NX, VehicleModel
+from station.params.vehicle import GF_TO_N, VehicleParams
+
+Backend = Literal["fast", "dompc"]
+ThrustMode = Literal["paper", "speed", "thrust"]
+TerminalCost = Literal["stage", "lqr", "lqr-longitudinal"]
+WeightUnits = Literal["si", "gf-mm"]
+PoseWeightUnits = Literal["si", "milli"]
+
+BOUNDED_STATES = (6, 7, 8, 3, 4, 5)
+"""Indices of the bounded states: forward, lateral, vertical speed and the three Euler angles."""
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """How a problem is solved (not what is solved)."""
+
+    backend: Backend = "fast"
+    codegen: bool = True
+    """fast back end: compile the stage functions to C (cached); False uses CasADi's VM."""
+    sqp_iterations: int = 1
+    """fast back end: Gauss-Newton SQP iterations per tick (1 = real-time iteration)."""
+    cold_start_iterations: int = 10
+    """fast back end: SQP iterations (line search) on a cold start, where there is no previous
+    solution to warm-start from (the first tick, after a failure or a restart)."""
+    qp_max_iter: int = 50
+    """fast back end: HPIPM interior-point iterations per QP."""
+    soft_bound_l1: float = 1000.0
+    """fast back end: exact (L1) penalty on state-bound violations, per unit of violation."""
+    soft_bound_l2: float = 1e6
+    """fast back end: quadratic penalty on state-bound violations, per unit² (the MHE's only
+    penalty: a bound the poses contradict is then exceeded by about multiplier / 2e6, e.g.
+    0.03 m/s for the speed bound in a tailwind)."""
+    ipopt_max_iter: int = 3000
+    """reference back end: IPOPT iteration limit (IPOPT's default)."""
+    ipopt_tol: float = 1e-8
+    """reference back end: IPOPT's convergence tolerance (IPOPT's default)."""
+
+
+@dataclass(frozen=True)
+class MheSettings:
+    """Moving-horizon estimator of state and wind (paper §IV); defaults are the paper's."""
+
+    horizon: int = 20
+    dt_s: float = 0.025
+    rk4_substeps: int = 1
+    arrival_state_weight: float = 10.0
+    """Px = this·1₁₂, per unit² of the SI state (m², rad², (m/s)², (rad/s)²)."""
+    wind_prior_weight: float = 50.0
+    """Pw = this·1₃, per (m/s)² of wind."""
+    pose_weight: float = 5.0
+    """Pu = this·1₆ on the mocap pose residual, per unit² in `pose_weight_units`."""
+    pose_weight_units: PoseWeightUnits = "milli"
+    """"milli": Pu per mm² of position and per mrad² of attitude, i.e. 5e6 per m² and rad²
+    (a 1 m/s wind is recovered to 0.1 m/s in about 1.3 s); "si": per m² and rad², read
+    literally (the wind prior Pw = 50 then outweighs the pose by orders of magnitude: a
+    crosswind takes about 4 s, an along-track wind is not recovered at all)."""
+    initial_wind_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    saturate_aero: bool = False
+    """Use the controller model's α/β saturation. Off for the estimator: beyond the fits'
+    range the saturated model has no sensitivity to the wind (a strong crosswind would be
+    unobservable) and its kinks (fmin/fmax) stall IPOPT (3000 iterations, measured)."""
+    bound_speed: bool = False
+    """Apply the paper's speed bounds (0 ≤ v_x ≤ 1.5, |v_y|, |v_z| ≤ 1.5) in the estimator too.
+    Off by default: v_b is ground-relative, so a tailwind over 0.5 m/s at 1 m/s airspeed
+    takes the truth past 1.5 m/s and a bounded estimator then misreads the wind (measured:
+    0.45 m/s error). The attitude bounds (|e| ≤ 90°) always apply."""
+    pose_gate_m: float = 0.5
+    """A pose whose position jumps more than this from the last accepted one is a glitch."""
+    pose_gate_rad: float = 0.5
+    """Same for any Euler angle."""
+    solver: SolverSettings = SolverSettings()
+
+
+@dataclass(frozen=True)
+class MpcSettings:
+    """Model predictive controller (paper §IV); defaults are the paper's numbers, SI units."""
+
+    horizon: int = 20
+    dt_s: float = 0.025
+    rk4_substeps: int = 1
+    state_weights: tuple[float, ...] = (0, 10, 10, 0, 0, 100, 0, 0, 0, 5, 5, 5)
+    """Qx diagonal, per unit² of the SI state (m², rad², (m/s)², (rad/s)²)."""
+    input_rate_weights: tuple[float, float, float] = (200.0, 300.0, 300.0)
+    """Qu diagonal on u_k − u_{k−1}, per unit² of the inputs in `weight_units`."""
+    weight_units: WeightUnits = "si"
+    """"si": Qu per N² and m² (free to act); "gf-mm": per gf² and mm² (freezes the controller:
+    measured in the model loop from 0.5 m / 10° off the line, |δ| stays under 1.5 mm and the
+    cost is 4.3× the SI controller's; tests/unit/test_mpc.py)."""
+    altitude_m: float = 1.5
+    """x_des: p_z = −altitude_m (NED), p_y = 0, ψ = 0, ω = 0."""
+    saturate_aero: bool = True
+    """Saturate α/β to the fits' range in the prediction model (station.model.dynamics's
+    default)."""
+    thrust_mode: ThrustMode = "speed"
+    """"paper": the cost as written (nothing rewards thrust); "speed": add a reference on the
+    forward speed; "thrust": add a reference on the thrust. Measured in the model loop (8 s,
+    no wind, from 0.5 m / 10° off the line): "paper" lets F sink to a mean of 4.1 gf and the
+    blimp slows to 0.24 m/s; "speed" keeps 9.5 gf and 0.96 m/s; "thrust" keeps 9.9 gf but
+    climbs 1.1 m (nothing then trades thrust against altitude)."""
+    forward_speed_ref_mps: float = 1.0
+    forward_speed_weight: float = 10.0
+    """thrust_mode "speed": weight per (m/s)² on v_x − forward_speed_ref_mps."""
+    thrust_ref_gf: float = 10.0
+    thrust_weight: float = 1000.0
+    """thrust_mode "thrust": weight per N² on F − thrust_ref_gf."""
+    mass_rate_weight: float = 0.0
+    """Added to Qu on the moving-mass inputs (per m² of u_k − u_{k−1}): a soft model of the
+    mass's rate limit, which the prediction model does not have. The mass moves at most
+    100 mm/s (2.5 mm per sample); with Qu = 300 per m² alone a 45 mm jump costs 0.6, so the plan
+    slams the mass across its range in one sample and the winch needs 0.45 s to follow
+    (measured: ±45 mm commands flipping every few samples). 0 = the paper; `LQR_PRESET` 3e4
+    (lockstep, seeds 0-4, with the LQR terminal cost: headwind-1.0 mean cost 3861 → 1630,
+    crosswind-1.0 mean final y 0.43 → 0.36 m; with the "stage" terminal cost it did not help)."""
+    terminal_cost: TerminalCost = "stage"
+    """Cost on the last predicted state x_M. "stage": Qx on x_M − x_des (the paper; do-mpc's
+    usual mterm). "lqr": the infinite-horizon cost-to-go of the same stage cost around steady
+    level flight (station.problems.terminal: trim and discrete Riccati equation), so the 0.5 s
+    horizon sees the slow altitude and lateral modes: it holds altitude (lockstep, calm: 1.5 m
+    → 0.9 m with "stage", 1.28-1.51 m with "lqr") but trades heading for lateral offset as an
+    infinite horizon does (ψ up to ≈ 0.3 rad per metre of offset). "lqr-longitudinal": the
+    cost-to-go of the longitudinal subsystem (p_z, θ, v_x, v_z, ω_y with F, δx) and Qx on the
+    lateral states (measured: holds altitude, but in the headwind jet the heading diverges)."""
+    trim_input_weights: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Weights (SI, per N², m²) on u − u_trim, u_trim = the inputs of steady level flight at
+    `forward_speed_ref_mps` (station.problems.terminal.trim: F ≈ 9.6 gf, δx ≈ 14 mm, δy = 0). 0 =
+    the paper. (Measured with the "stage" terminal cost, up to (2000, 3000, 0): the calm flight
+    still sinks below 1.1 m.)"""
+    terminal_scale: float = 1.0
+    """The terminal weight (either kind) is multiplied by this (1 = as stated)."""
+    input_delay_s: float = 0.0
+    """Delay compensation: the plan starts from x̂ predicted this far ahead with the commands
+    already sent (the actuators' first-order lags, ≈ 0.1 s on the vehicle, act like a delay of
+    their time constant). 0 = the paper (the plan starts at x̂). Rounded to whole samples.
+    Measured (lockstep, crosswind-1.0, seeds 0-2, "stage" terminal cost) with 0.1 s: max |ψ|
+    8.3-9.7° → 5.7-7.6°; but the 60 s bench flight then reaches the floor at 42 s."""
+    solver: SolverSettings = SolverSettings()
+
+
+def state_bounds(params: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper bounds of the `BOUNDED_STATES` (paper: v_b ∈ [0, 1.5], |e| ≤ 90°)."""
+    lim = params.limits
+    lo_v, hi_v = lim.forward_speed_range_mps
+    s, e = lim.lateral_speed_limit_mps, lim.euler_limit_rad
+    return np.array([lo_v, -s, -s, -e, -e, -e]), np.array([hi_v, s, s, e, e, e])
+
+
+def mhe_state_bounds(params: VehicleParams, settings: MheSettings) -> tuple[np.ndarray, np.ndarray]:
+    """The MHE's bounds of the `BOUNDED_STATES`: the attitude always, the speeds if asked."""
+    lb, ub = state_bounds(params)
+    if not settings.bound_speed:
+        lb[:3], ub[:3] = -np.inf, np.inf
+    return lb, ub
+
+
+def input_rate_weights_si(settings: MpcSettings, params: VehicleParams) -> np.ndarray:
+    """Qu in SI (per N², m²), from the settings' units."""
+    q = np.array(settings.input_rate_weights, dtype=float)
+    extra = np.zeros(3)
+    extra[[1, 2] if params.arm is not None else [2]] = settings.mass_rate_weight
+    if settings.weight_units == "si":
+        return q + extra
+    force_per_unit = GF_TO_N
+    if params.arm is not None:
+        scale = np.array([force_per_unit, 1e-3, 1e-3])
+    else:
+        scale = np.array([force_per_unit, force_per_unit, 1e-3])
+    return q / scale**2 + extra
+
+
+LQR_PRESET = {
+    "terminal_cost": "lqr",
+    "input_delay_s": 0.1,
+    "mass_rate_weight": 3e4,
+}
+"""The altitude-holding MPC (pair `mhe-mpc-fast-lqr`): the paper's weights plus the LQR
+cost-to-go, delay compensation for the actuators' lag and a soft rate limit on the mass."""
+
+
+def lqr_mpc_settings(**overrides) -> MpcSettings:
+    """`LQR_PRESET` (and `overrides`) on top of the defaults."""
+    return MpcSettings(**{**LQR_PRESET, **overrides})
+
+
+def paper_mpc_settings(**overrides) -> MpcSettings:
+    """The paper's MPC as written (with a thrust-keeping choice): Qx on the last state, no
+    delay compensation, no actuator-rate term; `overrides` as for MpcSettings."""
+    base = {"terminal_cost": "stage", "input_delay_s": 0.0, "mass_rate_weight": 0.0}
+    return MpcSettings(**{**base, **overrides})
+
+
+def mhe_pose_weights(settings: MheSettings) -> np.ndarray:
+    """Pu (6,) in SI (per m², rad²), from the settings' units."""
+    scale = 1e6 if settings.pose_weight_units == "milli" else 1.0
+    return np.full(6, settings.pose_weight * scale)
+
+
+def mpc_reference(settings: MpcSettings) -> np.ndarray:
+    x_des = np.zeros(NX)
+    x_des[2] = -settings.altitude_m
+    x_des[6] = settings.forward_speed_ref_mps
+    return x_des
+
+
+def mpc_state_weights(settings: MpcSettings) -> np.ndarray:
+    q = np.array(settings.state_weights, dtype=float)
+    if q.shape != (NX,):
+        raise ValueError(f"state_weights needs {NX} entries, got {q.size}")
+    if settings.thrust_mode == "speed":
+        q = q.copy()
+        q[6] += settings.forward_speed_weight
+    return q
+
+
+def mpc_stage_cost(
+    x: ca.SX, u: ca.SX, u_prev: ca.SX, settings: MpcSettings, params: VehicleParams
+) -> ca.SX:
+    """‖x − x_des‖²_Qx + ‖u − u_prev‖²_Qu (+ the thrust-keeping term of `thrust_mode`)."""
+    dx = x - ca.DM(mpc_reference(settings))
+    du = u - u_prev
+    cost = ca.dot(ca.DM(mpc_state_weights(settings)) * dx, dx)
+    cost += ca.dot(ca.DM(input_rate_weights_si(settings, params)) * du, du)
+    return cost + mpc_input_cost(u, settings, params)
+
+
+def mpc_input_weights(
+    settings: MpcSettings, params: VehicleParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """(w (3,), u_ref (3,)) of the input cost Σ w_i (u_i − u_ref,i)²: thrust mode "thrust"
+    and `trim_input_weights` (one quadratic; the reference is their weighted mean)."""
+    w = np.zeros(NU)
+    wu = np.zeros(NU)  # Σ w·ref
+    if settings.thrust_mode == "thrust":
+        w[0] += settings.thrust_weight
+        wu[0] += settings.thrust_weight * settings.thrust_ref_gf * GF_TO_N
+    w_trim = np.asarray(settings.trim_input_weights, dtype=float)
+    if np.any(w_trim):
+        from station.problems.terminal import trim
+
+        _, u_trim = trim(
+            params, settings.forward_speed_ref_mps, settings.altitude_m, settings.saturate_aero
+        )
+        w += w_trim
+        wu += w_trim * u_trim
+    u_ref = np.divide(wu, w, out=np.zeros(NU), where=w > 0)
+    return w, u_ref
+
+
+def mpc_input_cost(u: ca.SX, settings: MpcSettings, params: VehicleParams) -> ca.SX:
+    """The cost on u itself (not its rate), from `mpc_input_weights`."""
+    w, u_ref = mpc_input_weights(settings, params)
+    du = u - ca.DM(u_ref)
+    return ca.dot(ca.DM(w) * du, du)
+
+
+def mpc_state_cost(x: ca.SX, settings: MpcSettings) -> ca.SX:
+    """‖x − x_des‖²_Qx (the state part of the stage cost)."""
+    dx = x - ca.DM(mpc_reference(settings))
+    return ca.dot(ca.DM(mpc_state_weights(settings)) * dx, dx)
+
+
+def mpc_terminal_weight(
+    settings: MpcSettings, params: VehicleParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """(P (12×12), x_ref (12,)): the terminal cost is (x_M − x_ref)ᵀ P (x_M − x_ref)."""
+    q = mpc_state_weights(settings)
+    if settings.terminal_cost == "stage":
+        return settings.terminal_scale * np.diag(q), mpc_reference(settings)
+    from station.problems.terminal import (
+        LONGITUDINAL_INPUTS,
+        LONGITUDINAL_STATES,
+        lqr_terminal_weight,
+        trim,
+    )
+
+    x_trim, u_trim = trim(
+        params, settings.forward_speed_ref_mps, settings.altitude_m, settings.saturate_aero
+    )
+    step = discrete_step(
+        params, settings.dt_s, settings.rk4_substeps, saturate=settings.saturate_aero
+    )
+    rate = input_rate_weights_si(settings, params)
+    if settings.terminal_cost == "lqr":
+        p = lqr_terminal_weight(step, x_trim, u_trim, q, rate)
+    else:
+        if params.arm is None:
+            raise ValueError("terminal_cost 'lqr-longitudinal' needs the arm vehicle's inputs")
+        p = lqr_terminal_weight(
+            step, x_trim, u_trim, q, rate, LONGITUDINAL_STATES, LONGITUDINAL_INPUTS
+        )
+        lateral = [i for i in range(NX) if i not in LONGITUDINAL_STATES]
+        p[lateral, lateral] = q[lateral]  # the paper's Qx on the lateral states (diagonal)
+    return settings.terminal_scale * p, x_trim
+
+
+def mpc_terminal_cost(x: ca.SX, settings: MpcSettings, params: VehicleParams) -> ca.SX:
+    """The cost on x_M, from `mpc_terminal_weight`."""
+    p, x_ref = mpc_terminal_weight(settings, params)
+    dx = x - ca.DM(x_ref)
+    return ca.dot(dx, ca.mtimes(ca.DM(p), dx))
+
+
+def discrete_step(
+    params: VehicleParams, dt_s: float, substeps: int, *, saturate: bool = True
+) -> ca.Function:
+    """The controller's and the estimator's model: F(x, u, w), RK4 over one sample."""
+    return VehicleModel(params, saturate=saturate).discrete(dt_s, substeps)
+
+
+def initial_state_from_pose(pose: np.ndarray) -> np.ndarray:
+    """A first guess from one pose: at rest. The arrival cost lets the MHE correct it."""
+    x = np.zeros(NX)
+    x[:6] = pose
+    return x

@@ -1,0 +1,98 @@
+"""The MPC's trim (steady level flight) and its LQR terminal cost (cost-to-go past the horizon).
+
+Why: the paper's horizon is 0.5 s, shorter than the vehicle's slow modes (pitch/altitude and
+heading/lateral offset take seconds), so the MPC with the stage weight Qx on the last state is
+myopic: it buys forward speed with altitude it never sees coming back (measured: 1.5 → 1.0 m in
+5 s of calm flight). A terminal cost equal to the infinite-horizon cost-to-go of the same stage
+cost near trim removes the myopia without lengthening the horizon (so without extra solve time).
+
+- Trim: level flight (ż = 0) at the body forward speed `forward_speed_ref_mps`, at the
+  reference altitude, ψ = 0, no wind, δy = 0, no rotation; unknowns θ, v_z, F, δx, solved from
+  v̇_x = v̇_z = ω̇_y = 0 on the controller's model (Newton, CasADi rootfinder).
+- Cost-to-go: the paper's stage cost ‖x − x_des‖²_Qx + ‖Δu‖²_Qu is an LQR problem for the
+  linearised step with the input in force as a state: z = [x without p_x, u_{k−1}], input Δu.
+  The discrete Riccati equation gives V(z) = zᵀ P z. The terminal cost is V minimised over the
+  input in force (the Schur complement P_xx − P_xu P_uu⁻¹ P_ux), so it depends on x_M only and
+  both back ends state it the same way (do-mpc's terminal term takes no input).
+  p_x is dropped: nothing depends on it and it is not weighted (an undetectable integrator).
+
+What it changes, measured on the plant (lockstep, `rgblimp compare`, seeds 0-4; pair
+`mhe-mpc-fast-lqr` = this plus delay compensation and the mass-rate weight, station.problems.ocp):
+calm: altitude 1.28-1.51 m instead of sinking to 0.92 m, cost 37 instead of 468 (PID 102).
+Crosswind: the paper's weights, seen to the end, trade heading for offset (ψ up to about
+0.3 rad per metre of y): final y 0.36 m mean instead of 0.73 m, but max |ψ| 26° instead of 8°;
+and holding 1.5 m puts the vehicle in the fan jet's core (peak 1.18 m/s, ∫|w|dt 1.22 m) where
+the paper form, sunk to 1.1-1.2 m, met 0.87 m/s (0.77 m).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+from scipy.linalg import solve_discrete_are
+
+from station.model.dynamics import NU, NW, NX, VehicleModel
+from station.params.vehicle import GF_TO_N, VehicleParams
+
+_DETECTABILITY_EPS = 1e-6
+"""Added to the unweighted states' LQR weights so the Riccati equation is well posed."""
+
+
+def trim(params: VehicleParams, speed_mps: float, altitude_m: float, saturate: bool = True):
+    """(x_trim (12,), u_trim (3,)): steady level flight at body forward speed `speed_mps`."""
+    model = VehicleModel(params, saturate=saturate)
+    z = ca.SX.sym("z", 4)  # θ, v_z, F, δx
+    x = ca.vertcat(0, 0, -altitude_m, 0, z[0], 0, speed_mps, 0, z[1], 0, 0, 0)
+    u = ca.vertcat(z[2], z[3], 0)
+    xdot = model.derivatives(x, u, ca.DM.zeros(NW))
+    residual = ca.vertcat(xdot[6], xdot[8], xdot[10], xdot[2])
+    solve = ca.rootfinder("trim", "newton", ca.Function("r", [z], [residual]))
+    guess = np.array([0.0, 0.0, 10.0 * GF_TO_N, 0.0])
+    sol = np.asarray(solve(guess)).ravel()
+    if not np.all(np.isfinite(sol)):
+        raise ValueError("trim: no steady level flight found")
+    x_trim = np.asarray(ca.Function("x", [z], [x])(sol)).ravel()
+    return x_trim, np.array([sol[2], sol[3], 0.0])
+
+
+ALL_STATES = tuple(range(1, NX))
+"""Every state but p_x."""
+LONGITUDINAL_STATES = (2, 4, 6, 8, 10)
+"""p_z, θ, v_x, v_z, ω_y: decoupled from the lateral ones at (symmetric) trim."""
+LONGITUDINAL_INPUTS = (0, 1)
+"""F, δx (the arm vehicle's; δy drives the lateral motion)."""
+
+
+def lqr_terminal_weight(
+    step: ca.Function,
+    x_trim: np.ndarray,
+    u_trim: np.ndarray,
+    state_weights: np.ndarray,
+    input_rate_weights_si: np.ndarray,
+    states: tuple[int, ...] = ALL_STATES,
+    inputs: tuple[int, ...] = tuple(range(NU)),
+) -> np.ndarray:
+    """P (12×12): the terminal weight on x_M − x_trim (see the module docstring).
+
+    `states`/`inputs` pick a subsystem (e.g. the longitudinal one); the other states get no
+    terminal weight here (the caller adds the stage weight on them).
+    """
+    x, u = ca.SX.sym("x", NX), ca.SX.sym("u", NU)
+    xn = step(x, u, ca.DM.zeros(NW))
+    jac = ca.Function("trim_jacobians", [x, u], [ca.jacobian(xn, x), ca.jacobian(xn, u)])
+    a_full, b_full = (np.asarray(m) for m in jac(x_trim, u_trim))
+    keep, cols = np.array(states), np.array(inputs)
+    a, b = a_full[np.ix_(keep, keep)], b_full[np.ix_(keep, cols)]
+    n, nu = keep.size, cols.size
+    # z = [x, u_prev], input Δu: x⁺ = A x + B (u_prev + Δu), u_prev⁺ = u_prev + Δu.
+    a_aug = np.block([[a, b], [np.zeros((nu, n)), np.eye(nu)]])
+    b_aug = np.vstack([b, np.eye(nu)])
+    q_aug = np.diag(np.r_[np.asarray(state_weights, float)[keep], np.zeros(nu)])
+    q_aug += _DETECTABILITY_EPS * np.eye(n + nu)
+    r = np.diag(np.asarray(input_rate_weights_si, float)[cols])
+    p_aug = solve_discrete_are(a_aug, b_aug, q_aug, r)
+    p_xx, p_xu, p_uu = p_aug[:n, :n], p_aug[:n, n:], p_aug[n:, n:]
+    p_red = p_xx - p_xu @ np.linalg.solve(p_uu, p_xu.T)
+    p = np.zeros((NX, NX))
+    p[np.ix_(keep, keep)] = 0.5 * (p_red + p_red.T)
+    return p

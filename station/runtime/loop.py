@@ -1,0 +1,556 @@
+"""The real-time shell: the station's estimator and controller flying a device on the wall clock.
+
+DESIGN.md example 1's second shell (station/simulation/lockstep.py is the first): the same Estimator
+and Controller objects (station/flight/catalogue.py), here driven by a 40 Hz control tick on the
+monotonic clock.
+
+Threads (every one named):
+    * "station-loop" (this module): everything below. Per tick it drains the device link
+      (decoding in DeviceSession, acks, reboots), the mocap stream and the ground-truth link
+      (station/runtime/pose_sources.py),
+      applies queued operator intents, updates readiness and the flight state machine
+      (station/runtime/flight_state.py), runs estimator -> controller -> safety supervisor
+      (station/flight/safety.py) -> Setpoint while FLYING, sends the 10 Hz heartbeat, writes every
+      sample to the flight log (station/runtime/flight_log.py) and publishes a new snapshot
+      (station/runtime/snapshot.py).
+    * the links' receive threads: only enqueue datagrams (comms).
+    * "station-build": sets up a newly chosen controller pair (solver build) off the loop.
+    * callers (dashboard, CLI, tests): `submit(intent)` and `snapshot()` only.
+
+The flight (paper §V, as in the lockstep runner): once released, the estimator runs from the
+first tick, the take-off thrust is held for `takeoff_s`, then the controller commands. The flight
+ends at the arena's end, on the floor or after `max_flight_s`; the safety supervisor aborts it at
+|y| ≥ 2 m, out of the altitude band, when mocap or the device link is lost.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import threading
+import time
+from collections import Counter, deque
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from firmware_protocol.messages import (
+    Abort,
+    Arm,
+    Disarm,
+    Heartbeat,
+    Identity,
+    Release,
+    ResetAbort,
+    Setpoint,
+    Telemetry,
+)
+from station.common.lifecycle import SolveStats
+from station.flight.catalogue import make_pair
+from station.flight.safety import SafetyLimits, SafetySupervisor
+from station.params.vehicle import GF_TO_N, VehicleParams, arm_command_si, arm_command_wire
+from station.runtime.device_session import DeviceSession
+from station.runtime.flight_log import FlightLog
+from station.runtime.flight_state import (
+    FlightState,
+    FlightStateMachine,
+    Intent,
+    IntentKind,
+    RateWindow,
+)
+from station.runtime.pose_sources import PoseSources, with_mocap_band
+from station.runtime.snapshot import SnapshotBox, StationSnapshot
+
+CONTROLLER_ALIASES = {"mhe-mpc": "mhe-mpc-fast"}
+CONTROLLER_CHOICES = ("mhe-mpc", "pid", "open-loop", "mhe-mpc-fast", "mhe-mpc-dompc")
+RECENT_EVENTS = 12
+ESTIMATOR_RESET_AFTER = 8
+"""Consecutive failed estimator steps (0.2 s at 40 Hz) after which it is restarted."""
+
+
+@dataclass(frozen=True)
+class StationConfig:
+    device_uri: str
+    mocap_uri: str
+    key: bytes | None
+    truth_uri: str | None = None
+    controller: str = "pid"
+    log_path: str | None = None
+    control_period_s: float = 0.025
+    heartbeat_period_s: float = 0.1
+    takeoff_s: float = 1.0
+    takeoff_thrust_gf: float = 10.0
+    setpoint_valid_ms: int = 100
+    max_flight_s: float | None = None
+    auto_fly: bool = False
+    """Arm as soon as READY and release as soon as ARMED (`rgblimp fly` without --manual)."""
+    limits: SafetyLimits = field(default_factory=SafetyLimits)
+
+
+@dataclass(frozen=True)
+class FlightSample:
+    """One control tick of a released flight, for the flight's report and metrics."""
+
+    t_s: float
+    """Since the release."""
+    x: np.ndarray
+    """(12,) SI, NED: pose as measured by mocap, rates and velocities as estimated."""
+    u: np.ndarray
+    controlled: bool
+
+
+def controller_pair_name(name: str) -> str:
+    return CONTROLLER_ALIASES.get(name, name)
+
+
+def _fresh(obj: Any) -> None:
+    """Forget a previous flight: `reset()` where the object has one, else `setup()` again."""
+    reset = getattr(obj, "reset", None)
+    (reset or obj.setup)()
+
+
+class StationRuntime:
+    """See the module docstring. `start()`, then `submit`/`snapshot` from any thread, `stop()`."""
+
+    def __init__(self, config: StationConfig, params: VehicleParams) -> None:
+        self.config = config
+        self.params = params
+        self.machine = FlightStateMachine()
+        self.machine.mode = config.controller
+        self.safety = SafetySupervisor(params, config.limits)
+        self._box = SnapshotBox()
+        self._intents: queue.SimpleQueue[Intent] = queue.SimpleQueue()
+        self._stop = threading.Event()
+        self.finished = threading.Event()
+        """Set when a released flight has ended or been aborted, or the loop has stopped."""
+        self._thread: threading.Thread | None = None
+        self.error: BaseException | None = None
+        self.session: DeviceSession | None = None
+        self.sources: PoseSources | None = None
+        self.log: FlightLog | None = None
+        self.pair = make_pair(controller_pair_name(config.controller), params)
+        self._building: tuple[str, threading.Thread, list] | None = None
+        self.counters: Counter[str] = Counter()
+        self.jitter_ms: deque[float] = deque(maxlen=20_000)
+        self.track: list[FlightSample] = []
+        self.exit_reason = ""
+        self.loop_cpu_s = 0.0
+        self.loop_wall_s = 0.0
+        self.process_cpu_s = 0.0
+        self._t0 = time.monotonic()
+        self._recent: deque[str] = deque(maxlen=RECENT_EVENTS)
+
+    # -- public ----------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Set up the controller pair and open every link (errors raise here), start the loop."""
+        for part in self.pair:
+            part.setup()
+        c = self.config
+        try:
+            self.session = DeviceSession(c.device_uri, c.key)
+            self.sources = PoseSources(c.mocap_uri, c.truth_uri, self._write)
+            # Readiness judges the mocap rate against what this source streams (Motive: 120+ Hz).
+            m = self.machine
+            m.bands = with_mocap_band(m.bands, self.sources.mocap_rate_hz)
+            self.log = FlightLog(c.log_path) if c.log_path else None
+        except BaseException:
+            self._close_all()
+            raise
+        self._thread = threading.Thread(target=self._run, name="station-loop", daemon=True)
+        self._thread.start()
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def submit(self, intent: Intent) -> None:
+        """Queue an operator intent (any thread; applied on the loop's next tick)."""
+        self._intents.put(intent)
+
+    def snapshot(self) -> StationSnapshot:
+        return self._box.get()
+
+    def stop(self, timeout: float = 5.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+        self._close_all()
+
+    def tick_stats(self) -> dict[str, float]:
+        """Tick lateness percentiles (ms); CPU % of one core of the loop thread and of the whole
+        station process (dashboard included when it runs in the process)."""
+        late = sorted(self.jitter_ms)
+
+        def pct(q: float) -> float:
+            return late[min(len(late) - 1, int(q * len(late)))] if late else math.nan
+
+        wall = self.loop_wall_s or math.nan
+        return {
+            "ticks": len(late),
+            "late_p50_ms": pct(0.5),
+            "late_p99_ms": pct(0.99),
+            "late_max_ms": late[-1] if late else math.nan,
+            "overruns": self.counters["tick overruns"],
+            "loop_cpu_percent": 100 * self.loop_cpu_s / wall,
+            "process_cpu_percent": 100 * self.process_cpu_s / wall,
+        }
+
+    # -- the loop --------------------------------------------------------------------------------
+    def _run(self) -> None:
+        try:
+            self._loop()
+        except BaseException as exc:  # recorded and shown; the finally below makes it safe
+            self.error = exc
+            self._event(f"station loop crashed: {type(exc).__name__}: {exc}")
+        finally:
+            self._leave()
+            self.finished.set()
+
+    def _loop(self) -> None:
+        c = self.config
+        self._t0 = time.monotonic()
+        cpu0, process0 = time.thread_time(), time.process_time()
+        self._input = self.sources.input
+        self._rates = {n: RateWindow() for n in ("device heartbeat", "telemetry")}
+        self._rates["mocap"] = self.sources.rate
+        self._telemetry: Telemetry | None = None
+        self._estimate = None
+        self._command: np.ndarray | None = None
+        self._applied_prev: np.ndarray | None = None
+        self._estimator_failing = 0
+        self._released_at: float | None = None
+        self._notice = ""
+        self._solver: dict[str, Any] = {}
+        self._link_dict: dict[str, Any] = {}
+        self._events_seen = 0
+        self._auto_armed = False
+        self._last_abort_send = -math.inf
+        next_tick = next_heartbeat = time.monotonic()
+        while not self._stop.is_set():
+            delay = next_tick - time.monotonic()
+            if delay > 0 and self._stop.wait(delay):
+                break
+            now = time.monotonic()
+            self.jitter_ms.append((now - next_tick) * 1000)
+            next_tick += c.control_period_s
+            if now > next_tick:  # a whole period late: skip the missed ticks, count them
+                self.counters["tick overruns"] += 1
+                next_tick = now + c.control_period_s
+            if now >= next_heartbeat:
+                self.session.heartbeat(now)
+                next_heartbeat += c.heartbeat_period_s
+                if now > next_heartbeat:
+                    next_heartbeat = now + c.heartbeat_period_s
+            self._tick(now)
+            self.loop_cpu_s = time.thread_time() - cpu0
+            self.process_cpu_s = time.process_time() - process0
+            self.loop_wall_s = time.monotonic() - self._t0
+
+    def _tick(self, now: float) -> None:
+        t = now - self._t0
+        self._receive_device(now, t)
+        pose = self.sources.read_mocap(t)
+        self.sources.read_truth()
+        self._check_build()
+        while True:
+            try:
+                intent = self._intents.get_nowait()
+            except queue.Empty:
+                break
+            self._apply(intent, now, t)
+        link_age = math.inf if self.session.last_rx_s is None else now - self.session.last_rx_s
+        rates = {name: w.rate_hz(now) for name, w in self._rates.items()}
+        self.machine.on_rates(rates, link_age, t)
+        self._fly(now, t, pose, link_age)
+        if self.machine.state is FlightState.ABORTED:
+            self._keep_device_aborted(now)
+        for outcome in self.session.retry(now):
+            self._notice = outcome.detail
+            self._event(outcome.detail)
+        self._publish(now, t, rates)
+        if self.log is not None:
+            self.log.flush()
+
+    # -- inputs ----------------------------------------------------------------------------------
+    def _receive_device(self, now: float, t: float) -> None:
+        frames, outcomes = self.session.receive(now)
+        for frame in frames:
+            m = frame.message
+            if isinstance(m, Telemetry):
+                self._rates["telemetry"].add(now)
+                self._telemetry = m
+                self.machine.on_device_state(m.state, t)
+            elif isinstance(m, Heartbeat):
+                self._rates["device heartbeat"].add(now)
+            elif isinstance(m, Identity):
+                self.machine.on_identity(m.boot_id, t)
+            if self.log is not None:
+                self._write("/telemetry", {"t_s": t, "type": type(m).__name__, **asdict(m)})
+        for outcome in outcomes:
+            if not outcome.accepted:
+                self._notice = outcome.detail
+            self._event(outcome.detail)
+
+    # -- intents and the flight ------------------------------------------------------------------
+    def _apply(self, intent: Intent, now: float, t: float) -> None:
+        if intent.kind is IntentKind.ARM and self._building is not None:
+            self._refuse(f"arm refused: controller {self._building[0]} is still being set up")
+            return
+        decision = self.machine.apply_intent(intent, t)
+        if not decision.accepted:
+            self._notice = decision.reason
+            return
+        kind = intent.kind
+        if kind is IntentKind.ARM:
+            self.session.command(Arm(), now)
+        elif kind is IntentKind.RELEASE:
+            self.session.command(Release(), now)
+        elif kind is IntentKind.ABORT:
+            self.session.command(Abort(), now)
+            self._last_abort_send = now
+        elif kind is IntentKind.RESET_ABORT:
+            self.session.cancel(Abort)
+            self.session.command(ResetAbort(), now)
+            self._released_at = None
+            self.finished.clear()
+        elif kind is IntentKind.MODE and intent.value != self.config.controller:
+            self._start_build(intent.value)
+
+    def _refuse(self, reason: str) -> None:
+        self._notice = reason
+        self._event(reason)
+
+    def _start_build(self, name: str) -> None:
+        result: list = []
+
+        def build() -> None:
+            try:
+                pair = make_pair(controller_pair_name(name), self.params)
+                for part in pair:
+                    part.setup()
+                result.append(pair)
+            except Exception as exc:  # shown to the operator; the old pair stays in force
+                result.append(exc)
+
+        thread = threading.Thread(target=build, name="station-build", daemon=True)
+        self._building = (name, thread, result)
+        thread.start()
+
+    def _check_build(self) -> None:
+        if self._building is None or self._building[1].is_alive():
+            return
+        name, _, result = self._building
+        self._building = None
+        if result and not isinstance(result[0], BaseException):
+            self.pair = result[0]
+            self.config = replace(self.config, controller=name)
+            self._event(f"controller {name} in force")
+        else:
+            self._refuse(f"controller {name} could not be set up: {result[:1]}")
+
+    def _fly(self, now: float, t: float, pose: np.ndarray | None, link_age: float) -> None:
+        c, m = self.config, self.machine
+        if c.auto_fly and m.state is FlightState.READY and not self._auto_armed:
+            self._auto_armed = True
+            self.submit(Intent(IntentKind.ARM))
+        state = m.state
+        if (
+            state is FlightState.ARMED
+            and c.auto_fly
+            and self._released_at is None
+            and not self.session.has_pending(Release)
+        ):
+            self.submit(Intent(IntentKind.RELEASE))
+            self._released_at = -1.0  # asked; the device's RELEASED starts the clock
+        if state not in (FlightState.ARMED, FlightState.FLYING):
+            return
+        mocap_age = self._input.age_s(now)
+        verdict = self.safety.check(self._input.pose_ned, mocap_age, link_age)
+        if verdict.abort:
+            self.safety.note_abort(verdict.abort)
+            self.exit_reason = verdict.code
+            m.abort(verdict.abort, t)
+            self.session.command(Abort(), now)
+            self._last_abort_send = now
+            return
+        takeoff = np.array([c.takeoff_thrust_gf * GF_TO_N, 0.0, 0.0])
+        if state is FlightState.ARMED:
+            self._send_setpoint(takeoff, {"t_s": t, "phase": "armed"})
+            return
+        if self._released_at is None or self._released_at < 0:
+            self._released_at = now
+            self._applied_prev = None
+            for part in self.pair:
+                _fresh(part)
+        t_flight = now - self._released_at
+        if verdict.end or (c.max_flight_s is not None and t_flight >= c.max_flight_s):
+            self.exit_reason = verdict.end or "time-limit"
+            m.end_flight(self.exit_reason, t)
+            self.session.command(Disarm(), now)
+            return
+        self._step_pair(now, t, t_flight, pose, takeoff)
+
+    def _step_pair(
+        self, now: float, t: float, t_flight: float, pose: np.ndarray | None, takeoff: np.ndarray
+    ) -> None:
+        estimator, controller = self.pair
+        tel = self._telemetry
+        applied_now = (
+            arm_command_si(tel.thrust_gf, tel.delta_x_mm, tel.delta_y_mm)
+            if tel is not None
+            else takeoff
+        )
+        # What acted over the last interval: the mean of the actuator states the device reported
+        # at its two ends, as the lockstep runner's default (the actuators lag the command).
+        previous = self._applied_prev if self._applied_prev is not None else applied_now
+        u_applied = 0.5 * (previous + applied_now)
+        self._applied_prev = applied_now
+        measured = pose if pose is not None else np.full(6, np.nan)
+        estimate = estimator.step(measured, u_applied, t_flight)
+        self._estimate = estimate
+        self._note_solve("estimator", estimate.stats)
+        self._estimator_failing = 0 if estimate.stats.success else self._estimator_failing + 1
+        if self._estimator_failing >= ESTIMATOR_RESET_AFTER:
+            # A diverged estimate does not come back by itself: restart it from the measurements.
+            _fresh(estimator)
+            self._estimator_failing = 0
+            self.counters["estimator resets"] += 1
+            self._event(f"estimator reset after {ESTIMATOR_RESET_AFTER} failed steps")
+        record: dict[str, Any] = {"t_s": t, "t_flight_s": t_flight, "phase": "takeoff"}
+        u = takeoff
+        if t_flight >= self.config.takeoff_s:
+            out = controller.step(estimate, t_flight)
+            self._note_solve("controller", out.stats)
+            u = self.safety.command(out.u, out.stats)
+            record.update(phase="control", proposal=np.asarray(out.u, dtype=float))
+            record["veto"] = self.safety.last_veto if self.safety.vetoed else ""
+        self._write(
+            "/estimate",
+            {"t_s": t, "x": estimate.x, "wind_ned_mps": estimate.wind_ned_mps,
+             "status": estimate.stats.status, "solve_time_ms": estimate.stats.solve_time_ms},
+        )  # fmt: skip
+        self._send_setpoint(u, record)
+        p = self._input.pose_ned
+        if p is not None:
+            x = np.array(estimate.x, dtype=float)
+            x[:6] = p  # positions and angles as measured, rates as estimated
+            self.track.append(
+                FlightSample(t_flight, x, np.array(u, dtype=float), record["phase"] == "control")
+            )
+
+    def _send_setpoint(self, u: np.ndarray, record: dict[str, Any]) -> None:
+        thrust_gf, dx_mm, dy_mm = arm_command_wire(u)
+        self.session.send_setpoint(
+            Setpoint(thrust_gf, dx_mm, dy_mm, valid_for_ms=self.config.setpoint_valid_ms)
+        )
+        self._command = u
+        self.counters["setpoints sent"] += 1
+        self._write("/command", {**record, "thrust_gf": thrust_gf, "delta_x_mm": dx_mm,
+                                 "delta_y_mm": dy_mm})  # fmt: skip
+
+    def _note_solve(self, which: str, stats: SolveStats) -> None:
+        self._solver[which] = {
+            "status": stats.status,
+            "solve_time_ms": round(stats.solve_time_ms, 3),
+            "iterations": stats.iterations,
+        }
+        if not stats.success:
+            self.counters[f"{which} failures"] += 1
+
+    def _keep_device_aborted(self, now: float) -> None:
+        """Until the device itself reports ABORTED, keep telling it (the latch is the station's)."""
+        tel = self._telemetry
+        device_aborted = tel is not None and tel.state.name == "ABORTED"
+        resend_due = now - self._last_abort_send >= 0.5 and not self.machine.reset_pending
+        if not device_aborted and resend_due and not self.session.has_pending(Abort):
+            self.session.command(Abort(), now)
+            self._last_abort_send = now
+        self.finished.set()
+
+    # -- output ----------------------------------------------------------------------------------
+    def _event(self, text: str) -> None:
+        t = time.monotonic() - self._t0
+        self._recent.append(f"{t:7.2f} s  {text}")
+        self._write("/events", {"t_s": t, "text": text})
+
+    def _write(self, topic: str, record: dict[str, Any]) -> None:
+        if self.log is not None:
+            self.log.write(topic, record)
+
+    def _publish(self, now: float, t: float, rates: dict[str, float]) -> None:
+        m = self.machine
+        for t_event, text in m.events[self._events_seen :]:
+            self._recent.append(f"{t_event:7.2f} s  {text}")
+            self._write("/events", {"t_s": t_event, "text": text})
+        self._events_seen = len(m.events)
+        if m.state is FlightState.ENDED:
+            self.finished.set()
+        if self.counters["ticks"] % 4 == 0:
+            self._link_dict = self.session.link.stats.snapshot().to_dict()
+        self.counters["ticks"] += 1
+        tel, est, identity = self._telemetry, self._estimate, self.session.identity
+        pose, truth = self._input.pose_ned, self.sources.truth_state
+        counters = {
+            **self.counters,
+            "rejected": dict(self.session.refused),
+            "nacks": dict(self.session.nacks),
+            "vetoes": dict(self.safety.vetoes),
+            "clamps": self.safety.clamps,
+            **self.sources.counters(),
+            "log records": dict(self.log.counts) if self.log else {},
+        }
+        self._box.set(
+            StationSnapshot(
+                t_s=t,
+                state=m.state.value,
+                readiness_reasons=tuple(m.reasons),
+                abort_reason=m.abort_reason,
+                end_reason=m.end_reason,
+                notice=self._notice,
+                controller=self.config.controller,
+                device_id=None if identity is None else identity.device_id,
+                boot_id=m.boot_id,
+                device_state="" if tel is None else tel.state.name,
+                watchdog="" if tel is None else tel.watchdog.name,
+                pose_ned=None if pose is None else tuple(float(v) for v in pose),
+                trail_ned_m=tuple(self.sources.trail),
+                estimate_x=None if est is None else tuple(float(v) for v in est.x),
+                wind_hat_ned_mps=None if est is None else tuple(est.wind_ned_mps.tolist()),
+                wind_true_ned_mps=None if truth is None else truth["wind_ned_mps"],
+                truth_p_ned_m=None if truth is None else truth["p_ned_m"],
+                command=None if self._command is None else arm_command_wire(self._command),
+                applied=None if tel is None else (tel.thrust_gf, tel.delta_x_mm, tel.delta_y_mm),
+                rates_hz={k: round(v, 1) for k, v in rates.items()},
+                link=self._link_dict,
+                counters=counters,
+                solver=dict(self._solver),
+                events=tuple(self._recent),
+            )
+        )
+
+    # -- shutdown --------------------------------------------------------------------------------
+    def _leave(self) -> None:
+        """Leave the device safe: abort a flight in progress, disarm an armed device."""
+        session = self.session
+        if session is None:
+            return
+        state = self.machine.state
+        try:
+            if state is FlightState.FLYING:
+                session.send(Abort())
+                self._event("station stopping during the flight: Abort sent")
+            elif state is FlightState.ARMED:
+                session.send(Disarm())
+                self._event("station stopping while armed: Disarm sent")
+        except Exception as exc:  # the link may be gone; the device's watchdog disarms it
+            self._event(f"could not tell the device on stopping: {exc}")
+        snap = self._box.get()
+        self._box.set(StationSnapshot(**{**snap.__dict__, "running": False}))
+
+    def _close_all(self) -> None:
+        for part in (self.session, self.sources):
+            if part is not None:
+                part.close()
+        if self.log is not None:
+            self.log.close()

@@ -1,0 +1,118 @@
+"""The station's view of the world outside the device link: the mocap stream and ground truth.
+
+`PoseSources` owns the mocap source, chosen by the URI's scheme (`open_mocap`: natnet:// is
+OptiTrack Motive, station/mocap/natnet_source.py; any other URI is a comms link carrying the mocap
+datagram, station/mocap/datagram.py), feeding the one frame adapter (station/mocap/adapter.py), and
+the optional ground-truth link an emulator publishes (sim_device/truth_wire.py's JSON, read here
+as plain JSON: the station may not import sim_device). Every sample received is handed to
+`write(topic, record)` (the flight log). Threads: the links' receive threads only enqueue (the
+NatNet source has none: the loop thread reads its sockets); `read_*` and `close` run on the loop
+thread.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from comms import Link, open_link
+from station.mocap.adapter import MocapInput
+from station.mocap.datagram import MocapStream
+from station.mocap.natnet_source import SCHEME as NATNET_SCHEME
+from station.mocap.natnet_source import NatNetStream
+from station.runtime.flight_state import MOCAP_RATE_HZ, RateBand, RateWindow
+
+TRAIL_POINTS = 800
+"""Positions kept for the dashboard's trail: 20 s at the 40 Hz tick."""
+
+
+def open_mocap(uri: str, queue_size: int = 1024) -> MocapStream:
+    """The mocap source `uri` names: natnet://... (Motive) or a comms link URI."""
+    if uri.startswith(f"{NATNET_SCHEME}://"):
+        return NatNetStream(uri, queue_size=queue_size)
+    return MocapStream(uri, queue_size=queue_size)
+
+
+def with_mocap_band(bands: tuple[RateBand, ...], nominal_hz: float) -> tuple[RateBand, ...]:
+    """The readiness bands with the mocap band centred on the mocap source's nominal rate."""
+    return tuple(RateBand.around("mocap", nominal_hz) if b.name == "mocap" else b for b in bands)
+
+
+class PoseSources:
+    def __init__(
+        self, mocap_uri: str, truth_uri: str | None, write: Callable[[str, dict[str, Any]], None]
+    ) -> None:
+        self._write = write
+        self.mocap = open_mocap(mocap_uri)
+        try:
+            self.truth: Link | None = open_link(truth_uri, queue_size=1024) if truth_uri else None
+        except BaseException:
+            self.mocap.close()
+            raise
+        self.input = MocapInput()
+        self.rate = RateWindow()
+        self.trail: deque[tuple[float, float, float]] = deque(maxlen=TRAIL_POINTS)
+        self.frames = 0
+        self.truth_state: dict[str, tuple[float, ...]] | None = None
+        self.truth_malformed = 0
+
+    @property
+    def mocap_rate_hz(self) -> float:
+        """The mocap source's nominal rate: Motive's rate_hz, or the emulator's 60 Hz."""
+        return getattr(self.mocap, "nominal_rate_hz", MOCAP_RATE_HZ)
+
+    def read_mocap(self, t_s: float) -> np.ndarray | None:
+        """Every waiting sample into the adapter and the log; the newest pose (NED) or None."""
+        pose = None
+        for sample in self.mocap.poll():
+            pose = self.input.push(sample)
+            self.rate.add(sample.receive_time_s)
+            self.frames += 1
+            self._write(
+                "/mocap",
+                {
+                    "t_s": t_s,
+                    "frame_number": sample.frame_number,
+                    "capture_time_s": sample.capture_time_s,
+                    "receive_time_s": sample.receive_time_s,
+                    "position_zup_m": sample.position_zup_m,
+                    "quaternion_xyzw": sample.quaternion_xyzw,
+                    "pose_ned": pose,
+                },
+            )
+        if pose is not None:
+            self.trail.append((float(pose[0]), float(pose[1]), float(pose[2])))
+        return pose
+
+    def read_truth(self) -> None:
+        if self.truth is None:
+            return
+        while (data := self.truth.recv(timeout=0)) is not None:
+            try:
+                record = json.loads(data)
+                self.truth_state = {
+                    "p_ned_m": tuple(float(v) for v in record["p_ned_m"]),
+                    "wind_ned_mps": tuple(float(v) for v in record["wind_ned_mps"]),
+                }
+            except (ValueError, KeyError, TypeError):
+                self.truth_malformed += 1
+                continue
+            self._write("/truth", record)
+
+    def counters(self) -> dict[str, int]:
+        return {
+            "mocap frames": self.frames,
+            "mocap missed": self.input.frames_missed,
+            "mocap malformed": self.mocap.malformed,
+            "mocap untracked": self.mocap.untracked,
+            "truth malformed": self.truth_malformed,
+        }
+
+    def close(self) -> None:
+        self.mocap.close()
+        if self.truth is not None:
+            self.truth.close()
