@@ -1,6 +1,6 @@
 """The live dashboard: a viser server showing the station's snapshot and sending operator intents.
 
-    dashboard = Dashboard(runtime, port=8080, controllers=CONTROLLER_CHOICES, wind="calm")
+    dashboard = Dashboard(runtime, port=8080, controllers=OPERATOR_CHOICES, wind="calm")
     dashboard.start()   # binds 127.0.0.1 unless a host is given deliberately
     print(dashboard.url)
     ...

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from station.flight.registry import make_controller, make_estimator
+from station.flight.catalogue import make_controller, make_estimator
 from station.params.vehicle import load_vehicle
 from station.problems.ocp import MpcSettings
 from station.simulation.lockstep import FlightSettings, run_flight

@@ -1,29 +1,36 @@
-"""Named estimator + controller pairs, so runners and commands build flights by configuration.
+"""The one catalogue of controllers: every name a command, the dashboard or a script accepts.
 
 | name | estimator | controller |
 |---|---|---|
-| `open-loop` | pose filter (station/estimation/pose_filter.py) | the paper's open loop, F = 10 gf,
-δ = 0 |
-| `pid` | pose filter | the cascade PID (station/control/pid.py) |
-| `mhe-mpc-fast` | `mhe-fast` | `mpc-fast` (station/flight/registry.py, the paper's settings) |
-| `mhe-mpc-dompc` | `mhe-dompc` (do-mpc + IPOPT) | `mpc-dompc` |
-| `mhe-mpc-fast-lqr` | `mhe-fast` | `mpc-fast` with `station.problems.ocp.LQR_PRESET` (holds
-altitude) |
-| `mhe-mpc-dompc-lqr` | `mhe-dompc` | `mpc-dompc` with `station.problems.ocp.LQR_PRESET` |
+| `mhe-mpc` | the same as `mhe-mpc-fast` (the name the station's commands default to) | |
+| `pid` | pose filter (station/estimation/pose_filter.py) | the cascade PID (control/pid.py) |
+| `open-loop` | pose filter | the paper's open loop, F = 10 gf, δ = 0 |
+| `mhe-mpc-fast` | MHE, real-time iteration (generated C) | MPC, the same back end |
+| `mhe-mpc-dompc` | MHE, do-mpc + IPOPT (the paper's setup) | MPC, the same back end |
+| `mhe-mpc-fast-lqr` | as mhe-mpc-fast | MPC with `station.problems.ocp.LQR_PRESET` |
+| `mhe-mpc-dompc-lqr` | as mhe-mpc-dompc | MPC with `station.problems.ocp.LQR_PRESET` |
 
 The baselines do not use the wind, so they get the pose filter (pose as measured, rates from a
-windowed fit, wind estimate zero) rather than the MHE. Pairs are built but not set up: call
-`setup()` on both (that is where solvers are compiled or loaded from the cache).
+windowed fit, wind estimate zero) rather than the MHE. The MHE and MPC alone are built by their
+back-end names (`make_estimator("mhe-fast")`, `make_controller("mpc-dompc", settings=...)`),
+with settings from a TOML file of [mhe] and [mpc] tables (`load_control_settings`). Pairs are
+built but not set up: call `setup()` on both (that is where solvers are compiled or loaded from
+the cache; `needs_build` says whether that may take seconds).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 from station.common.errors import UserError
 from station.common.lifecycle import Controller, Estimator
+from station.common.settings import load_toml
 from station.params.vehicle import VehicleParams
+from station.problems.ocp import MheSettings, MpcSettings, SolverSettings
 
+ALIASES = {"mhe-mpc": "mhe-mpc-fast"}
 PAIRS = (
     "open-loop",
     "pid",
@@ -32,27 +39,102 @@ PAIRS = (
     "mhe-mpc-fast-lqr",
     "mhe-mpc-dompc-lqr",
 )
+NAMES = (*ALIASES, *PAIRS)
+"""Every controller name accepted anywhere."""
+OPERATOR_CHOICES = ("mhe-mpc", "pid", "open-loop")
+"""The short list the dashboard offers."""
+DEFAULT = "mhe-mpc"
+BASELINE = "pid"
+"""What flies where MHE-MPC cannot (no C compiler for its generated solvers)."""
+BACKENDS = {"fast": "mhe-mpc-fast", "dompc": "mhe-mpc-dompc", "pid": "pid"}
+"""`rgblimp bench --backends`: a back end's name and the pair it flies."""
+ESTIMATORS = ("mhe-fast", "mhe-dompc")
+CONTROLLERS = ("mpc-fast", "mpc-dompc")
+
+
+@dataclass(frozen=True)
+class ControlSettings:
+    """One file for both: [mhe] and [mpc] tables, every key optional (defaults = the paper)."""
+
+    mhe: MheSettings = field(default_factory=MheSettings)
+    mpc: MpcSettings = field(default_factory=MpcSettings)
+
+
+def load_control_settings(path: str | Path) -> ControlSettings:
+    return load_toml(ControlSettings, path)
+
+
+def canonical(name: str) -> str:
+    """The pair a name stands for (an alias resolved); UserError listing the names if unknown."""
+    pair = ALIASES.get(name, name)
+    if pair not in PAIRS:
+        raise UserError(f"unknown controller {name!r} (known: {', '.join(NAMES)})")
+    return pair
+
+
+def needs_build(name: str) -> bool:
+    """Whether setting the pair up compiles generated C (seconds on a first run)."""
+    pair = canonical(name)
+    return pair.startswith("mhe-mpc-fast")
 
 
 def make_pair(name: str, params: VehicleParams) -> tuple[Estimator, Controller]:
     """The estimator and controller called `name` (see the module docstring), not yet set up."""
-    if name in ("open-loop", "pid"):
+    pair = canonical(name)
+    if pair in ("open-loop", "pid"):
         from station.control.open_loop import OpenLoopController
         from station.control.pid import PidController
         from station.estimation.pose_filter import PoseFilterEstimator
 
         controller: Any = (
-            OpenLoopController(params) if name == "open-loop" else PidController(params)
+            OpenLoopController(params) if pair == "open-loop" else PidController(params)
         )
         return PoseFilterEstimator(), controller
-    if name in PAIRS[2:]:
-        from station.flight.registry import make_controller, make_estimator
-        from station.problems.ocp import lqr_mpc_settings
+    from station.problems.ocp import lqr_mpc_settings
 
-        backend, _, preset = name.removeprefix("mhe-mpc-").partition("-")
-        settings = lqr_mpc_settings() if preset == "lqr" else None
-        return (
-            make_estimator(f"mhe-{backend}", params),
-            make_controller(f"mpc-{backend}", params, settings),
-        )
-    raise UserError(f"unknown controller {name!r} (known: {', '.join(PAIRS)})")
+    backend, _, preset = pair.removeprefix("mhe-mpc-").partition("-")
+    settings = lqr_mpc_settings() if preset == "lqr" else None
+    return (
+        make_estimator(f"mhe-{backend}", params),
+        make_controller(f"mpc-{backend}", params, settings),
+    )
+
+
+def _with_backend(solver: SolverSettings, backend: str) -> SolverSettings:
+    return replace(solver, backend=backend)  # type: ignore[arg-type]
+
+
+def make_estimator(
+    name: str, params: VehicleParams, settings: MheSettings | None = None
+) -> Estimator:
+    """A new MHE by back-end name (the name's back end overrides `settings.solver.backend`)."""
+    from station.estimation.mhe import Mhe
+
+    if name not in ESTIMATORS:
+        raise UserError(f"unknown estimator {name!r} (known: {', '.join(ESTIMATORS)})")
+    s = settings or MheSettings()
+    return Mhe(params, replace(s, solver=_with_backend(s.solver, name.split("-", 1)[1])))
+
+
+def make_controller(
+    name: str, params: VehicleParams, settings: MpcSettings | None = None
+) -> Controller:
+    """A new MPC by back-end name (the name's back end overrides `settings.solver.backend`)."""
+    from station.control.mpc import Mpc
+
+    if name not in CONTROLLERS:
+        raise UserError(f"unknown controller {name!r} (known: {', '.join(CONTROLLERS)})")
+    s = settings or MpcSettings()
+    return Mpc(params, replace(s, solver=_with_backend(s.solver, name.split("-", 1)[1])))
+
+
+def default_name() -> tuple[str, str]:
+    """DEFAULT where its solvers can be built (a C compiler is installed), else BASELINE; and
+    why, in words, when it is the baseline."""
+    from station.model.codegen import CodegenError, compiler
+
+    try:
+        compiler()
+    except CodegenError as exc:
+        return BASELINE, f"{exc}; flying the PID instead of MHE-MPC"
+    return DEFAULT, ""

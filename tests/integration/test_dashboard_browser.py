@@ -12,7 +12,7 @@ import shutil
 
 import pytest
 
-from station.runtime.loop import CONTROLLER_CHOICES
+from station.flight.catalogue import OPERATOR_CHOICES
 from tests.integration.station_fixtures import live_station, wait_for
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
@@ -33,7 +33,7 @@ def test_dashboard_shows_state_refuses_arm_with_reason_abort_latches_and_resets(
     from ui.dashboard import Dashboard
 
     with live_station(mocap_flows=False) as (runtime, _vehicle):
-        dashboard = Dashboard(runtime, port=0, controllers=CONTROLLER_CHOICES[:3])
+        dashboard = Dashboard(runtime, port=0, controllers=OPERATOR_CHOICES)
         dashboard.start()
         try:
             wait_for(runtime, lambda s: s.state == "CONNECTED", what="CONNECTED")

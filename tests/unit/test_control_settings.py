@@ -8,7 +8,7 @@ from station.common.errors import UserError
 from station.common.settings import SettingsError
 from station.control.mpc import Mpc
 from station.estimation.mhe import Mhe
-from station.flight.registry import (
+from station.flight.catalogue import (
     CONTROLLERS,
     ESTIMATORS,
     load_control_settings,
