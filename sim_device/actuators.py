@@ -9,9 +9,9 @@ For the paper's vehicle the inputs are [F_n, δx_m, δy_m] (thrust, mass, mass);
 RGBlimp [F_left_n, F_right_n, gondola_x_m] (thrust, thrust, mass). `params` is a duck-typed
 VehicleParams (this module must not import station).
 
-The default time constants and rate limit are estimates (no measurement of the real actuators is
-available): a small propeller spins up in about a tenth of a second, and the continuum arm's
-cable winches move the mass at about 100 mm/s.
+The time constants and the rate limit are the vehicle's (its file's [actuators] table, read
+by attribute: `ActuatorParams.of(params)`); a caller may fly others (ideal actuators, a slower
+arm) by passing its own `ActuatorParams`.
 """
 
 from __future__ import annotations
@@ -52,8 +52,17 @@ class ActuatorParams:
                     "(use enabled=False for ideal actuators)"
                 )
 
+    @classmethod
+    def of(cls, params: Any) -> ActuatorParams:
+        """The vehicle's own actuators (`params.actuators`, a VehicleParams table)."""
+        a = params.actuators
+        return cls(
+            thrust_time_constant_s=a.thrust_time_constant_s,
+            mass_time_constant_s=a.mass_time_constant_s,
+            mass_rate_limit_mps=a.mass_rate_limit_mps,
+        )
 
-DEFAULT_ACTUATORS = ActuatorParams()
+
 IDEAL_ACTUATORS = ActuatorParams(enabled=False)
 
 

@@ -56,7 +56,7 @@ class Plant:
         x0: Any,
         *,
         u0: Any | None = None,
-        actuator_params: actuators.ActuatorParams = actuators.DEFAULT_ACTUATORS,
+        actuator_params: actuators.ActuatorParams | None = None,
         wind: WindField | None = None,
         max_substep_s: float = DEFAULT_SUBSTEP_S,
         t0_s: float = 0.0,
@@ -66,7 +66,10 @@ class Plant:
         if not (math.isfinite(max_substep_s) and max_substep_s > 0):
             raise PlantError(f"max_substep_s must be a positive number, got {max_substep_s!r}")
         self.params = params
-        self.actuator_params = actuator_params
+        self.actuator_params = (
+            actuators.ActuatorParams.of(params) if actuator_params is None else actuator_params
+        )
+        """The vehicle's actuators unless the caller flies others."""
         self.wind: WindField = wind if wind is not None else UniformWind()
         self.max_substep_s = float(max_substep_s)
         # Off only to replay recorded inputs exactly (validation against flight logs).

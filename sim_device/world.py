@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from sim_device.actuators import DEFAULT_ACTUATORS, GF_TO_N, ActuatorParams
+from sim_device.actuators import GF_TO_N, ActuatorParams
 from sim_device.mocap import MocapEmulator, MocapEmulatorConfig, MocapFrame
 from sim_device.plant import Plant
 from sim_device.wind import WindField
@@ -34,16 +34,34 @@ def start_state(altitude_m: float) -> np.ndarray:
     return x0
 
 
+class ReleaseClockWind:
+    """A wind field whose time runs from the release (`t0_s`, set when the releaser fires).
+
+    Turbulence is a function of time; measured from the release, a seed gives the same gusts to
+    a flight whenever it starts (an emulator runs seconds before the operator releases), so the
+    lockstep and the real-time flights of one seed meet the same wind."""
+
+    def __init__(self, inner: WindField) -> None:
+        self.inner = inner
+        self.t0_s = 0.0
+
+    def wind_at(self, p_ned_m: np.ndarray, t_s: float) -> np.ndarray:
+        return self.inner.wind_at(p_ned_m, t_s - self.t0_s)
+
+
 class PlantHardware:
     """firmware.Hardware on top of a Plant whose inputs are [F_n, δx_m, δy_m]."""
 
-    def __init__(self, plant: Plant) -> None:
+    def __init__(self, plant: Plant, wind: ReleaseClockWind | None = None) -> None:
         self.plant = plant
+        self._wind = wind
 
     def command(self, thrust_gf: float, delta_x_mm: float, delta_y_mm: float) -> None:
         self.plant.command([thrust_gf * GF_TO_N, delta_x_mm * 1e-3, delta_y_mm * 1e-3])
 
     def release(self) -> None:
+        if self._wind is not None:
+            self._wind.t0_s = self.plant.t_s
         self.plant.release()
 
     def imu(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
@@ -68,24 +86,27 @@ class World:
         mocap: MocapEmulatorConfig,
         seed: int,
         start_altitude_m: float = 1.5,
-        actuator_params: ActuatorParams = DEFAULT_ACTUATORS,
+        actuator_params: ActuatorParams | None = None,
+        t0_s: float = 0.0,
     ) -> None:
         if params.arm is None:
             raise ValueError(
                 f"vehicle {params.name!r} has no moving-mass arm: the protocol's Setpoint "
                 "(thrust_gf, delta_x_mm, delta_y_mm) drives the rgblimp-q layout only"
             )
+        self.wind = ReleaseClockWind(wind)
         # The firmware applies the limits (thrust may be cut to 0, below the flying minimum).
         self.plant = Plant(
             params,
             start_state(start_altitude_m),
             u0=np.zeros(3),
             actuator_params=actuator_params,
-            wind=wind,
+            wind=self.wind,
             held=True,
             enforce_limits=False,
+            t0_s=t0_s,
         )
-        self.hardware = PlantHardware(self.plant)
+        self.hardware = PlantHardware(self.plant, self.wind)
         self.mocap = MocapEmulator(mocap, seed=seed)
         self.landed = False
         self._deliveries: deque[float] = deque()

@@ -28,7 +28,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from sim_device.actuators import DEFAULT_ACTUATORS, IDEAL_ACTUATORS, ActuatorParams
+from sim_device.actuators import IDEAL_ACTUATORS, ActuatorParams
 from sim_device.plant import Plant
 from sim_device.wind import FanJet, UniformWind, WindScenarioError, parse_wind_scenario
 from station.common.errors import UserError
@@ -43,7 +43,7 @@ from station.problems.flight_bound import (
     replay_commands,
     solve_bound,
 )
-from station.simulation.lockstep import FlightSettings, run_flight, start_state
+from station.simulation.lockstep import FlightSettings, run_flight
 
 REPLAY_SUBSTEPS = 5
 
@@ -63,8 +63,8 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--mass-rate-mmps",
         type=float,
-        default=DEFAULT_ACTUATORS.mass_rate_limit_mps * 1e3,
-        help="fastest the moving mass moves, mm/s (the plant's: %(default)g)",
+        default=None,
+        help="fastest the moving mass moves, mm/s (default: the vehicle's, 100)",
     )
     p.add_argument(
         "--onset-speed",
@@ -201,7 +201,7 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"--controllers: unknown {name!r} (known: {', '.join(PAIRS)})")
     for option, value in (
         ("--psi-max-deg", args.psi_max_deg),
-        ("--mass-rate-mmps", args.mass_rate_mmps),
+        ("--mass-rate-mmps", 1.0 if args.mass_rate_mmps is None else args.mass_rate_mmps),
         ("--target-y-m", args.target_y_m),
     ):
         if not value > 0:
@@ -213,9 +213,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(
             f"--vehicle {args.vehicle}: the bound needs the moving-mass arm (rgblimp-q)"
         )
-    actuators = dataclasses.replace(
-        DEFAULT_ACTUATORS, mass_rate_limit_mps=args.mass_rate_mmps * 1e-3
-    )
+    actuators = ActuatorParams.of(params)
+    if args.mass_rate_mmps is not None:
+        actuators = dataclasses.replace(actuators, mass_rate_limit_mps=args.mass_rate_mmps * 1e-3)
     x0, applied0 = takeoff_state(params, args.wind, actuators)
     settings = BoundSettings(
         max_abs_psi_deg=args.psi_max_deg,
@@ -224,7 +224,7 @@ def run(args: argparse.Namespace) -> int:
         mass_rate_limit_mps=actuators.mass_rate_limit_mps,
         steps=args.steps,
     )
-    altitude = float(-start_state(settings.altitude_m)[2])
+    altitude = settings.altitude_m
     onset = onset_x_m(_mean_field(field), altitude, args.onset_speed)
     wind = _wind_expression(field)
     bounds = {}
@@ -241,7 +241,7 @@ def run(args: argparse.Namespace) -> int:
             "max_abs_psi_deg": args.psi_max_deg,
             "altitude_m": settings.altitude_m,
             "altitude_band_m": settings.altitude_band_m,
-            "mass_rate_limit_mmps": args.mass_rate_mmps,
+            "mass_rate_limit_mmps": actuators.mass_rate_limit_mps * 1e3,
             "thrust_time_constant_s": settings.thrust_time_constant_s,
             "onset_speed_mps": args.onset_speed,
             "floor_altitude_m": settings.floor_altitude_m,

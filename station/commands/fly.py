@@ -8,8 +8,10 @@ station arms and releases it (`--manual`: wait for the operator's buttons), flie
 (a safety abort), x ≥ 6 m, the floor or `--duration`, prints the track, keeps the dashboard up for
 `--linger` seconds and shuts everything down (child ended, links closed, log flushed).
 
-`--lockstep` flies the same estimator and controller against the plant in simulated time
-(station.simulation.lockstep), far faster than real time, with the same printed track and JSON.
+`--lockstep` flies the same flight core (station/flight/core.py: estimator, controller, safety
+supervisor, end and abort rules) against the plant in simulated time (station/simulation/
+lockstep.py), far faster than real time, with the same defaults, the same printed track and the
+same JSON: `station.counters` carries the same names (station/flight/counters.py) in both.
 """
 
 from __future__ import annotations
@@ -23,17 +25,21 @@ from dataclasses import replace
 import numpy as np
 
 from sim_device.wind import parse_wind_scenario
-from station.commands.station import add_live_arguments, start_live, summary, wait_live
+from station.commands.station import (
+    add_live_arguments,
+    announce_builds,
+    start_live,
+    summary,
+    wait_live,
+)
 from station.common.errors import UserError
-from station.flight.catalogue import make_pair
+from station.flight import catalogue
 from station.flight.metrics import FlightMetrics, flight_metrics
-from station.model.codegen import CodegenError, compiler
-from station.params.vehicle import load_vehicle
-from station.runtime.loop import StationConfig, controller_pair_name
+from station.params.vehicle import VehicleParams, load_vehicle
+from station.runtime.loop import StationConfig
 from station.simulation.emulated_vehicle import EmulatedVehicle
-from station.simulation.lockstep import FlightSettings, run_flight
+from station.simulation.lockstep import FlightResult, FlightSettings, run_flight
 
-CONTROLLERS = ("open-loop", "pid", "mhe-mpc")
 START_ALTITUDE_M = 1.5
 
 
@@ -49,10 +55,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--controller",
-        choices=CONTROLLERS,
+        choices=catalogue.NAMES,
         default=None,
-        help="mhe-mpc (real-time default; the PID when no C compiler is installed), pid,"
-        " open-loop (lockstep default)",
+        help="mhe-mpc (the default, in real time and lockstep; the PID when no C compiler is"
+        " installed), pid, open-loop, or a back end by name (mhe-mpc-dompc, ...)",
     )
     p.add_argument(
         "--wind", default="calm", help="calm, headwind-1.0, crosswind-0.5, uniform:vx,vy,vz"
@@ -108,16 +114,20 @@ def run(args: argparse.Namespace) -> int:
     params = load_vehicle(args.vehicle)
     if params.arm is None:
         raise UserError(f"vehicle {params.name!r} has no continuum arm; fly needs one (rgblimp-q)")
+    try:  # worded here, before a child process starts or a solver is built
+        parse_wind_scenario(args.wind, seed=args.seed)
+    except ValueError as exc:
+        raise UserError(f"--wind: {exc}") from None
     if args.lockstep:
-        args.controller = args.controller or "open-loop"
-        report = _fly_lockstep(args, params)
-    else:
-        args.controller = args.controller or _default_realtime_controller()
-        try:  # worded here, before a child process starts
-            parse_wind_scenario(args.wind, seed=args.seed)
-        except ValueError as exc:
-            raise UserError(f"--wind: {exc}") from None
-        report = _fly_realtime(args)
+        for option, given in (("--manual", args.manual), ("--transport", args.transport != "udp")):
+            if given:
+                raise UserError(f"{option} needs the real-time flight (without --lockstep)")
+    if args.controller is None:
+        args.controller, why = catalogue.default_name()
+        if why:
+            print(f"note: {why}", file=sys.stderr)
+    announce_builds(args)
+    report = _fly_lockstep(args, params) if args.lockstep else _fly_realtime(args)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -125,34 +135,45 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _default_realtime_controller() -> str:
-    """MHE-MPC, whose fast solvers are generated C, when a C compiler is there; else the PID,
-    said aloud, so that `pip install . && rgblimp fly` flies on a machine with only Python."""
-    try:
-        compiler()
-    except CodegenError as exc:
-        print(f"note: {exc}; flying the PID instead of MHE-MPC", file=sys.stderr)
-        return "pid"
-    return "mhe-mpc"
-
-
-def _fly_lockstep(args: argparse.Namespace, params) -> dict:
+def _fly_lockstep(args: argparse.Namespace, params: VehicleParams) -> dict:
     try:
         settings = FlightSettings(wind=args.wind, time_limit_s=args.duration, seed=args.seed)
-        estimator, controller = make_pair(controller_pair_name(args.controller), params)
+        estimator, controller = catalogue.make_pair(args.controller, params)
         estimator.setup()
         controller.setup()
-        result = run_flight(params, estimator, controller, settings)
+        result = run_flight(params, estimator, controller, settings, log_path=args.log)
     except ValueError as exc:  # a bad wind scenario or setting, worded by its module
         raise UserError(str(exc)) from None
+    except OSError as exc:
+        raise UserError(f"--log {args.log}: {exc}") from None
     return {
         "vehicle": params.name,
         "controller": args.controller,
         "wind": args.wind,
+        "mode": "lockstep",
         "exit_reason": result.exit_reason,
         "track": _track(result.t_s, result.x_true),
         "metrics": result.metrics.as_dict(),
+        "station": _lockstep_summary(args, result),
     }
+
+
+def _lockstep_summary(args: argparse.Namespace, result: FlightResult) -> dict:
+    """The same keys as the real-time station's summary (station/commands/station.py)."""
+    aborted = bool(result.aborted) or result.exit_reason == "plant-diverged"
+    out = {
+        "state": "ABORTED" if aborted else "ENDED",
+        "abort_reason": result.aborted,
+        "end_reason": "" if aborted else result.exit_reason,
+        "controller": args.controller,
+        "counters": result.counters,
+        "link": {},
+        "log": args.log,
+        "error": None,
+    }
+    if args.stats:
+        out["loop"] = {"ticks": result.counters["ticks"], "simulated_s": float(result.t_s[-1])}
+    return out
 
 
 def _fly_realtime(args: argparse.Namespace) -> dict:

@@ -25,9 +25,11 @@ from typing import Any
 from comms import LinkError
 from firmware_protocol.keys import KeyFileError, load_key
 from station.common.errors import UserError
+from station.flight import catalogue
+from station.model import codegen
 from station.model.codegen import CodegenError
 from station.params.vehicle import load_vehicle
-from station.runtime.loop import CONTROLLER_CHOICES, StationConfig, StationRuntime
+from station.runtime.loop import StationConfig, StationRuntime
 
 
 def add_live_arguments(p: argparse.ArgumentParser) -> None:
@@ -61,7 +63,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     p.add_argument("--key", required=True, metavar="FILE", help="the vehicle's protocol key file")
     p.add_argument("--truth", metavar="URI", help="ground truth from an emulator (optional)")
-    p.add_argument("--controller", choices=CONTROLLER_CHOICES, default="mhe-mpc")
+    p.add_argument("--controller", choices=catalogue.NAMES, default=catalogue.DEFAULT)
     p.add_argument("--duration", type=float, default=None, help="stop after S seconds")
     p.add_argument("--json", action="store_true", help="print one JSON summary on exit")
     add_live_arguments(p)
@@ -80,8 +82,7 @@ def start_live(
             f"--vehicle {args.vehicle}: the station flies vehicles with a moving-mass arm"
         )
     runtime = StationRuntime(config, params)
-    print(f"setting up controller {config.controller} (a first run of mhe-mpc compiles its"
-          " solvers: about 15 s)", file=_human(args), flush=True)  # fmt: skip
+    announce_builds(args)
     try:
         runtime.start()
     except CodegenError as exc:
@@ -100,7 +101,7 @@ def start_live(
 
         dashboard = Dashboard(
             runtime, host=args.dashboard_host, port=args.dashboard_port,
-            controllers=CONTROLLER_CHOICES[:3], wind=wind,
+            controllers=catalogue.OPERATOR_CHOICES, wind=wind,
         )  # fmt: skip
         try:
             dashboard.start()
@@ -108,6 +109,20 @@ def start_live(
             runtime.stop()
             raise
     return runtime, dashboard
+
+
+def announce_builds(args: argparse.Namespace) -> None:
+    """Say on the human channel when generated solver C is about to be compiled (a first run
+    compiles for about 15 s; later runs load it from the cache and say nothing)."""
+    out, said = _human(args), []
+
+    def notice(name: str) -> None:
+        if not said:
+            said.append(name)
+            print("compiling the solvers' generated C (first run only: about 15 s)", file=out,
+                  flush=True)  # fmt: skip
+
+    codegen.on_build = notice
 
 
 def wait_live(done: Callable[[], bool], duration_s: float | None) -> str:

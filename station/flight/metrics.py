@@ -67,6 +67,9 @@ def closed_loop_cost(
 def flight_metrics(
     x_true: np.ndarray, u: np.ndarray, controlled: np.ndarray, altitude_m: float, dt_s: float
 ) -> FlightMetrics:
+    if len(x_true) == 0:  # aborted before the release: nothing was flown
+        nan = math.nan
+        return FlightMetrics(0.0, nan, nan, nan, nan, nan, nan, nan, 0.0)
     y = x_true[:, 1]
     psi_deg = np.degrees(x_true[:, 5])
     psi_controlled = psi_deg[controlled]

@@ -73,6 +73,12 @@ class SafetySupervisor:
         self._previous: np.ndarray | None = None
         self._held = 0
 
+    def new_flight(self) -> None:
+        """Forget the last flight's command (the counts stay)."""
+        self._previous = None
+        self._held = 0
+        self.vetoed = False
+
     def command(self, u: object, stats: SolveStats | None) -> np.ndarray:
         """The command to send for the controller's proposal `u` (SI) and its solve stats."""
         reason = ""
@@ -134,5 +140,5 @@ class SafetySupervisor:
         return Verdict()
 
     def note_abort(self, reason: str) -> None:
-        self.vetoes["abort"] += 1
+        """Show an abort as the last thing the supervisor did (the core counts aborts)."""
         self.last_veto = reason

@@ -17,6 +17,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import casadi as ca
@@ -26,6 +27,11 @@ from firmware_protocol import native
 
 _CFLAGS = ("-O2", "-fPIC", "-shared", "-march=native")
 """-O2 rather than -O3: same speed here for this straight-line code, much shorter builds."""
+
+
+on_build: Callable[[str], None] | None = None
+"""Called with a function's name just before it is compiled (a cache miss): the commands say so
+to the operator, since a first run spends seconds here. Never called when the cache has it."""
 
 
 class CodegenError(RuntimeError):
@@ -67,6 +73,8 @@ def compiled(function: ca.Function, *, verbose: bool = False) -> ca.Function:
         target_dir.mkdir(parents=True, exist_ok=True)
         target = target_dir / f"{name}-{digest}.so"
         if not target.exists():
+            if on_build is not None:
+                on_build(name)
             partial = target_dir / f".{name}-{digest}.{os.getpid()}.tmp.so"
             command = [cc, *_CFLAGS, str(Path(tmp) / c_file), "-o", str(partial), "-lm"]
             result = subprocess.run(command, capture_output=True, text=True, check=False)

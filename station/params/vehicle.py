@@ -108,6 +108,27 @@ class FlightLimits:
 
 
 @dataclass(frozen=True)
+class ActuatorLags:
+    """How the actuators follow a command (no measurement of the real ones is published; the
+    defaults are estimates: a small propeller spins up in about a tenth of a second, the arm's
+    cable winches move the mass at about 100 mm/s). The plant (sim_device) flies them; the
+    station's actuator model (station/estimation/actuators.py) predicts them from the commands
+    the device reports."""
+
+    thrust_time_constant_s: float = 0.1
+    """First-order lag of the propeller thrust."""
+    mass_time_constant_s: float = 0.1
+    """First-order lag of the moving mass (arm tip or gondola)."""
+    mass_rate_limit_mps: float = 0.1
+    """Fastest the moving mass moves."""
+
+    def __post_init__(self) -> None:
+        for name in ("thrust_time_constant_s", "mass_time_constant_s", "mass_rate_limit_mps"):
+            if not getattr(self, name) > 0:
+                raise SettingsError(f"actuators.{name} must be positive, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
 class VehicleParams:
     name: str
     description: str
@@ -117,6 +138,7 @@ class VehicleParams:
     limits: FlightLimits
     arm: ContinuumArm | None = None
     gondola: TwinPropellerGondola | None = None
+    actuators: ActuatorLags = ActuatorLags()
 
     def __post_init__(self) -> None:
         if (self.arm is None) == (self.gondola is None):

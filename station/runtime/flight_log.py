@@ -4,13 +4,14 @@ MCAP (mcap.dev; Foxglove and the `mcap` Python package read it) with one JSON-en
 kind of record: /mocap (every pose received), /estimate, /command (every setpoint sent, with the
 controller's proposal and the safety verdict), /telemetry (every device frame), /truth (ground
 truth when an emulator publishes it), /events (state changes, refusals, Nacks, vetoes in words).
+The real-time and the lockstep shell write the same records (`tick_records`, `mocap_record`).
 
 Chunking is off and the file is flushed after every control tick (`flush`), so an abort, a
 crash or a killed process loses at most the records of the current tick: a log cut short still
 reads front to back (`read_log` here, or any streaming MCAP reader); the summary at the end,
 which indexed readers want, is written by `close`, which the runtime calls on every exit path.
 Log times are station wall-clock nanoseconds (time.time_ns) so a log lines up with other
-recordings of the same day.
+recordings of the same day; a lockstep flight passes its simulated clock instead.
 
 Threads: one writer (the control loop's thread).
 """
@@ -21,10 +22,15 @@ import json
 import math
 import time
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from mcap.writer import Writer
+
+from station.flight.core import TickOutput
+from station.mocap.adapter import MocapSample
+from station.params.vehicle import arm_command_wire
 
 TOPICS = ("/mocap", "/estimate", "/command", "/telemetry", "/truth", "/events")
 
@@ -45,8 +51,9 @@ def _clean(value: Any) -> Any:
 class FlightLog:
     """An open MCAP file with the channels of TOPICS; `write(topic, record)` appends one record."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, clock_ns: Callable[[], int] = time.time_ns) -> None:
         self.path = Path(path)
+        self._clock_ns = clock_ns
         self._file = open(self.path, "wb")  # noqa: SIM115 - closed by close(), on every exit path
         self._writer = Writer(self._file, use_chunking=False)
         self._writer.start(profile="", library="rgblimp-station")
@@ -63,7 +70,7 @@ class FlightLog:
     def write(self, topic: str, record: dict[str, Any]) -> None:
         if self.closed:
             return
-        now_ns = time.time_ns()
+        now_ns = self._clock_ns()
         data = json.dumps(_clean(record), separators=(",", ":")).encode()
         self._writer.add_message(
             self._channels[topic],
@@ -87,6 +94,44 @@ class FlightLog:
             self._writer.finish()
         finally:
             self._file.close()
+
+
+def tick_records(
+    t_s: float, out: TickOutput, t_flight_s: float | None
+) -> list[tuple[str, dict[str, Any]]]:
+    """The log records of one flight-core tick: /estimate, /command (what was sent, in the
+    wire's units, with the controller's proposal and the supervisor's veto) and /events."""
+    records: list[tuple[str, dict[str, Any]]] = [("/events", {"t_s": t_s, "text": text})
+                                                  for text in out.events]  # fmt: skip
+    est = out.estimate
+    if est is not None:
+        records.append(("/estimate", {
+            "t_s": t_s, "x": est.x, "wind_ned_mps": est.wind_ned_mps,
+            "status": est.stats.status, "solve_time_ms": est.stats.solve_time_ms,
+        }))  # fmt: skip
+    if out.u is not None:
+        command: dict[str, Any] = {"t_s": t_s, "phase": out.phase}
+        if t_flight_s is not None:
+            command["t_flight_s"] = t_flight_s
+        if out.control is not None:
+            command.update(proposal=out.control.u, veto=out.veto)
+        thrust_gf, dx_mm, dy_mm = arm_command_wire(out.u)
+        command.update(thrust_gf=thrust_gf, delta_x_mm=dx_mm, delta_y_mm=dy_mm)
+        records.append(("/command", command))
+    return records
+
+
+def mocap_record(t_s: float, sample: MocapSample, pose_ned: Any) -> dict[str, Any]:
+    """The /mocap record of one sample received (as given, and as the pose in NED)."""
+    return {
+        "t_s": t_s,
+        "frame_number": sample.frame_number,
+        "capture_time_s": sample.capture_time_s,
+        "receive_time_s": sample.receive_time_s,
+        "position_zup_m": sample.position_zup_m,
+        "quaternion_xyzw": sample.quaternion_xyzw,
+        "pose_ned": pose_ned,
+    }
 
 
 def read_log(path: str | Path) -> dict[str, list[dict[str, Any]]]:

@@ -9,18 +9,19 @@ Threads (every one named):
       (decoding in DeviceSession, acks, reboots), the mocap stream and the ground-truth link
       (station/runtime/pose_sources.py),
       applies queued operator intents, updates readiness and the flight state machine
-      (station/runtime/flight_state.py), runs estimator -> controller -> safety supervisor
-      (station/flight/safety.py) -> Setpoint while FLYING, sends the 10 Hz heartbeat, writes every
+      (station/runtime/flight_state.py), runs the flight core (estimator -> controller -> safety
+      supervisor) -> Setpoint while ARMED or FLYING, sends the 10 Hz heartbeat, writes every
       sample to the flight log (station/runtime/flight_log.py) and publishes a new snapshot
       (station/runtime/snapshot.py).
     * the links' receive threads: only enqueue datagrams (comms).
     * "station-build": sets up a newly chosen controller pair (solver build) off the loop.
     * callers (dashboard, CLI, tests): `submit(intent)` and `snapshot()` only.
 
-The flight (paper §V, as in the lockstep runner): once released, the estimator runs from the
-first tick, the take-off thrust is held for `takeoff_s`, then the controller commands. The flight
-ends at the arena's end, on the floor or after `max_flight_s`; the safety supervisor aborts it at
-|y| ≥ 2 m, out of the altitude band, when mocap or the device link is lost.
+The flight is the core's (paper §V): the take-off thrust while ARMED; from the tick the device
+reports RELEASED the estimator runs, the take-off thrust is held for `takeoff_s`, then the
+controller commands through the supervisor; the core ends the flight (arena end, floor,
+`max_flight_s`: Disarm sent) or aborts it (|y| ≥ 2 m, altitude band, mocap or device link lost:
+Abort sent, latched by the state machine).
 """
 
 from __future__ import annotations
@@ -48,10 +49,12 @@ from firmware_protocol.messages import (
 )
 from station.common.lifecycle import SolveStats
 from station.flight.catalogue import make_pair
-from station.flight.safety import SafetyLimits, SafetySupervisor
-from station.params.vehicle import GF_TO_N, VehicleParams, arm_command_si, arm_command_wire
+from station.flight.core import FlightCore, FlightRules, TickInput, TickOutput
+from station.flight.counters import station_counters
+from station.flight.safety import SafetyLimits
+from station.params.vehicle import VehicleParams, arm_command_si, arm_command_wire
 from station.runtime.device_session import DeviceSession
-from station.runtime.flight_log import FlightLog
+from station.runtime.flight_log import FlightLog, tick_records
 from station.runtime.flight_state import (
     FlightState,
     FlightStateMachine,
@@ -62,11 +65,7 @@ from station.runtime.flight_state import (
 from station.runtime.pose_sources import PoseSources, with_mocap_band
 from station.runtime.snapshot import SnapshotBox, StationSnapshot
 
-CONTROLLER_ALIASES = {"mhe-mpc": "mhe-mpc-fast"}
-CONTROLLER_CHOICES = ("mhe-mpc", "pid", "open-loop", "mhe-mpc-fast", "mhe-mpc-dompc")
 RECENT_EVENTS = 12
-ESTIMATOR_RESET_AFTER = 8
-"""Consecutive failed estimator steps (0.2 s at 40 Hz) after which it is restarted."""
 
 
 @dataclass(frozen=True)
@@ -100,16 +99,6 @@ class FlightSample:
     controlled: bool
 
 
-def controller_pair_name(name: str) -> str:
-    return CONTROLLER_ALIASES.get(name, name)
-
-
-def _fresh(obj: Any) -> None:
-    """Forget a previous flight: `reset()` where the object has one, else `setup()` again."""
-    reset = getattr(obj, "reset", None)
-    (reset or obj.setup)()
-
-
 class StationRuntime:
     """See the module docstring. `start()`, then `submit`/`snapshot` from any thread, `stop()`."""
 
@@ -118,7 +107,12 @@ class StationRuntime:
         self.params = params
         self.machine = FlightStateMachine()
         self.machine.mode = config.controller
-        self.safety = SafetySupervisor(params, config.limits)
+        rules = FlightRules(
+            takeoff_s=config.takeoff_s,
+            takeoff_thrust_gf=config.takeoff_thrust_gf,
+            max_flight_s=config.max_flight_s,
+        )
+        self.core = FlightCore(params, *make_pair(config.controller, params), config.limits, rules)
         self._box = SnapshotBox()
         self._intents: queue.SimpleQueue[Intent] = queue.SimpleQueue()
         self._stop = threading.Event()
@@ -129,7 +123,6 @@ class StationRuntime:
         self.session: DeviceSession | None = None
         self.sources: PoseSources | None = None
         self.log: FlightLog | None = None
-        self.pair = make_pair(controller_pair_name(config.controller), params)
         self._building: tuple[str, threading.Thread, list] | None = None
         self.counters: Counter[str] = Counter()
         self.jitter_ms: deque[float] = deque(maxlen=20_000)
@@ -142,6 +135,11 @@ class StationRuntime:
         self._recent: deque[str] = deque(maxlen=RECENT_EVENTS)
 
     # -- public ----------------------------------------------------------------------------------
+    @property
+    def pair(self) -> tuple[Any, Any]:
+        """The estimator and controller in force."""
+        return self.core.estimator, self.core.controller
+
     def start(self) -> None:
         """Set up the controller pair and open every link (errors raise here), start the loop."""
         for part in self.pair:
@@ -217,8 +215,6 @@ class StationRuntime:
         self._telemetry: Telemetry | None = None
         self._estimate = None
         self._command: np.ndarray | None = None
-        self._applied_prev: np.ndarray | None = None
-        self._estimator_failing = 0
         self._released_at: float | None = None
         self._notice = ""
         self._solver: dict[str, Any] = {}
@@ -262,7 +258,7 @@ class StationRuntime:
         link_age = math.inf if self.session.last_rx_s is None else now - self.session.last_rx_s
         rates = {name: w.rate_hz(now) for name, w in self._rates.items()}
         self.machine.on_rates(rates, link_age, t)
-        self._fly(now, t, pose, link_age)
+        self._fly(now, t, pose is not None, link_age)
         if self.machine.state is FlightState.ABORTED:
             self._keep_device_aborted(now)
         for outcome in self.session.retry(now):
@@ -326,7 +322,7 @@ class StationRuntime:
 
         def build() -> None:
             try:
-                pair = make_pair(controller_pair_name(name), self.params)
+                pair = make_pair(name, self.params)
                 for part in pair:
                     part.setup()
                 result.append(pair)
@@ -343,13 +339,13 @@ class StationRuntime:
         name, _, result = self._building
         self._building = None
         if result and not isinstance(result[0], BaseException):
-            self.pair = result[0]
+            self.core.use(*result[0])
             self.config = replace(self.config, controller=name)
             self._event(f"controller {name} in force")
         else:
             self._refuse(f"controller {name} could not be set up: {result[:1]}")
 
-    def _fly(self, now: float, t: float, pose: np.ndarray | None, link_age: float) -> None:
+    def _fly(self, now: float, t: float, pose_is_new: bool, link_age: float) -> None:
         c, m = self.config, self.machine
         if c.auto_fly and m.state is FlightState.READY and not self._auto_armed:
             self._auto_armed = True
@@ -365,89 +361,72 @@ class StationRuntime:
             self._released_at = -1.0  # asked; the device's RELEASED starts the clock
         if state not in (FlightState.ARMED, FlightState.FLYING):
             return
-        mocap_age = self._input.age_s(now)
-        verdict = self.safety.check(self._input.pose_ned, mocap_age, link_age)
-        if verdict.abort:
-            self.safety.note_abort(verdict.abort)
-            self.exit_reason = verdict.code
-            m.abort(verdict.abort, t)
+        released = state is FlightState.FLYING
+        if released and (self._released_at is None or self._released_at < 0):
+            self._released_at = now
+            self.core.release()
+        tel = self._telemetry
+        out = self.core.step(
+            TickInput(
+                released=released,
+                clock_s=now,
+                t_s=now - self._released_at if released else 0.0,
+                pose_ned=self._input.pose_ned,
+                pose_is_new=pose_is_new,
+                pose_age_s=self._input.age_s(now),
+                link_age_s=link_age,
+                reported_si=(
+                    None
+                    if tel is None
+                    else arm_command_si(tel.thrust_gf, tel.delta_x_mm, tel.delta_y_mm)
+                ),
+            )
+        )
+        self._follow(out, now, t)
+
+    def _follow(self, out: TickOutput, now: float, t: float) -> None:
+        """Do what the core decided: send its command, or end or abort the flight."""
+        for text in out.events:
+            self._recent.append(f"{t:7.2f} s  {text}")
+        flying = self._released_at is not None and self._released_at >= 0
+        t_flight = now - self._released_at if flying else None
+        for topic, record in tick_records(t, out, t_flight):
+            self._write(topic, record)
+        if out.estimate is not None:
+            self._estimate = out.estimate
+            self._note_solve("estimator", out.estimate.stats)
+        if out.control is not None:
+            self._note_solve("controller", out.control.stats)
+        p, est = self._input.pose_ned, out.estimate or self._estimate
+        if t_flight is not None and p is not None and est is not None:
+            x = np.array(est.x, dtype=float)
+            x[:6] = p  # positions and angles as measured, rates as estimated
+            u = self._command if out.u is None else out.u  # the flight's end sends nothing new
+            # As in the lockstep result: the tick that ends the flight counts as controlled
+            # once the controller has taken over.
+            controlled = out.controlled or (out.over and t_flight >= self.config.takeoff_s)
+            self.track.append(FlightSample(t_flight, x, np.array(u, dtype=float), controlled))
+        if out.phase == "aborted":
+            self.exit_reason = out.code
+            self.machine.abort(out.abort, t)
             self.session.command(Abort(), now)
             self._last_abort_send = now
             return
-        takeoff = np.array([c.takeoff_thrust_gf * GF_TO_N, 0.0, 0.0])
-        if state is FlightState.ARMED:
-            self._send_setpoint(takeoff, {"t_s": t, "phase": "armed"})
-            return
-        if self._released_at is None or self._released_at < 0:
-            self._released_at = now
-            self._applied_prev = None
-            for part in self.pair:
-                _fresh(part)
-        t_flight = now - self._released_at
-        if verdict.end or (c.max_flight_s is not None and t_flight >= c.max_flight_s):
-            self.exit_reason = verdict.end or "time-limit"
-            m.end_flight(self.exit_reason, t)
+        if out.phase == "ended":
+            self.exit_reason = out.end
+            self.machine.end_flight(out.end, t)
             self.session.command(Disarm(), now)
             return
-        self._step_pair(now, t, t_flight, pose, takeoff)
+        if out.u is not None:  # only an ended or aborted flight has no command
+            self._send_setpoint(out.u)
 
-    def _step_pair(
-        self, now: float, t: float, t_flight: float, pose: np.ndarray | None, takeoff: np.ndarray
-    ) -> None:
-        estimator, controller = self.pair
-        tel = self._telemetry
-        applied_now = (
-            arm_command_si(tel.thrust_gf, tel.delta_x_mm, tel.delta_y_mm)
-            if tel is not None
-            else takeoff
-        )
-        # What acted over the last interval: the mean of the actuator states the device reported
-        # at its two ends, as the lockstep runner's default (the actuators lag the command).
-        previous = self._applied_prev if self._applied_prev is not None else applied_now
-        u_applied = 0.5 * (previous + applied_now)
-        self._applied_prev = applied_now
-        measured = pose if pose is not None else np.full(6, np.nan)
-        estimate = estimator.step(measured, u_applied, t_flight)
-        self._estimate = estimate
-        self._note_solve("estimator", estimate.stats)
-        self._estimator_failing = 0 if estimate.stats.success else self._estimator_failing + 1
-        if self._estimator_failing >= ESTIMATOR_RESET_AFTER:
-            # A diverged estimate does not come back by itself: restart it from the measurements.
-            _fresh(estimator)
-            self._estimator_failing = 0
-            self.counters["estimator resets"] += 1
-            self._event(f"estimator reset after {ESTIMATOR_RESET_AFTER} failed steps")
-        record: dict[str, Any] = {"t_s": t, "t_flight_s": t_flight, "phase": "takeoff"}
-        u = takeoff
-        if t_flight >= self.config.takeoff_s:
-            out = controller.step(estimate, t_flight)
-            self._note_solve("controller", out.stats)
-            u = self.safety.command(out.u, out.stats)
-            record.update(phase="control", proposal=np.asarray(out.u, dtype=float))
-            record["veto"] = self.safety.last_veto if self.safety.vetoed else ""
-        self._write(
-            "/estimate",
-            {"t_s": t, "x": estimate.x, "wind_ned_mps": estimate.wind_ned_mps,
-             "status": estimate.stats.status, "solve_time_ms": estimate.stats.solve_time_ms},
-        )  # fmt: skip
-        self._send_setpoint(u, record)
-        p = self._input.pose_ned
-        if p is not None:
-            x = np.array(estimate.x, dtype=float)
-            x[:6] = p  # positions and angles as measured, rates as estimated
-            self.track.append(
-                FlightSample(t_flight, x, np.array(u, dtype=float), record["phase"] == "control")
-            )
-
-    def _send_setpoint(self, u: np.ndarray, record: dict[str, Any]) -> None:
+    def _send_setpoint(self, u: np.ndarray) -> None:
         thrust_gf, dx_mm, dy_mm = arm_command_wire(u)
         self.session.send_setpoint(
             Setpoint(thrust_gf, dx_mm, dy_mm, valid_for_ms=self.config.setpoint_valid_ms)
         )
         self._command = u
         self.counters["setpoints sent"] += 1
-        self._write("/command", {**record, "thrust_gf": thrust_gf, "delta_x_mm": dx_mm,
-                                 "delta_y_mm": dy_mm})  # fmt: skip
 
     def _note_solve(self, which: str, stats: SolveStats) -> None:
         self._solver[which] = {
@@ -455,8 +434,6 @@ class StationRuntime:
             "solve_time_ms": round(stats.solve_time_ms, 3),
             "iterations": stats.iterations,
         }
-        if not stats.success:
-            self.counters[f"{which} failures"] += 1
 
     def _keep_device_aborted(self, now: float) -> None:
         """Until the device itself reports ABORTED, keep telling it (the latch is the station's)."""
@@ -491,15 +468,13 @@ class StationRuntime:
         self.counters["ticks"] += 1
         tel, est, identity = self._telemetry, self._estimate, self.session.identity
         pose, truth = self._input.pose_ned, self.sources.truth_state
-        counters = {
-            **self.counters,
-            "rejected": dict(self.session.refused),
-            "nacks": dict(self.session.nacks),
-            "vetoes": dict(self.safety.vetoes),
-            "clamps": self.safety.clamps,
-            **self.sources.counters(),
-            "log records": dict(self.log.counts) if self.log else {},
-        }
+        counters = station_counters(
+            self.core,
+            {**self.counters, **self.sources.counters()},
+            rejected=self.session.refused,
+            nacks=self.session.nacks,
+            log_records=self.log.counts if self.log else None,
+        )
         self._box.set(
             StationSnapshot(
                 t_s=t,

@@ -24,6 +24,7 @@ from station.mocap.adapter import MocapInput
 from station.mocap.datagram import MocapStream
 from station.mocap.natnet_source import SCHEME as NATNET_SCHEME
 from station.mocap.natnet_source import NatNetStream
+from station.runtime.flight_log import mocap_record
 from station.runtime.flight_state import MOCAP_RATE_HZ, RateBand, RateWindow
 
 TRAIL_POINTS = 800
@@ -72,18 +73,7 @@ class PoseSources:
             pose = self.input.push(sample)
             self.rate.add(sample.receive_time_s)
             self.frames += 1
-            self._write(
-                "/mocap",
-                {
-                    "t_s": t_s,
-                    "frame_number": sample.frame_number,
-                    "capture_time_s": sample.capture_time_s,
-                    "receive_time_s": sample.receive_time_s,
-                    "position_zup_m": sample.position_zup_m,
-                    "quaternion_xyzw": sample.quaternion_xyzw,
-                    "pose_ned": pose,
-                },
-            )
+            self._write("/mocap", mocap_record(t_s, sample, pose))
         if pose is not None:
             self.trail.append((float(pose[0]), float(pose[1]), float(pose[2])))
         return pose

@@ -1,42 +1,56 @@
-"""The lockstep runner: the station's estimator and controller flying the simulated plant.
+"""The lockstep shell: the flight core flying the simulated plant in simulated time.
 
-One shell of DESIGN.md example 1. The plant (sim_device/plant.py, with actuator dynamics), a wind
-scenario (sim_device/wind.py) and the mocap emulator (sim_device/mocap.py) stand in for the world;
-frames pass through the station's one mocap adapter (station/mocap/adapter.py) into an Estimator and
-a Controller (station/common/lifecycle.py) exactly as in the real-time loop, but time is simulated:
-the plant is advanced from event to event (camera exposures at the mocap rate, control ticks every
-Δt = 25 ms), so a flight runs far faster than real time and the same seed gives the same flight.
+DESIGN.md example 1's second shell (station/runtime/loop.py is the real-time one). Both call the
+same `FlightCore` (station/flight/core.py) each tick: estimator, controller, safety supervisor,
+take-off hold, estimator restart, the end and abort rules. What this shell adds is the world:
+the plant (sim_device/plant.py, with actuator dynamics), a wind scenario (sim_device/wind.py)
+and the mocap emulator (sim_device/mocap.py), whose frames pass through the station's one mocap
+adapter (station/mocap/adapter.py). Time is simulated: the plant is advanced from event to event
+(camera exposures at the mocap rate, control ticks every Δt = 25 ms), so a flight runs far
+faster than real time and the same seed gives the same flight.
 
-The experiment (paper §V): the vehicle leaves the releaser at t = 0 at x = 0, 1.5 m altitude,
-heading +x, at rest, with the propeller at the take-off thrust (10 gf) and the mass at neutral.
-The estimator runs from the first mocap frame (so its horizon is full when control starts); the
-controller takes over after `takeoff_s` (1 s; the transient with large α). The flight ends when
-|y| ≥ 2 m, x ≥ the arena length (6 m; None for an unbounded "virtual" arena), the vehicle
-reaches the floor, or at the time limit.
+The experiment (paper §V): the vehicle sits in the releaser at x = 0, 1.5 m up, heading +x, at
+rest, while the device is ARMED: mocap streams and the propeller spins up at the take-off thrust
+(`PRE_RELEASE_S`, as the real station sends take-off setpoints while ARMED). It is released at
+t = 0; the core then estimates from the first tick, holds the take-off thrust for `takeoff_s`
+and controls after it, until it ends the flight (the arena's end, the floor, the time limit) or
+aborts it (|y| at the lateral limit, altitude out of band, mocap lost), judged on the measured
+pose as on the real station. The device's telemetry is the plant's actuator state at the tick.
 
-At each tick the estimator gets the newest pose delivered since the last tick (stale by the mocap
-latency and the frame's age), or a NaN pose when none arrived (a dropout: the convention of the
-estimators), and what acted since the last tick: by default the mean of the actuator states
-the device's telemetry reports (firmware_protocol Telemetry: thrust_gf, delta_x_mm, delta_y_mm
-applied) at the interval's two ends, or the command sent (`estimator_input = "command"`).
+`run_flight` returns the time series at the ticks from the release on (index k ↔ t_s[k]), the
+flight's metrics and the station's counters (the same names as a real-time flight's).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Any, Literal
+import time
+from collections import Counter
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from sim_device.actuators import ActuatorParams
-from sim_device.mocap import MocapEmulator, MocapEmulatorConfig, MocapFrame
-from sim_device.plant import Plant, PlantError
+from sim_device.mocap import MocapEmulatorConfig, MocapFrame
+from sim_device.plant import PlantError
 from sim_device.wind import WindField, parse_wind_scenario
-from station.common.lifecycle import Controller, Estimator, SolveStats, StateEstimate
+from sim_device.world import World
+from station.common.lifecycle import Controller, Estimator, SolveStats
+from station.flight.core import FlightCore, FlightRules, TickInput, TickOutput
+from station.flight.counters import station_counters
 from station.flight.metrics import FlightMetrics, flight_metrics
+from station.flight.safety import SafetyLimits
 from station.mocap.adapter import MocapInput, MocapSample
-from station.params.vehicle import GF_TO_N, VehicleParams
+from station.params.vehicle import VehicleParams
+from station.runtime.flight_log import FlightLog, mocap_record, tick_records
+
+PRE_RELEASE_S = 0.075
+"""ARMED in the releaser before t = 0: take-off setpoints and the safety checks, three ticks, as
+long as the real-time station takes from the device's ARMED to its RELEASED."""
+MOCAP_LEAD_S = 0.25
+"""Mocap streams from this long before t = 0, so the station has a pose when ARMED."""
 
 
 @dataclass(frozen=True)
@@ -53,21 +67,31 @@ class FlightSettings:
     takeoff_thrust_gf: float = 10.0
     start_altitude_m: float = 1.5
     arena_length_m: float | None = 6.0
+    """The flight ends when x reaches it; None: an unbounded "virtual" arena."""
     lateral_limit_m: float = 2.0
     seed: int = 0
     """Seeds the wind turbulence and the mocap noise."""
-    estimator_input: Literal["command", "telemetry"] = "telemetry"
-    """What the estimator is told was applied over the last interval: the command sent
-    ("command"), or the mean of the actuator states the device reports in its telemetry at the
-    interval's two ends ("telemetry"; the actuators lag the command)."""
     mocap: MocapEmulatorConfig = field(default_factory=MocapEmulatorConfig)
-    actuators: ActuatorParams = field(default_factory=ActuatorParams)
+    actuators: ActuatorParams | None = None
+    """The plant's actuators (None: the vehicle's, its file's [actuators] table)."""
 
     def __post_init__(self) -> None:
         if not self.control_dt_s > 0 or not self.time_limit_s > 0 or self.takeoff_s < 0:
             raise ValueError("FlightSettings: control_dt_s, time_limit_s > 0, takeoff_s ≥ 0")
         if self.wind_repeat_m is not None and not self.wind_repeat_m > 0:
             raise ValueError(f"FlightSettings.wind_repeat_m must be > 0, got {self.wind_repeat_m}")
+
+    def limits(self) -> SafetyLimits:
+        """The core's safety limits for this flight (the station's defaults otherwise)."""
+        length = math.inf if self.arena_length_m is None else self.arena_length_m
+        return SafetyLimits(lateral_limit_m=self.lateral_limit_m, arena_length_m=length)
+
+    def rules(self) -> FlightRules:
+        return FlightRules(
+            takeoff_s=self.takeoff_s,
+            takeoff_thrust_gf=self.takeoff_thrust_gf,
+            max_flight_s=self.time_limit_s,
+        )
 
 
 @dataclass(frozen=True)
@@ -98,32 +122,34 @@ class SwitchedWind:
 
 @dataclass
 class FlightResult:
-    """Time series at the control ticks (index k ↔ t_s[k]) and the flight's metrics."""
+    """Time series at the control ticks from the release (index k ↔ t_s[k]) and the report."""
 
     t_s: np.ndarray
     x_true: np.ndarray
     """(K, 12) true state at each tick, before the tick's command."""
     x_hat: np.ndarray
-    """(K, 12) the estimate (NaN before the first mocap frame)."""
+    """(K, 12) the estimate."""
     wind_true_ned_mps: np.ndarray
     wind_hat_ned_mps: np.ndarray
     u: np.ndarray
-    """(K, 3) the command sent at each tick, SI."""
+    """(K, 3) the command sent at each tick, SI (the last tick, which ends the flight, repeats
+    the command in force: nothing new is sent)."""
     controlled: np.ndarray
     """(K,) True where the controller (not the take-off command) chose u."""
     estimator_stats: list[SolveStats | None]
     controller_stats: list[SolveStats | None]
     exit_reason: str
+    """The code of the core's verdict: arena-end, floor, time-limit (ended), lateral-limit,
+    altitude, mocap-lost (aborted), or plant-diverged."""
     metrics: FlightMetrics
     mocap_frames_received: int = 0
     mocap_frames_dropped: int = 0
-
-
-def start_state(altitude_m: float) -> np.ndarray:
-    """At rest in the releaser: x = y = 0, the given altitude, level, heading +x."""
-    x0 = np.zeros(12)
-    x0[2] = -altitude_m
-    return x0
+    aborted: str = ""
+    """The abort in words, when the core aborted the flight."""
+    counters: dict[str, Any] = field(default_factory=dict)
+    """The station's counters (station/flight/counters.py)."""
+    ticks: list[TickOutput] = field(default_factory=list, repr=False)
+    """The core's output at each tick from the release (for logs and scripts)."""
 
 
 def _sample(frame: MocapFrame) -> MocapSample:
@@ -136,25 +162,63 @@ def _sample(frame: MocapFrame) -> MocapSample:
     )
 
 
-def _exit_reason(x: np.ndarray, t_s: float, settings: FlightSettings) -> str | None:
-    if abs(x[1]) >= settings.lateral_limit_m:
-        return "lateral-limit"
-    if settings.arena_length_m is not None and x[0] >= settings.arena_length_m:
-        return "arena-end"
-    if x[2] >= 0.0:
-        return "floor"
-    if t_s >= settings.time_limit_s - 1e-9:
-        return "time-limit"
-    return None
+def make_wind(settings: FlightSettings) -> WindField:
+    """The flight's wind field: the scenario, repeated and switched on as the settings say."""
+    wind: WindField = parse_wind_scenario(settings.wind, seed=settings.seed)
+    if settings.wind_repeat_m is not None:
+        wind = RepeatingWind(wind, settings.wind_repeat_m)
+    if settings.wind_start_s > 0:
+        wind = SwitchedWind(wind, settings.wind_start_s)
+    return wind
 
 
-def _safe_command(u: Any, previous: np.ndarray) -> np.ndarray:
-    """The controller's command, or the previous one if it is malformed or not finite."""
-    try:
-        u = np.asarray(u, dtype=float).reshape(3)
-    except (TypeError, ValueError):
-        return previous
-    return u if np.all(np.isfinite(u)) else previous
+class _Shell:
+    """The emulator's world (sim_device/world.py: plant in the releaser, mocap, floor) on the
+    simulated clock, seen through the station's mocap adapter as the real station sees it."""
+
+    def __init__(self, params: VehicleParams, s: FlightSettings, t0_s: float) -> None:
+        self.world = World(
+            params, wind=make_wind(s), mocap=replace(s.mocap, start_s=-MOCAP_LEAD_S),
+            seed=s.seed, start_altitude_m=s.start_altitude_m, actuator_params=s.actuators,
+            t0_s=t0_s,
+        )  # fmt: skip
+        self.plant = self.world.plant
+        self.adapter = MocapInput()
+        self.samples: list[tuple[MocapSample, np.ndarray]] = []
+        """The samples the last `advance` delivered, with their poses (for the flight log)."""
+
+    def advance(self, t_s: float) -> bool:
+        """Integrate to `t_s`, exposing frames on the way; True when a new pose arrived."""
+        self.world.advance_to(t_s)
+        self.samples = []
+        for frame in self.world.delivered(t_s):
+            sample = _sample(frame)
+            self.samples.append((sample, self.adapter.push(sample)))
+        return bool(self.samples)
+
+    def tick_input(self, t_s: float, released: bool, new_pose: bool) -> TickInput:
+        return TickInput(
+            released=released,
+            clock_s=t_s,
+            t_s=max(t_s, 0.0),
+            pose_ned=self.adapter.pose_ned,
+            pose_is_new=new_pose,
+            pose_age_s=self.adapter.age_s(t_s),
+            link_age_s=0.0,
+            # The firmware reports its output: the command after its limits (sim_device/
+            # firmware.py), which the plant's actuators then follow.
+            reported_si=self.plant.commanded_inputs,
+        )
+
+
+@dataclass(frozen=True)
+class _Row:
+    t_s: float
+    x_true: np.ndarray
+    wind_true: np.ndarray
+    out: TickOutput
+    u: np.ndarray
+    """The command in force after the tick (the tick's, or the last one sent)."""
 
 
 def run_flight(
@@ -162,96 +226,121 @@ def run_flight(
     estimator: Estimator,
     controller: Controller,
     settings: FlightSettings | None = None,
+    *,
+    log_path: str | Path | None = None,
 ) -> FlightResult:
-    """Fly one trial in lockstep; estimator and controller must have had `setup()` called."""
+    """Fly one trial in lockstep; estimator and controller must have had `setup()` called.
+
+    With `log_path`, every sample goes to an MCAP flight log as on the real station
+    (station/runtime/flight_log.py), stamped with the simulated clock from the wall-clock time
+    the flight started."""
     s = settings or FlightSettings()
-    wind: WindField = parse_wind_scenario(s.wind, seed=s.seed)
-    if s.wind_repeat_m is not None:
-        wind = RepeatingWind(wind, s.wind_repeat_m)
-    if s.wind_start_s > 0:
-        wind = SwitchedWind(wind, s.wind_start_s)
-    u_takeoff = np.array([s.takeoff_thrust_gf * GF_TO_N, 0.0, 0.0])
-    x0 = start_state(s.start_altitude_m)
-    plant = Plant(params, x0, u0=u_takeoff, actuator_params=s.actuators, wind=wind)
-    mocap = MocapEmulator(s.mocap, seed=s.seed + 1)
-    adapter = MocapInput()
+    core = FlightCore(params, estimator, controller, s.limits(), s.rules())
+    pre_ticks = round(PRE_RELEASE_S / s.control_dt_s)
+    world = _Shell(params, s, t0_s=-pre_ticks * s.control_dt_s)
+    plant = world.plant
+    counts: Counter[str] = Counter()
+    rows: list[_Row] = []
+    u_sent = plant.commanded_inputs
+    exit_reason, last = "plant-diverged", None
+    epoch_ns = time.time_ns()
+    log = (
+        FlightLog(log_path, clock_ns=lambda: epoch_ns + round(plant.t_s * 1e9))
+        if log_path is not None
+        else None
+    )
+    k = -pre_ticks
+    try:
+        while True:
+            t = k * s.control_dt_s
+            try:
+                new_pose = world.advance(t)
+            except PlantError as exc:
+                _log_event(log, t, f"the plant diverged: {exc}")
+                break
+            counts["ticks"] += 1
+            if k == 0:
+                world.world.hardware.release()
+                core.release()
+                _log_event(log, t, "released")
+            last = core.step(world.tick_input(t, k >= 0, new_pose))
+            if last.u is not None:
+                u_sent = np.asarray(last.u, dtype=float)
+                plant.command(u_sent)
+                counts["setpoints sent"] += 1
+            if k >= 0:
+                rows.append(_Row(t, plant.state, plant.true_wind_ned_mps(), last, u_sent))
+            if log is not None:
+                _log_tick(log, world, t, last, t if k >= 0 else None)
+            if last.over:
+                exit_reason = last.code
+                _log_event(log, t, last.abort or f"flight over: {last.end}")
+                break
+            k += 1
+        result = _result(s, core, world, rows, exit_reason, last, counts)
+    finally:
+        if log is not None:
+            log.close()
+    if log is not None:
+        result.counters["log records"] = dict(log.counts)
+    return result
 
-    ts, xs, x_hats, w_true, w_hats, us, controlled = [], [], [], [], [], [], []
-    est_stats: list[SolveStats | None] = []
-    ctl_stats: list[SolveStats | None] = []
-    u_prev = u_takeoff.copy()
-    applied_prev = plant.applied_inputs
+
+def _log_tick(
+    log: FlightLog, world: _Shell, t_s: float, out: TickOutput, t_flight_s: float | None
+) -> None:
+    for sample, pose in world.samples:
+        log.write("/mocap", mocap_record(t_s, sample, pose))
+    for topic, record in tick_records(t_s, out, t_flight_s):
+        log.write(topic, record)
+    log.write("/truth", world.world.truth())
+
+
+def _log_event(log: FlightLog | None, t_s: float, text: str) -> None:
+    if log is not None:
+        log.write("/events", {"t_s": t_s, "text": text})
+
+
+def _result(
+    s: FlightSettings,
+    core: FlightCore,
+    world: _Shell,
+    rows: list[_Row],
+    exit_reason: str,
+    last: TickOutput | None,
+    counts: Counter[str],
+) -> FlightResult:
     nan12, nan3 = np.full(12, np.nan), np.full(3, np.nan)
-    exit_reason = "time-limit"
-    k = 0
-    while True:
-        t_tick = k * s.control_dt_s
-        try:
-            # max(0, ·): a capture and a tick may coincide to within rounding.
-            while mocap.next_capture_s <= t_tick + 1e-12:
-                plant.step(max(0.0, mocap.next_capture_s - plant.t_s))
-                mocap.capture(plant.state)
-            plant.step(max(0.0, t_tick - plant.t_s))
-        except PlantError:
-            exit_reason = "plant-diverged"
-            break
-        pose = None
-        for frame in mocap.delivered(t_tick):
-            pose = adapter.push(_sample(frame))
-        if pose is None and adapter.latest is not None:
-            pose = np.full(6, np.nan)  # no new frame since the last tick: a dropout
-        x_true = plant.state
-        reason = _exit_reason(x_true, t_tick, s)
-
-        estimate: StateEstimate | None = None
-        if pose is not None:
-            applied_now = plant.applied_inputs
-            u_estimator = (
-                u_prev if s.estimator_input == "command" else 0.5 * (applied_prev + applied_now)
-            )
-            estimate = estimator.step(pose, u_estimator, t_tick)
-        # The last tick is recorded for its state and estimate: its command is never applied.
-        u, out_stats, is_controlled = u_takeoff, None, False
-        if reason is not None:
-            u, is_controlled = u_prev, t_tick >= s.takeoff_s - 1e-9
-        elif estimate is not None and t_tick >= s.takeoff_s - 1e-9:
-            out = controller.step(estimate, t_tick)
-            u, out_stats, is_controlled = _safe_command(out.u, u_prev), out.stats, True
-
-        ts.append(t_tick)
-        xs.append(x_true)
-        x_hats.append(nan12 if estimate is None else np.asarray(estimate.x, dtype=float))
-        w_true.append(plant.true_wind_ned_mps())
-        w_hats.append(nan3 if estimate is None else np.asarray(estimate.wind_ned_mps, dtype=float))
-        us.append(u)
-        controlled.append(is_controlled)
-        est_stats.append(None if estimate is None else estimate.stats)
-        ctl_stats.append(out_stats)
-        if reason is not None:
-            exit_reason = reason
-            break
-        plant.command(u)
-        u_prev = u
-        applied_prev = plant.applied_inputs
-        k += 1
-
-    x_true_arr = np.array(xs)
-    u_arr = np.array(us)
-    controlled_arr = np.array(controlled, dtype=bool)
+    ticks = [r.out for r in rows]
+    x_true = np.array([r.x_true for r in rows]).reshape(-1, 12)
+    u = np.array([r.u for r in rows]).reshape(-1, 3)
+    # The tick that ends the flight counts as controlled once the controller has taken over.
+    controlled = np.array(
+        [r.out.controlled or (r.out.over and r.t_s >= s.takeoff_s - 1e-9) for r in rows],
+        dtype=bool,
+    )
+    adapter = world.adapter
+    counts["mocap frames"] = adapter.samples_received
+    counts["mocap missed"] = adapter.frames_missed
     return FlightResult(
-        t_s=np.array(ts),
-        x_true=x_true_arr,
-        x_hat=np.array(x_hats),
-        wind_true_ned_mps=np.array(w_true),
-        wind_hat_ned_mps=np.array(w_hats),
-        u=u_arr,
-        controlled=controlled_arr,
-        estimator_stats=est_stats,
-        controller_stats=ctl_stats,
-        exit_reason=exit_reason,
-        metrics=flight_metrics(
-            x_true_arr, u_arr, controlled_arr, s.start_altitude_m, s.control_dt_s
+        t_s=np.array([r.t_s for r in rows]),
+        x_true=x_true,
+        x_hat=np.array([nan12 if o.estimate is None else o.estimate.x for o in ticks]).reshape(
+            -1, 12
         ),
+        wind_true_ned_mps=np.array([r.wind_true for r in rows]).reshape(-1, 3),
+        wind_hat_ned_mps=np.array(
+            [nan3 if o.estimate is None else o.estimate.wind_ned_mps for o in ticks]
+        ).reshape(-1, 3),
+        u=u,
+        controlled=controlled,
+        estimator_stats=[None if o.estimate is None else o.estimate.stats for o in ticks],
+        controller_stats=[None if o.control is None else o.control.stats for o in ticks],
+        exit_reason=exit_reason,
+        metrics=flight_metrics(x_true, u, controlled, s.start_altitude_m, s.control_dt_s),
         mocap_frames_received=adapter.samples_received,
-        mocap_frames_dropped=mocap.frames_dropped,
+        mocap_frames_dropped=world.world.mocap.frames_dropped,
+        aborted="" if last is None else last.abort,
+        counters=station_counters(core, counts),
+        ticks=ticks,
     )

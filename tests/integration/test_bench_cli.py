@@ -50,8 +50,9 @@ def test_bench_json_quick_shape_with_the_fast_back_end_and_the_baseline():
     _check_shape(report, ["fast", "pid"])
     assert report["fast"] == "fast" and report["reference"] == "dompc"
     fast = report["backends"]["fast"]
-    # 1.5 s: the MHE from the first frame (tick 1) to the end, the MPC from 1 s to the last tick.
-    assert fast["mhe"]["ticks"] == 60 and fast["mpc"]["ticks"] == 20
+    # 1.5 s: the MHE on every tick from the release (tick 0) to the one that ends the flight,
+    # the MPC from 1 s to the tick before it.
+    assert fast["mhe"]["ticks"] == 61 and fast["mpc"]["ticks"] == 20
     assert fast["mhe"]["iterations_mean"] > 0 and fast["mpc"]["iterations_mean"] > 0
     print(json.dumps(fast["total"]))
 

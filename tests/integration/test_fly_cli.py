@@ -17,7 +17,8 @@ def test_fly_prints_a_track_that_moves_forward():
     result = _rgblimp("fly", "--lockstep", "--duration", "4", "--json")
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
-    assert report["vehicle"] == "rgblimp-q" and report["controller"] == "open-loop"
+    # The same default as the real-time flight: MHE-MPC (this machine has a C compiler).
+    assert report["vehicle"] == "rgblimp-q" and report["controller"] == "mhe-mpc"
     track = report["track"]
     assert track[0]["t_s"] == 0.0 and track[-1]["t_s"] == 4.0
     assert track[-1]["x_m"] > 1.5, "at about 1 m/s the blimp covers well over 1.5 m in 4 s"
@@ -38,3 +39,27 @@ def test_fly_bad_input_is_a_clear_error_without_traceback():
         assert "hurricane" in result.stderr and "Traceback" not in result.stderr
         result = _rgblimp("fly", mode, "--vehicle", "rgblimp")
         assert result.returncode == 2 and "continuum arm" in result.stderr
+
+
+def test_a_lockstep_flight_writes_the_same_flight_log_as_the_station(tmp_path):
+    from station.runtime.flight_log import read_log
+
+    log = tmp_path / "lockstep.mcap"
+    result = _rgblimp("fly", "--lockstep", "--controller", "pid", "--log", str(log), "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    records = read_log(log)
+    counts = report["station"]["counters"]["log records"]
+    assert {topic: len(r) for topic, r in records.items() if r} == counts
+    assert counts["/command"] == report["station"]["counters"]["setpoints sent"]
+    assert counts["/mocap"] == report["station"]["counters"]["mocap frames"]
+    phases = {r["phase"] for r in records["/command"]}
+    assert phases == {"armed", "takeoff", "control"}
+    assert records["/events"][-1]["text"] == "flight over: arena-end"
+    control = [r for r in records["/command"] if r["phase"] == "control"]
+    assert all("proposal" in r and "thrust_gf" in r for r in control)
+
+
+def test_real_time_only_options_are_refused_in_lockstep():
+    result = _rgblimp("fly", "--lockstep", "--manual")
+    assert result.returncode == 2 and "--manual needs the real-time flight" in result.stderr

@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from sim_device.actuators import DEFAULT_ACTUATORS, IDEAL_ACTUATORS
+from sim_device.actuators import IDEAL_ACTUATORS, ActuatorParams
 from sim_device.wind import crosswind_fan
 from station.commands.bound import replay, takeoff_state
 from station.params.vehicle import GF_TO_N, load_vehicle
@@ -35,7 +35,7 @@ def _wind(p):
 
 @pytest.fixture(scope="module")
 def start():
-    return takeoff_state(PARAMS, "crosswind-1.0", DEFAULT_ACTUATORS)
+    return takeoff_state(PARAMS, "crosswind-1.0", ActuatorParams.of(PARAMS))
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +98,7 @@ def test_through_the_plants_lagged_actuators_the_bounds_inputs_do_no_better(boun
     # The bound relaxes the actuators (the mass may move at its full rate at once); the real
     # lagged ones can only lose some of that, so the bound stays optimistic.
     result = bounds["non_anticipating"]
-    flown = replay(PARAMS, FAN, result, start[0], DEFAULT_ACTUATORS)
+    flown = replay(PARAMS, FAN, result, start[0], ActuatorParams.of(PARAMS))
     assert abs(flown[-1, 1]) >= abs(result.final_y_m) - 0.01
 
 

@@ -5,15 +5,16 @@
 
 The six flights: open loop, PID and the fast MHE-MPC, each in calm air and in the 1.0 m/s
 crosswind, seed 0, the paper's arena (DESIGN.md example 12). `before-core/` holds the traces of
-the three separate flight loops (frozen at 073ad94, before the flight core was shared);
-`current/` holds what the code flies now, and tests/integration/test_traces.py checks that it
-still does.
+the lockstep runner before the flight core was shared with the real-time station (frozen at
+073ad94; docs/experiments.md says which numbers moved and why); `current/` holds what the code
+flies now, and tests/integration/test_traces.py checks that it still does.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -96,7 +97,7 @@ def differences(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> list[str]
     ma, mb = (json.loads(str(t["metrics_json"])) for t in (a, b))
     for key, va in ma.items():
         vb = mb[key]
-        if not (va == vb or (va != va and vb != vb)):  # NaN equals NaN here
+        if not math.isclose(va, vb, rel_tol=1e-9, abs_tol=1e-12) and not (va != va and vb != vb):
             out.append(f"{key} {va:.4g} -> {vb:.4g}")
     return out
 

@@ -71,7 +71,7 @@ def test_corrupt_toml_and_missing_file_are_user_errors(tmp_path):
 
 def test_two_actuation_tables_are_refused(tmp_path):
     original = vehicle_path("rgblimp").read_text()
-    gondola = original[original.index("[gondola]") :]
+    gondola = original[original.index("[gondola]") : original.index("[actuators]")]
     path = tmp_path / "both.toml"
     path.write_text(vehicle_path("rgblimp-q").read_text() + "\n" + gondola)
     with pytest.raises(SettingsError, match="exactly one of the tables"):
