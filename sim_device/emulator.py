@@ -29,9 +29,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from comms import Link, LinkError
+from firmware_protocol import mocap_wire, truth_wire
 from firmware_protocol.codec import DEVICE_MAX_PEERS, Codec, DecodeError, Header
 from firmware_protocol.messages import Reject
-from sim_device import mocap_wire, truth_wire
 from sim_device.faults import FaultConfig, FaultyChannel
 from sim_device.firmware import Firmware, FirmwareConfig
 from sim_device.world import World

@@ -1,4 +1,4 @@
-"""An OptiTrack Motive (NatNet) mocap source: `MocapSample`s of one rigid body, like MocapStream.
+"""An OptiTrack Motive (NatNet) mocap source: `MocapSample`s of one rigid body (a MocapSource).
 
     natnet://SERVER_IP[:COMMAND_PORT]?rigid_body=ID[&mode=multicast|unicast]
         [&multicast=239.255.42.99][&data_port=1511][&local=IP][&version=4.1]
@@ -51,7 +51,7 @@ import numpy as np
 from station.common.errors import UserError
 from station.mocap import natnet
 from station.mocap.adapter import MocapSample
-from station.mocap.datagram import MocapStream
+from station.mocap.base import PollingSource
 
 SCHEME = "natnet"
 COMMAND_PORT = 1510
@@ -182,12 +182,8 @@ def parse_natnet_uri(uri: str) -> NatNetOptions:
     )
 
 
-class NatNetStream(MocapStream):
-    """Samples of one rigid body from Motive's frame stream, in place of a `MocapStream`.
-
-    It keeps MocapStream's `poll`, `pump` and context manager (they only call `read`) and
-    replaces its link with the NatNet sockets (it has no `link`).
-    """
+class NatNetStream(PollingSource):
+    """Samples of one rigid body from Motive's frame stream (a `MocapSource`)."""
 
     def __init__(
         self,
@@ -196,7 +192,6 @@ class NatNetStream(MocapStream):
         clock: Callable[[], float] = time.monotonic,
         queue_size: int = 256,
     ) -> None:
-        # MocapStream.__init__ is not called: it would open a comms link; this opens sockets.
         self.options = parse_natnet_uri(uri)
         self.uri = uri
         self._clock = clock

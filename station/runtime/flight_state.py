@@ -29,8 +29,7 @@ from firmware_protocol.timing import (
     LINK_LOST_MS,
     TELEMETRY_PERIOD_MS,
 )
-
-MOCAP_RATE_HZ = 60.0
+from station.mocap.datagram import RATE_HZ as DATAGRAM_RATE_HZ
 
 
 class FlightState(enum.Enum):
@@ -81,7 +80,7 @@ class RateBand:
 DEFAULT_BANDS = (
     RateBand.around("device heartbeat", 1000 / DEVICE_HEARTBEAT_PERIOD_MS),
     RateBand.around("telemetry", 1000 / TELEMETRY_PERIOD_MS),
-    RateBand.around("mocap", MOCAP_RATE_HZ),
+    RateBand.around("mocap", DATAGRAM_RATE_HZ),
 )
 
 

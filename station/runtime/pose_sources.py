@@ -1,10 +1,9 @@
 """The station's view of the world outside the device link: the mocap stream and ground truth.
 
-`PoseSources` owns the mocap source, chosen by the URI's scheme (`open_mocap`: natnet:// is
-OptiTrack Motive, station/mocap/natnet_source.py; any other URI is a comms link carrying the mocap
-datagram, station/mocap/datagram.py), feeding the one frame adapter (station/mocap/adapter.py), and
-the optional ground-truth link an emulator publishes (sim_device/truth_wire.py's JSON, read here
-as plain JSON: the station may not import sim_device). Every sample received is handed to
+`PoseSources` owns the mocap source the URI names (station/mocap/sources.py: OptiTrack NatNet or
+the mocap datagram), feeding the one frame adapter (station/mocap/adapter.py), and the optional
+ground-truth link an emulator publishes (firmware_protocol/truth_wire.py). Every sample received
+is handed to
 `write(topic, record)` (the flight log). Threads: the links' receive threads only enqueue (the
 NatNet source has none: the loop thread reads its sockets); `read_*` and `close` run on the loop
 thread.
@@ -12,7 +11,6 @@ thread.
 
 from __future__ import annotations
 
-import json
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -20,22 +18,14 @@ from typing import Any
 import numpy as np
 
 from comms import Link, open_link
+from firmware_protocol import truth_wire
 from station.mocap.adapter import MocapInput
-from station.mocap.datagram import MocapStream
-from station.mocap.natnet_source import SCHEME as NATNET_SCHEME
-from station.mocap.natnet_source import NatNetStream
+from station.mocap.sources import open_mocap
 from station.runtime.flight_log import mocap_record
-from station.runtime.flight_state import MOCAP_RATE_HZ, RateBand, RateWindow
+from station.runtime.flight_state import RateBand, RateWindow
 
 TRAIL_POINTS = 800
 """Positions kept for the dashboard's trail: 20 s at the 40 Hz tick."""
-
-
-def open_mocap(uri: str, queue_size: int = 1024) -> MocapStream:
-    """The mocap source `uri` names: natnet://... (Motive) or a comms link URI."""
-    if uri.startswith(f"{NATNET_SCHEME}://"):
-        return NatNetStream(uri, queue_size=queue_size)
-    return MocapStream(uri, queue_size=queue_size)
 
 
 def with_mocap_band(bands: tuple[RateBand, ...], nominal_hz: float) -> tuple[RateBand, ...]:
@@ -64,7 +54,7 @@ class PoseSources:
     @property
     def mocap_rate_hz(self) -> float:
         """The mocap source's nominal rate: Motive's rate_hz, or the emulator's 60 Hz."""
-        return getattr(self.mocap, "nominal_rate_hz", MOCAP_RATE_HZ)
+        return self.mocap.nominal_rate_hz
 
     def read_mocap(self, t_s: float) -> np.ndarray | None:
         """Every waiting sample into the adapter and the log; the newest pose (NED) or None."""
@@ -83,7 +73,7 @@ class PoseSources:
             return
         while (data := self.truth.recv(timeout=0)) is not None:
             try:
-                record = json.loads(data)
+                record = truth_wire.decode(data)
                 self.truth_state = {
                     "p_ned_m": tuple(float(v) for v in record["p_ned_m"]),
                     "wind_ned_mps": tuple(float(v) for v in record["wind_ned_mps"]),

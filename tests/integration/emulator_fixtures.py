@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 
 from comms import open_link
+from firmware_protocol import truth_wire
 from firmware_protocol.keys import generate_key, write_key
 from firmware_protocol.messages import Heartbeat, Setpoint
-from sim_device import truth_wire
 from tests.integration.device_client import DeviceClient, EmulatorProcess
 
 

@@ -1,4 +1,5 @@
-"""The mocap datagram: the emulator's writer and the station's reader agree byte for byte."""
+"""The mocap datagram (firmware_protocol/mocap_wire.py): the emulator writes it, the station reads
+it into the pose the estimators take."""
 
 from __future__ import annotations
 
@@ -7,15 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from sim_device import mocap_wire
+from firmware_protocol import mocap_wire
 from sim_device.mocap import MocapEmulator, MocapEmulatorConfig
 from station.mocap import datagram as mocap_stream
 from station.mocap.adapter import MocapInput
 
 
-def test_station_reader_mirrors_the_emulator_layout():
-    assert mocap_stream.LAYOUT.format == mocap_wire.LAYOUT.format
-    assert (mocap_stream.MAGIC, mocap_stream.VERSION) == (mocap_wire.MAGIC, mocap_wire.VERSION)
+def test_the_datagram_is_76_bytes():
     assert mocap_wire.SIZE == 76
 
 

@@ -1,7 +1,9 @@
 """The ground-truth datagram: what really happened, for tests that grade the station.
 
 One JSON object (UTF-8) per datagram, published on its own link (never the device link) at each
-emulator control tick. Keys (SI units, NED world frame, body FRD, as in MODEL.md):
+emulator control tick by sim_device/emulator.py, read by the station (station/runtime/
+pose_sources.py) for the dashboard and the flight log; defined once, here. Keys (SI units, NED world
+frame, body FRD, as in MODEL.md):
 
     {"t_s": emulator time, "uptime_us": device uptime, "boot_id": int,
      "p_ned_m": [3], "euler_rad": [3], "v_body_mps": [3], "omega_body_radps": [3],

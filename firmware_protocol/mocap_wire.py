@@ -13,8 +13,9 @@ VRPN relay later). Little-endian, packed:
     20     24   position_zup_m  3 × f64 (x forward, y left, z up)
     44     32   quaternion_xyzw 4 × f64 (Hamilton, scalar last, body FLU -> world z-up)
 
-The station's reader (station/mocap/datagram.py) mirrors this layout without importing it (station
-may not import sim_device); tests/unit/test_mocap_wire.py checks the two agree byte for byte.
+One definition for both ends: the device emulator (sim_device/emulator.py) writes it, the
+station's reader (station/mocap/datagram.py) reads it. Standard library only, like the rest of
+this room.
 """
 
 from __future__ import annotations
