@@ -22,9 +22,6 @@ from typing import Any
 
 import numpy as np
 
-GF_TO_N = 9.8e-3
-"""1 gram-force in newtons, as the paper and ABNODE use it (g = 9.8)."""
-
 THRUST = "thrust"
 MASS = "mass"
 
@@ -74,20 +71,9 @@ def input_kinds(params: Any) -> tuple[str, str, str]:
 
 
 def input_limits(params: Any) -> tuple[np.ndarray, np.ndarray]:
-    """(lower, upper) bounds of the SI inputs, from the vehicle's limits."""
-    if params.arm is not None:
-        f_min, f_max = params.arm.thrust_range_gf
-        delta_m = params.arm.delta_limit_mm * 1e-3
-        return (
-            np.array([f_min * GF_TO_N, -delta_m, -delta_m]),
-            np.array([f_max * GF_TO_N, delta_m, delta_m]),
-        )
-    f_min, f_max = params.gondola.thrust_range_gf
-    x_min, x_max = params.gondola.gondola_x_range_m
-    return (
-        np.array([f_min * GF_TO_N, f_min * GF_TO_N, x_min]),
-        np.array([f_max * GF_TO_N, f_max * GF_TO_N, x_max]),
-    )
+    """(lower, upper) bounds of the SI inputs: the vehicle's own (`input_bounds_si`)."""
+    lower, upper = params.input_bounds_si()
+    return np.array(lower, dtype=float), np.array(upper, dtype=float)
 
 
 def neutral_inputs(params: Any) -> np.ndarray:

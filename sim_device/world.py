@@ -16,7 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from sim_device.actuators import GF_TO_N, ActuatorParams
+from firmware_protocol.state import EULER, OMEGA_BODY, P_NED, V_BODY
+from firmware_protocol.units import arm_si_from_wire, arm_wire_from_si
+from sim_device.actuators import ActuatorParams
 from sim_device.mocap import MocapEmulator, MocapEmulatorConfig, MocapFrame
 from sim_device.plant import Plant
 from sim_device.wind import WindField
@@ -57,7 +59,7 @@ class PlantHardware:
         self._wind = wind
 
     def command(self, thrust_gf: float, delta_x_mm: float, delta_y_mm: float) -> None:
-        self.plant.command([thrust_gf * GF_TO_N, delta_x_mm * 1e-3, delta_y_mm * 1e-3])
+        self.plant.command(arm_si_from_wire(thrust_gf, delta_x_mm, delta_y_mm))
 
     def release(self) -> None:
         if self._wind is not None:
@@ -72,7 +74,7 @@ class PlantHardware:
         return BATTERY_FULL_V - BATTERY_SAG_V_PER_GF * self.thrust_gf()
 
     def thrust_gf(self) -> float:
-        return float(self.plant.applied_inputs[0]) / GF_TO_N
+        return arm_wire_from_si(*self.plant.applied_inputs)[0]
 
 
 class World:
@@ -152,16 +154,16 @@ class World:
 
     def truth(self) -> dict[str, Any]:
         x = self.plant.state
-        applied = self.plant.applied_inputs
+        thrust_gf, delta_x_mm, delta_y_mm = arm_wire_from_si(*self.plant.applied_inputs)
         return {
             "t_s": self.plant.t_s,
-            "p_ned_m": x[0:3].tolist(),
-            "euler_rad": x[3:6].tolist(),
-            "v_body_mps": x[6:9].tolist(),
-            "omega_body_radps": x[9:12].tolist(),
+            "p_ned_m": x[P_NED].tolist(),
+            "euler_rad": x[EULER].tolist(),
+            "v_body_mps": x[V_BODY].tolist(),
+            "omega_body_radps": x[OMEGA_BODY].tolist(),
             "wind_ned_mps": self.plant.true_wind_ned_mps().tolist(),
-            "thrust_gf": float(applied[0]) / GF_TO_N,
-            "delta_x_mm": float(applied[1]) * 1e3,
-            "delta_y_mm": float(applied[2]) * 1e3,
+            "thrust_gf": thrust_gf,
+            "delta_x_mm": delta_x_mm,
+            "delta_y_mm": delta_y_mm,
             "held": self.plant.held,
         }

@@ -17,21 +17,20 @@ from pathlib import Path
 
 import numpy as np
 
+from firmware_protocol.units import GF_TO_N, MM_TO_M, arm_si_from_wire, arm_wire_from_si
 from station.common.settings import SettingsError, load_toml
 
 Vec3 = tuple[float, float, float]
-GF_TO_N = 9.8e-3
-"""1 gram-force in newtons, as the paper and ABNODE use it (g = 9.8)."""
 
 
 def arm_command_si(thrust_gf: float, delta_x_mm: float, delta_y_mm: float) -> np.ndarray:
     """SI [F N, δx m, δy m] of an arm command in the wire's units (gf, mm)."""
-    return np.array([thrust_gf * GF_TO_N, delta_x_mm * 1e-3, delta_y_mm * 1e-3])
+    return np.array(arm_si_from_wire(thrust_gf, delta_x_mm, delta_y_mm))
 
 
 def arm_command_wire(u_si: np.ndarray) -> tuple[float, float, float]:
     """(thrust_gf, delta_x_mm, delta_y_mm) of an SI arm command [F N, δx m, δy m]."""
-    return float(u_si[0]) / GF_TO_N, float(u_si[1]) * 1e3, float(u_si[2]) * 1e3
+    return arm_wire_from_si(u_si[0], u_si[1], u_si[2])
 
 
 @dataclass(frozen=True)
@@ -169,7 +168,7 @@ class VehicleParams:
         """Lower and upper bounds of the controller's inputs, SI, in `input_names` order."""
         if self.arm is not None:
             f_lo, f_hi = (v * GF_TO_N for v in self.arm.thrust_range_gf)
-            d = self.arm.delta_limit_mm * 1e-3
+            d = self.arm.delta_limit_mm * MM_TO_M
             return (f_lo, -d, -d), (f_hi, d, d)
         assert self.gondola is not None
         f_lo, f_hi = (v * GF_TO_N for v in self.gondola.thrust_range_gf)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim_device.actuators import GF_TO_N, IDEAL_ACTUATORS, ActuatorParams
+from firmware_protocol.units import GF_TO_N
+from sim_device.actuators import IDEAL_ACTUATORS, ActuatorParams
 from sim_device.plant import Plant, PlantError
 from sim_device.wind import parse_wind_scenario
 from station.params.vehicle import load_vehicle

@@ -11,7 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from sim_device.actuators import GF_TO_N, IDEAL_ACTUATORS
+from firmware_protocol.units import GF_TO_N
+from sim_device.actuators import IDEAL_ACTUATORS
 from sim_device.dynamics import air_data, rotation_body_to_ned
 from sim_device.plant import Plant
 from station.params.vehicle import load_vehicle
