@@ -1,4 +1,5 @@
-"""`rgblimp bench`: one closed-loop lockstep flight per solver back end, timed, in one process.
+"""`rgblimp bench`: one closed-loop lockstep flight per solver back end, timed, in one process
+(station/experiments/bench.py flies them).
 
 Each back end flies the same flight (same plant, wind, seed and mocap noise) with its MHE and its
 MPC; the command reports the solve times the solvers give in their statistics (p50, p90, p99 and
@@ -26,21 +27,15 @@ import argparse
 import json
 import os
 import sys
-import time
 from typing import Any
 
-import numpy as np
-
-from sim_device.wind import WindScenarioError, parse_wind_scenario
+from station.commands.winds import check_wind
 from station.common.errors import UserError
-from station.common.lifecycle import SolveStats
-from station.flight.catalogue import make_pair
+from station.experiments.bench import FAST, REFERENCE, bench
+from station.flight.catalogue import BACKENDS
 from station.params.vehicle import load_vehicle
-from station.simulation.lockstep import FlightResult, FlightSettings, run_flight
+from station.simulation.lockstep import FlightSettings
 
-REFERENCE = "dompc"
-FAST = "fast"
-BASELINE = "pid"
 QUICK_DURATION_S = 1.5
 """--quick: the 1 s take-off and 0.5 s (20 ticks) of MHE-MPC control."""
 
@@ -59,7 +54,7 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--backends",
         default=f"{REFERENCE},{FAST}",
-        help=f"comma-separated back ends: {REFERENCE}, {FAST}, {BASELINE} (default %(default)s)",
+        help=f"comma-separated back ends: {', '.join(BACKENDS)} (default %(default)s)",
     )
     p.add_argument(
         "--quick", action="store_true", help=f"a {QUICK_DURATION_S:g} s flight (smoke test)"
@@ -70,84 +65,15 @@ def register(subparsers: Any) -> None:
     p.set_defaults(run=run)
 
 
-def _stats(samples: list[SolveStats]) -> dict[str, float | int]:
-    times = np.array([s.solve_time_ms for s in samples], dtype=float)
-    if times.size == 0:
-        times = np.zeros(1)
-    p50, p90, p99 = np.percentile(times, [50, 90, 99])
-    return {
-        "p50_ms": float(p50),
-        "p90_ms": float(p90),
-        "p99_ms": float(p99),
-        "max_ms": float(times.max()),
-        "iterations_mean": float(np.mean([s.iterations for s in samples])) if samples else 0.0,
-        "failures": int(sum(not s.success for s in samples)),
-        "ticks": len(samples),
-    }
-
-
-def _combined(result: FlightResult) -> list[SolveStats]:
-    """Per controlled tick, the MHE's and the MPC's statistics added together."""
-    out = []
-    for est, ctl in zip(result.estimator_stats, result.controller_stats, strict=True):
-        if est is None or ctl is None:
-            continue
-        out.append(
-            SolveStats(
-                solve_time_ms=est.solve_time_ms + ctl.solve_time_ms,
-                iterations=est.iterations + ctl.iterations,
-                status="ok" if est.success and ctl.success else "failed",
-                success=est.success and ctl.success,
-            )
-        )
-    return out
-
-
-def _build(backend: str, params: Any) -> tuple[Any, Any]:
-    if backend not in (REFERENCE, FAST, BASELINE):
-        raise UserError(
-            f"--backends: unknown back end {backend!r} (expected {REFERENCE}, {FAST} or {BASELINE})"
-        )
-    return make_pair(BASELINE if backend == BASELINE else f"mhe-mpc-{backend}", params)
-
-
-def setup_backend(backend: str, params: Any) -> tuple[Any, Any, float]:
-    """Build and set up one back end's pair; returns it with the setup time in seconds."""
-    estimator, controller = _build(backend, params)
-    t0 = time.perf_counter()
-    estimator.setup()
-    controller.setup()
-    return estimator, controller, time.perf_counter() - t0
-
-
-def bench_backend(
-    pair: tuple[Any, Any, float], params: Any, flight: FlightSettings
-) -> dict[str, Any]:
-    estimator, controller, setup_s = pair
-    t0 = time.perf_counter()
-    result = run_flight(params, estimator, controller, flight)
-    wall_s = time.perf_counter() - t0
-    mhe = [s for s in result.estimator_stats if s is not None]
-    mpc = [s for s in result.controller_stats if s is not None]
-    return {
-        "mhe": _stats(mhe),
-        "mpc": _stats(mpc),
-        "total": _stats(_combined(result)),
-        "closed_loop_cost": result.metrics.closed_loop_cost,
-        "final_abs_y_m": abs(result.metrics.final_y_m),
-        "exit_reason": result.exit_reason,
-        "flight_s": result.metrics.duration_s,
-        "max_abs_psi_deg": result.metrics.max_abs_psi_deg,
-        "rmse_y_m": result.metrics.rmse_y_m,
-        "setup_s": setup_s,
-        "wall_s": wall_s,
-    }
-
-
 def run(args: argparse.Namespace) -> int:
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     if not backends:
         raise UserError("--backends: give at least one back end")
+    for backend in backends:
+        if backend not in BACKENDS:
+            raise UserError(
+                f"--backends: unknown back end {backend!r} (expected {', '.join(BACKENDS)})"
+            )
     duration = QUICK_DURATION_S if args.quick else args.duration
     if not duration > 0:
         raise UserError(f"--duration must be positive, got {duration}")
@@ -157,10 +83,7 @@ def run(args: argparse.Namespace) -> int:
         except (OSError, ValueError) as exc:
             raise UserError(f"--cpu {args.cpu}: cannot pin to that core ({exc})") from None
     params = load_vehicle(args.vehicle)
-    try:
-        parse_wind_scenario(args.wind)
-    except WindScenarioError as exc:
-        raise UserError(f"--wind: {exc}") from None
+    check_wind("--wind", args.wind)
     flight = FlightSettings(
         wind=args.wind,
         wind_repeat_m=6.0,
@@ -168,26 +91,7 @@ def run(args: argparse.Namespace) -> int:
         time_limit_s=duration,
         seed=args.seed,
     )
-    report: dict[str, Any] = {
-        "reference": REFERENCE,
-        "fast": FAST,
-        "backends": {},
-        "flight": {"duration_s": duration, "wind": args.wind, "seed": args.seed},
-    }
-    # Every back end is built before any flies, so all flights run on the same code and the
-    # solvers' compile/load time stays out of the flights.
-    pairs = {backend: setup_backend(backend, params) for backend in backends}
-    for backend, pair in pairs.items():
-        report["backends"][backend] = bench_backend(pair, params, flight)
-    ref, fast = report["backends"].get(REFERENCE), report["backends"].get(FAST)
-    if ref and fast:
-        report["ratio_fast_over_reference"] = {
-            part: {
-                key: (fast[part][key] / ref[part][key] if ref[part][key] else None)
-                for key in ("p50_ms", "p99_ms")
-            }
-            for part in ("mhe", "mpc", "total")
-        }
+    report = bench(backends, params, flight)
     if args.json:
         json.dump(report, sys.stdout)
         sys.stdout.write("\n")

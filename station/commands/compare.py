@@ -1,10 +1,10 @@
 """`rgblimp compare`: the paper's closed-loop comparison, in lockstep on the simulated plant.
 
-Flies each controller (see station/flight/catalogue.py: open-loop, pid, mhe-mpc-fast, mhe-mpc-dompc)
-in each wind scenario (default calm, headwind-1.0, crosswind-1.0) in the paper's 6 m arena, same
-seeds for all, and prints per flight: final y, RMSE of y and ψ, cRMSE of y, max |ψ| under control,
-the closed-loop cost (station/flight/metrics.py) and why the flight ended. With `--trials N` each
-cell is the mean over seeds 0..N−1.
+Flies each controller (any name of station/flight/catalogue.py: open-loop, pid, mhe-mpc, ...;
+station/experiments/compare.py) in each wind scenario (default calm, headwind-1.0, crosswind-1.0) in
+the paper's 6 m arena, same seeds for all, and prints per flight: final y, RMSE of y and ψ, cRMSE of
+y, max |ψ| under control, the closed-loop cost (station/flight/metrics.py) and why the flight ended.
+With `--trials N` each cell is the mean over seeds 0..N−1.
 
 JSON (`--json`): {"flights": [{"controller", "wind", "trials", "metrics": {...}, "exit_reasons"}]}
 """
@@ -16,13 +16,11 @@ import json
 import sys
 from typing import Any
 
-import numpy as np
-
-from sim_device.wind import WindScenarioError, parse_wind_scenario
+from station.commands.winds import check_winds
 from station.common.errors import UserError
-from station.flight.catalogue import PAIRS, make_pair
+from station.experiments.compare import compare
+from station.flight import catalogue
 from station.params.vehicle import load_vehicle
-from station.simulation.lockstep import FlightSettings, run_flight
 
 DEFAULT_WINDS = "calm,headwind-1.0,crosswind-1.0"
 
@@ -33,7 +31,7 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--controllers",
         default="open-loop,pid,mhe-mpc-fast",
-        help=f"comma-separated, from {', '.join(PAIRS)} (default %(default)s)",
+        help=f"comma-separated, from {', '.join(catalogue.NAMES)} (default %(default)s)",
     )
     p.add_argument("--winds", default=DEFAULT_WINDS, help="comma-separated scenarios")
     p.add_argument("--trials", type=int, default=1, help="seeds per cell (default 1)")
@@ -51,39 +49,16 @@ def _split(text: str, option: str) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     controllers = _split(args.controllers, "--controllers")
-    winds = _split(args.winds, "--winds")
     for name in controllers:
-        if name not in PAIRS:
-            raise UserError(f"--controllers: unknown {name!r} (known: {', '.join(PAIRS)})")
-    for wind in winds:
-        try:
-            parse_wind_scenario(wind)
-        except WindScenarioError as exc:
-            raise UserError(f"--winds: {exc}") from None
+        if name not in catalogue.NAMES:
+            raise UserError(
+                f"--controllers: unknown {name!r} (known: {', '.join(catalogue.NAMES)})"
+            )
+    winds = check_winds("--winds", args.winds)
     if args.trials < 1:
         raise UserError(f"--trials must be at least 1, got {args.trials}")
     params = load_vehicle(args.vehicle)
-    flights = []
-    for name in controllers:
-        for wind in winds:
-            runs = []
-            for seed in range(args.trials):
-                estimator, controller = make_pair(name, params)
-                estimator.setup()
-                controller.setup()
-                settings = FlightSettings(wind=wind, seed=seed, time_limit_s=args.time_limit)
-                runs.append(run_flight(params, estimator, controller, settings))
-            keys = runs[0].metrics.as_dict().keys()
-            mean = {k: float(np.mean([r.metrics.as_dict()[k] for r in runs])) for k in keys}
-            flights.append(
-                {
-                    "controller": name,
-                    "wind": wind,
-                    "trials": args.trials,
-                    "metrics": mean,
-                    "exit_reasons": [r.exit_reason for r in runs],
-                }
-            )
+    flights = compare(params, controllers, winds, args.trials, args.time_limit)
     if args.json:
         json.dump({"flights": flights}, sys.stdout)
         sys.stdout.write("\n")

@@ -24,7 +24,6 @@ from dataclasses import replace
 
 import numpy as np
 
-from sim_device.wind import parse_wind_scenario
 from station.commands.station import (
     add_live_arguments,
     announce_builds,
@@ -32,6 +31,8 @@ from station.commands.station import (
     summary,
     wait_live,
 )
+from station.commands.winds import HELP as WIND_HELP
+from station.commands.winds import check_wind
 from station.common.errors import UserError
 from station.flight import catalogue
 from station.flight.metrics import FlightMetrics, flight_metrics
@@ -60,9 +61,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="mhe-mpc (the default, in real time and lockstep; the PID when no C compiler is"
         " installed), pid, open-loop, or a back end by name (mhe-mpc-dompc, ...)",
     )
-    p.add_argument(
-        "--wind", default="calm", help="calm, headwind-1.0, crosswind-0.5, uniform:vx,vy,vz"
-    )
+    p.add_argument("--wind", default="calm", help=WIND_HELP)
     p.add_argument(
         "--transport",
         choices=("udp", "zenoh"),
@@ -114,10 +113,7 @@ def run(args: argparse.Namespace) -> int:
     params = load_vehicle(args.vehicle)
     if params.arm is None:
         raise UserError(f"vehicle {params.name!r} has no continuum arm; fly needs one (rgblimp-q)")
-    try:  # worded here, before a child process starts or a solver is built
-        parse_wind_scenario(args.wind, seed=args.seed)
-    except ValueError as exc:
-        raise UserError(f"--wind: {exc}") from None
+    check_wind("--wind", args.wind)  # before a child process starts or a solver is built
     if args.lockstep:
         for option, given in (("--manual", args.manual), ("--transport", args.transport != "udp")):
             if given:

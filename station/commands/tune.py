@@ -19,7 +19,7 @@ import os
 import sys
 from typing import Any
 
-from sim_device.wind import WindScenarioError, parse_wind_scenario
+from station.commands.winds import check_wind
 from station.common.errors import UserError
 from station.experiments.tuning import Outcome, pareto_front, search
 from station.params.vehicle import load_vehicle
@@ -65,10 +65,7 @@ def run(args: argparse.Namespace) -> int:
     if not (args.target_y_m > 0 and args.psi_max_deg > 0):
         raise UserError("tune: --target-y-m and --psi-max-deg must be positive")
     seeds = _seeds(args.seeds)
-    try:
-        parse_wind_scenario(args.wind)
-    except WindScenarioError as exc:
-        raise UserError(f"tune: {exc}") from None
+    check_wind("--wind", args.wind)
     load_vehicle(args.vehicle)  # a UserError naming the file if it does not load
     print(
         f"tune: flying {args.configurations} configurations x {len(seeds)} seeds in "

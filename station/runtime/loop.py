@@ -48,6 +48,7 @@ from firmware_protocol.messages import (
     Telemetry,
 )
 from station.common.lifecycle import SolveStats
+from station.common.percentiles import summary
 from station.flight.catalogue import make_pair
 from station.flight.core import FlightCore, FlightRules, TickInput, TickOutput
 from station.flight.counters import station_counters
@@ -178,17 +179,13 @@ class StationRuntime:
     def tick_stats(self) -> dict[str, float]:
         """Tick lateness percentiles (ms); CPU % of one core of the loop thread and of the whole
         station process (dashboard included when it runs in the process)."""
-        late = sorted(self.jitter_ms)
-
-        def pct(q: float) -> float:
-            return late[min(len(late) - 1, int(q * len(late)))] if late else math.nan
-
+        late = summary(self.jitter_ms, (0.5, 0.99))
         wall = self.loop_wall_s or math.nan
         return {
-            "ticks": len(late),
-            "late_p50_ms": pct(0.5),
-            "late_p99_ms": pct(0.99),
-            "late_max_ms": late[-1] if late else math.nan,
+            "ticks": late["n"],
+            "late_p50_ms": late["p50"],
+            "late_p99_ms": late["p99"],
+            "late_max_ms": late["max"],
             "overruns": self.counters["tick overruns"],
             "loop_cpu_percent": 100 * self.loop_cpu_s / wall,
             "process_cpu_percent": 100 * self.process_cpu_s / wall,

@@ -20,7 +20,7 @@ import pytest
 
 from sim_device.actuators import IDEAL_ACTUATORS, ActuatorParams
 from sim_device.wind import crosswind_fan
-from station.commands.bound import replay, takeoff_state
+from station.experiments.bound import replay, takeoff_state
 from station.params.vehicle import GF_TO_N, load_vehicle
 from station.problems.flight_bound import BoundSettings, onset_x_m, solve_bound
 

@@ -21,8 +21,8 @@ ALLOWED = {
 # the emulated vehicle together. No other station module may import sim_device.
 COMPOSITION_ROOT = (
     "station.commands",
-    "station.simulation.lockstep",
-    "station.experiments.validation",
+    "station.simulation",
+    "station.experiments",
 )
 
 

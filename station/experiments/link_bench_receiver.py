@@ -33,7 +33,7 @@ from collections.abc import Callable
 
 from comms import LinkError, open_link
 from firmware_protocol.codec import Codec
-from station.commands.bench_link import BENCH_KEY, DEVICE_ID, STAMP, TRANSPORTS
+from station.experiments.link_bench import BENCH_KEY, DEVICE_ID, STAMP, TRANSPORTS
 
 IDLE_LIMIT_S = 2.0
 POLL_S = 0.2
