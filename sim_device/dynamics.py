@@ -24,7 +24,9 @@ from typing import Any
 
 import numpy as np
 
-STATE_SIZE = 12
+from firmware_protocol.state import EULER, HEAVE, PITCH_RATE, ROLL_RATE, SURGE, SWAY, YAW_RATE
+from firmware_protocol.state import STATE_SIZE as STATE_SIZE
+
 INPUT_SIZE = 3
 _STILL_AIR_MPS = 1e-9
 """Below this airspeed α and β are defined as 0 (the aerodynamic forces vanish with V² anyway)."""
@@ -183,9 +185,9 @@ def derivatives(params: Any, x: Any, u: Any, wind_ned_mps: Any) -> np.ndarray:
     xs = [float(c) for c in x]
     us = (float(u[0]), float(u[1]), float(u[2]))
     wind = (float(wind_ned_mps[0]), float(wind_ned_mps[1]), float(wind_ned_mps[2]))
-    phi, theta, psi = xs[3:6]
-    v: Vec = (xs[6], xs[7], xs[8])
-    omega: Vec = (xs[9], xs[10], xs[11])
+    phi, theta, psi = xs[EULER]
+    v: Vec = (xs[SURGE], xs[SWAY], xs[HEAVE])
+    omega: Vec = (xs[ROLL_RATE], xs[PITCH_RATE], xs[YAW_RATE])
     mass = params.mass
     g = params.environment.gravity_mps2
 

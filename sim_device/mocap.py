@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from firmware_protocol.state import EULER, P_NED
 from sim_device.dynamics import rotation_body_to_ned
 
 ZUP_FROM_NED = np.diag([1.0, -1.0, -1.0])
@@ -170,8 +171,8 @@ class MocapEmulator:
             return None
 
         x = np.asarray(x_true, dtype=float)
-        p_zup = ZUP_FROM_NED @ x[0:3] + pos_noise
-        r_zup = _rotation_flu_to_zup(x[3:6]) @ _rotation_from_vector(rot_noise)
+        p_zup = ZUP_FROM_NED @ x[P_NED] + pos_noise
+        r_zup = _rotation_flu_to_zup(x[EULER]) @ _rotation_from_vector(rot_noise)
         quat = quaternion_from_rotation(r_zup)
         delivery = max(t_capture + cfg.latency_s + jitter, self._last_delivery_s)
         self._last_delivery_s = delivery

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from firmware_protocol.state import OMEGA_BODY, P_NED, V_BODY
 from sim_device import actuators, dynamics
 from sim_device.wind import UniformWind, WindField
 
@@ -83,7 +84,7 @@ class Plant:
         self._applied = self._command.copy()
         self._held = bool(held)
         if self._held:
-            self._x[6:] = 0.0
+            self._x[V_BODY] = self._x[OMEGA_BODY] = 0.0
 
     # -- ground truth ------------------------------------------------------------------------
     @property
@@ -116,7 +117,7 @@ class Plant:
 
     def true_wind_ned_mps(self) -> np.ndarray:
         """The wind at the vehicle's position now."""
-        return np.asarray(self.wind.wind_at(self._x[:3], self._t), dtype=float)
+        return np.asarray(self.wind.wind_at(self._x[P_NED], self._t), dtype=float)
 
     # -- control ------------------------------------------------------------------------------
     def command(self, u: Any) -> None:
@@ -133,7 +134,7 @@ class Plant:
         """Put the vehicle in the releaser: pose fixed (at x_start's pose if given), at rest."""
         if x_start is not None:
             self._x = _finite_vector(x_start, dynamics.STATE_SIZE, "start state")
-        self._x[6:] = 0.0
+        self._x[V_BODY] = self._x[OMEGA_BODY] = 0.0
         self._held = True
 
     def release(self) -> None:
@@ -165,7 +166,7 @@ class Plant:
             self._t += h
         self._x = z[: dynamics.STATE_SIZE]
         if self._held:
-            self._x[6:] = 0.0
+            self._x[V_BODY] = self._x[OMEGA_BODY] = 0.0
         self._applied = z[dynamics.STATE_SIZE :]
         return self.state
 
@@ -176,7 +177,7 @@ class Plant:
         if self._held:
             xdot = np.zeros(dynamics.STATE_SIZE)
         else:
-            wind = self.wind.wind_at(x[:3], t)
+            wind = self.wind.wind_at(x[P_NED], t)
             xdot = dynamics.derivatives(self.params, x, applied, wind)
         return np.concatenate([xdot, act])
 

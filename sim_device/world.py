@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from firmware_protocol.state import EULER, OMEGA_BODY, P_NED, V_BODY
+from firmware_protocol.state import DOWN, EULER, OMEGA_BODY, P_NED, PITCH, ROLL, STATE_SIZE, V_BODY
 from firmware_protocol.units import arm_si_from_wire, arm_wire_from_si
 from sim_device.actuators import ActuatorParams
 from sim_device.mocap import MocapEmulator, MocapEmulatorConfig, MocapFrame
@@ -31,8 +31,8 @@ BATTERY_SAG_V_PER_GF = 0.01
 
 def start_state(altitude_m: float) -> np.ndarray:
     """In the releaser: at the arena origin, `altitude_m` up, heading +x, at rest."""
-    x0 = np.zeros(12)
-    x0[2] = -altitude_m
+    x0 = np.zeros(STATE_SIZE)
+    x0[DOWN] = -altitude_m
     return x0
 
 
@@ -68,7 +68,9 @@ class PlantHardware:
 
     def imu(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         x = self.plant.state
-        return (float(x[3]), float(x[4]), float(x[5])), (float(x[9]), float(x[10]), float(x[11]))
+        roll, pitch, yaw = (float(c) for c in x[EULER])
+        p, q, r = (float(c) for c in x[OMEGA_BODY])
+        return (roll, pitch, yaw), (p, q, r)
 
     def battery_v(self) -> float:
         return BATTERY_FULL_V - BATTERY_SAG_V_PER_GF * self.thrust_gf()
@@ -145,10 +147,10 @@ class World:
             return
         self.plant.step(dt)
         x = self.plant.state
-        if x[2] >= 0.0 and not self.plant.held:
+        if x[DOWN] >= 0.0 and not self.plant.held:
             # On the floor: stays where it touched down, upright in pitch and roll, at rest.
-            x[2] = 0.0
-            x[3] = x[4] = 0.0
+            x[DOWN] = 0.0
+            x[ROLL] = x[PITCH] = 0.0
             self.plant.hold(x)
             self.landed = True
 

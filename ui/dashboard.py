@@ -22,6 +22,7 @@ from typing import Protocol
 
 import viser
 
+from firmware_protocol.state import P_NED
 from station.common.errors import UserError
 from station.runtime.flight_state import Intent, IntentKind
 from station.runtime.snapshot import StationSnapshot
@@ -62,7 +63,7 @@ def telemetry_markdown(s: StationSnapshot) -> str:
     link = s.link or {}
     rates = ", ".join(f"{k} {v:.0f} Hz" for k, v in s.rates_hz.items())
     c = s.counters or {}
-    pose = None if s.pose_ned is None else s.pose_ned[:3]
+    pose = None if s.pose_ned is None else s.pose_ned[P_NED]
     rtt = link.get("rtt_last_ms")
     solver = "; ".join(
         f"{name} {v['status'][:48]} ({v['solve_time_ms']:.1f} ms)" for name, v in s.solver.items()

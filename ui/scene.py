@@ -14,6 +14,7 @@ import numpy as np
 import viser
 import viser.transforms as tf
 
+from firmware_protocol.state import EULER, P_NED
 from station.runtime.snapshot import StationSnapshot
 
 ARENA_LENGTH_M = 6.0
@@ -85,8 +86,8 @@ class ArenaScene:
     def update(self, snap: StationSnapshot) -> None:
         if snap.pose_ned is not None:
             p = snap.pose_ned
-            self.blimp.position = tuple(zup_from_ned(p))
-            self.blimp.wxyz = tuple(wxyz_from_euler_ned(p[3], p[4], p[5]))
+            self.blimp.position = tuple(zup_from_ned(p[P_NED]))
+            self.blimp.wxyz = tuple(wxyz_from_euler_ned(*p[EULER]))
         if snap.truth_p_ned_m is not None:
             self.truth.position = tuple(zup_from_ned(snap.truth_p_ned_m))
             self.truth.visible = True

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from firmware_protocol.state import DOWN, EAST, EULER, OMEGA_BODY, STATE_SIZE, V_BODY
 from station.common.lifecycle import ControlOutput, SolveStats, StateEstimate
 from station.model.dynamics import rotation_body_to_ned
 from station.params.vehicle import VehicleParams, arm_command_si
@@ -124,20 +125,20 @@ class PidController:
         # perf_counter only measures the step for its statistics; control time is t_s.
         start = time.perf_counter()
         x = np.asarray(estimate.x, dtype=float)
-        if x.shape != (12,) or not np.all(np.isfinite(x)):
+        if x.shape != (STATE_SIZE,) or not np.all(np.isfinite(x)):
             return ControlOutput(
                 u=self._trim(), stats=SolveStats(status="bad estimate", success=False)
             )
         s = self.settings
         dt = 0.0 if self._t_prev is None else max(0.0, t_s - self._t_prev)
         self._t_prev = t_s
-        phi, theta, psi = x[3:6]
-        p_rate, q_rate = x[9], x[10]
-        p_dot = np.array(rotation_body_to_ned(ca.DM(x[3:6]))) @ x[6:9]
-        psi_dot = (math.sin(phi) * x[10] + math.cos(phi) * x[11]) / math.cos(theta)
+        phi, theta, psi = x[EULER]
+        p_rate, q_rate, r_rate = x[OMEGA_BODY]
+        p_dot = np.array(rotation_body_to_ned(ca.DM(x[EULER]))) @ x[V_BODY]
+        psi_dot = (math.sin(phi) * q_rate + math.cos(phi) * r_rate) / math.cos(theta)
 
         # Lateral offset → heading reference.
-        y, y_dot = x[1], p_dot[1]
+        y, y_dot = x[EAST], p_dot[EAST]
         psi_cmd = s.lateral_kp_rad_per_m * y + s.lateral_ki_rad_per_ms * self._int_y.value
         psi_cmd += s.lateral_kd_rad_s_per_m * y_dot
         psi_ref = -_clamp(psi_cmd, -s.psi_ref_max_rad, s.psi_ref_max_rad)
@@ -155,8 +156,8 @@ class PidController:
         dy_mm -= s.roll_kd_mm_s_per_rad * p_rate
 
         # Altitude → δx and thrust.
-        e_h = s.altitude_ref_m - (-x[2])
-        h_dot = -p_dot[2]
+        e_h = s.altitude_ref_m - (-x[DOWN])
+        h_dot = -p_dot[DOWN]
         dx_mm = s.delta_x_trim_mm - s.altitude_kp_mm_per_m * e_h
         dx_mm -= s.altitude_ki_mm_per_ms * self._int_h.value
         dx_mm += s.altitude_kd_mm_s_per_m * h_dot + s.pitch_rate_kq_mm_s_per_rad * q_rate

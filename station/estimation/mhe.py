@@ -22,6 +22,7 @@ from collections import deque
 
 import numpy as np
 
+from firmware_protocol.state import EULER, P_NED
 from station.common.lifecycle import SolveStats, StateEstimate
 from station.model.dynamics import NU, NW, NX, POSE_SIZE
 from station.params.vehicle import VehicleParams
@@ -131,8 +132,8 @@ class Mhe:
             return False
         jump = np.abs(pose - self._last_pose)
         return bool(
-            jump[:3].max() > self.settings.pose_gate_m
-            or jump[3:].max() > self.settings.pose_gate_rad
+            jump[P_NED].max() > self.settings.pose_gate_m
+            or jump[EULER].max() > self.settings.pose_gate_rad
         )
 
     def _poses_fill(self) -> np.ndarray:

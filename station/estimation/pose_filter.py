@@ -20,8 +20,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from firmware_protocol.state import EULER, P_NED, STATE_SIZE
 from station.common.lifecycle import SolveStats, StateEstimate
-from station.model.dynamics import rotation_body_to_ned
+from station.model.dynamics import POSE_SIZE, rotation_body_to_ned
 
 
 @dataclass(frozen=True)
@@ -48,15 +49,17 @@ class PoseFilterEstimator:
     def step(self, pose: np.ndarray, u_applied: np.ndarray, t_s: float) -> StateEstimate:
         start = time.perf_counter()  # for the statistics only; control time is t_s
         pose = np.asarray(pose, dtype=float).reshape(-1)
-        measured = pose.shape == (6,) and bool(np.all(np.isfinite(pose)))
+        measured = pose.shape == (POSE_SIZE,) and bool(np.all(np.isfinite(pose)))
         if measured:
             self._times.append(float(t_s))
             self._poses.append(pose.copy())
         elif not self._poses:
             elapsed_ms = (time.perf_counter() - start) * 1e3
             stats = SolveStats(elapsed_ms, 0, "no measurement yet", False)
-            return StateEstimate(x=np.full(12, np.nan), wind_ned_mps=np.zeros(3), stats=stats)
-        rates = np.zeros(6)
+            return StateEstimate(
+                x=np.full(STATE_SIZE, np.nan), wind_ned_mps=np.zeros(3), stats=stats
+            )
+        rates = np.zeros(POSE_SIZE)
         if len(self._times) >= 2:
             t = np.array(self._times)
             t_mean = t.mean()
@@ -66,11 +69,11 @@ class PoseFilterEstimator:
         if not measured:
             # A dropout: carry the last pose forward along the fitted rates.
             pose = self._poses[-1] + rates * (float(t_s) - self._times[-1])
-        phi, theta, psi = pose[3:6]
-        rotation = np.array(rotation_body_to_ned(ca.DM(pose[3:6])))
-        v_body = rotation.T @ rates[0:3]
+        phi, theta, psi = pose[EULER]
+        rotation = np.array(rotation_body_to_ned(ca.DM(pose[EULER])))
+        v_body = rotation.T @ rates[P_NED]
         # ω from ė = J(e) ω: p = φ̇ − sinθ ψ̇, q = cosφ θ̇ + sinφ cosθ ψ̇, r = −sinφ θ̇ + cosφ cosθ ψ̇.
-        d_phi, d_theta, d_psi = rates[3:6]
+        d_phi, d_theta, d_psi = rates[EULER]
         omega = np.array(
             [
                 d_phi - math.sin(theta) * d_psi,

@@ -19,6 +19,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from firmware_protocol.state import DOWN, EAST, NORTH, STATE_SIZE, YAW
+
 STATE_WEIGHTS_SI = np.array([0, 10, 10, 0, 0, 100, 0, 0, 0, 5, 5, 5], dtype=float)
 """diag(Qx), MODEL.md (paper §IV), in SI units."""
 INPUT_RATE_WEIGHTS_SI = np.array([200, 300, 300], dtype=float)
@@ -54,8 +56,8 @@ def closed_loop_cost(
     idx = np.flatnonzero(controlled)
     if idx.size == 0:
         return 0.0
-    x_des = np.zeros(12)
-    x_des[2] = -altitude_m
+    x_des = np.zeros(STATE_SIZE)
+    x_des[DOWN] = -altitude_m
     dx = x_true[idx] - x_des
     state_cost = float(np.sum(dx**2 * STATE_WEIGHTS_SI))
     first = idx[0]
@@ -70,12 +72,12 @@ def flight_metrics(
     if len(x_true) == 0:  # aborted before the release: nothing was flown
         nan = math.nan
         return FlightMetrics(0.0, nan, nan, nan, nan, nan, nan, nan, 0.0)
-    y = x_true[:, 1]
-    psi_deg = np.degrees(x_true[:, 5])
+    y = x_true[:, EAST]
+    psi_deg = np.degrees(x_true[:, YAW])
     psi_controlled = psi_deg[controlled]
     return FlightMetrics(
         duration_s=float(len(y) - 1) * dt_s,
-        final_x_m=float(x_true[-1, 0]),
+        final_x_m=float(x_true[-1, NORTH]),
         final_y_m=float(y[-1]),
         rmse_y_m=float(np.sqrt(np.mean(y**2))),
         rmse_psi_deg=float(np.sqrt(np.mean(psi_deg**2))),

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from firmware_protocol.state import DOWN, EAST, NORTH
 from station.common.lifecycle import SolveStats
 from station.params.vehicle import VehicleParams
 
@@ -121,7 +122,7 @@ class SafetySupervisor:
                 abort=f"mocap lost: last pose {age} (limit {lim.mocap_timeout_s} s)",
                 code="mocap-lost",
             )
-        x_m, y_m, altitude_m = float(pose_ned[0]), float(pose_ned[1]), -float(pose_ned[2])
+        x_m, y_m, altitude_m = float(pose_ned[NORTH]), float(pose_ned[EAST]), -float(pose_ned[DOWN])
         if abs(y_m) >= lim.lateral_limit_m:
             return Verdict(
                 abort=f"lateral limit: |y| = {abs(y_m):.2f} m >= {lim.lateral_limit_m} m",

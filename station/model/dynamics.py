@@ -17,9 +17,10 @@ from math import factorial
 
 import casadi as ca
 
+from firmware_protocol.state import EULER, OMEGA_BODY, POSE, STATE_SIZE, V_BODY
 from station.params.vehicle import VehicleParams
 
-NX = 12
+NX = STATE_SIZE
 NU = 3
 NW = 3
 STATE_NAMES = (
@@ -28,7 +29,7 @@ STATE_NAMES = (
     "u_mps", "v_mps", "w_mps",
     "p_radps", "q_radps", "r_radps",
 )  # fmt: skip
-POSE_SIZE = 6
+POSE_SIZE = POSE.stop - POSE.start
 """The measured output h(x): position and Euler angles (what motion capture gives)."""
 
 _SERIES_TERMS = 12
@@ -112,7 +113,7 @@ class VehicleModel:
         u = ca.SX.sym("u", NU)
         w = ca.SX.sym("w", NW)
         self.f = ca.Function("f", [x, u, w], [self.derivatives(x, u, w)], ["x", "u", "w"], ["xdot"])
-        self.h = ca.Function("h", [x], [x[:POSE_SIZE]], ["x"], ["pose"])
+        self.h = ca.Function("h", [x], [x[POSE]], ["x"], ["pose"])
 
     # -- the physics -------------------------------------------------------------------------
     def moving_mass_position(self, u: ca.SX) -> ca.SX:
@@ -144,7 +145,7 @@ class VehicleModel:
 
     def derivatives(self, x: ca.SX, u: ca.SX, wind_ned: ca.SX) -> ca.SX:
         p = self.params
-        euler, v, omega = x[3:6], x[6:9], x[9:12]
+        euler, v, omega = x[EULER], x[V_BODY], x[OMEGA_BODY]
         g = p.environment.gravity_mps2
         m, m_bar = p.mass.hull_mass_kg, p.mass.moving_mass_kg
         m_t = m + m_bar

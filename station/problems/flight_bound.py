@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from firmware_protocol.state import DOWN, EAST, HEAVE, NORTH, P_NED, PITCH, ROLL, SURGE, SWAY, YAW
 from station.model.dynamics import NX, VehicleModel
 from station.params.vehicle import GF_TO_N, VehicleParams
 
@@ -93,25 +94,25 @@ class BoundResult:
 
     @property
     def final_y_m(self) -> float:
-        return float(self.x[-1, 1])
+        return float(self.x[-1, EAST])
 
     @property
     def max_abs_psi_deg(self) -> float:
-        return float(np.degrees(np.abs(self.x[:, 5]).max()))
+        return float(np.degrees(np.abs(self.x[:, YAW]).max()))
 
     @property
     def duration_s(self) -> float:
         return float(self.t_s[-1])
 
     def summary(self) -> dict[str, object]:
-        altitude = -self.x[:, 2]
+        altitude = -self.x[:, DOWN]
         return {
             "success": self.success,
             "status": self.status,
             "iterations": self.iterations,
             "final_y_m": self.final_y_m,
             "final_abs_y_m": abs(self.final_y_m),
-            "max_abs_y_m": float(np.abs(self.x[:, 1]).max()),
+            "max_abs_y_m": float(np.abs(self.x[:, EAST]).max()),
             "max_abs_psi_deg": self.max_abs_psi_deg,
             "duration_s": self.duration_s,
             "min_altitude_m": float(altitude.min()),
@@ -157,8 +158,8 @@ def _guess(
         return
     opti.set_initial(t_var, duration_s)
     opti.set_initial(x_var, np.tile(start[:NX, None], (1, steps + 1)))
-    opti.set_initial(x_var[0, :], start[0] + (arena_end_x_m - start[0]) * along)
-    opti.set_initial(x_var[6, :], 1.0)
+    opti.set_initial(x_var[NORTH, :], start[NORTH] + (arena_end_x_m - start[NORTH]) * along)
+    opti.set_initial(x_var[SURGE, :], 1.0)
     opti.set_initial(a_var, np.tile(start[NX:, None], (1, steps + 1)))
     opti.set_initial(thrust_cmd, start[NX])
 
@@ -229,33 +230,33 @@ def _solve_once(
     opti.subject_to(opti.bounded(-delta, a_var[1:, :], delta))
     opti.subject_to(opti.bounded(-rate, mass_rate, rate))
     psi_max = math.radians(settings.max_abs_psi_deg)
-    opti.subject_to(opti.bounded(-psi_max, x_var[5, :], psi_max))
+    opti.subject_to(opti.bounded(-psi_max, x_var[YAW, :], psi_max))
     euler = limits.euler_limit_rad
-    opti.subject_to(opti.bounded(-euler, x_var[3:5, :], euler))
+    opti.subject_to(opti.bounded(-euler, x_var[ROLL : PITCH + 1, :], euler))
     v_lo, v_hi = limits.forward_speed_range_mps
-    opti.subject_to(opti.bounded(v_lo, x_var[6, :], v_hi))
+    opti.subject_to(opti.bounded(v_lo, x_var[SURGE, :], v_hi))
     side = limits.lateral_speed_limit_mps
-    opti.subject_to(opti.bounded(-side, x_var[7:9, :], side))
-    opti.subject_to(x_var[2, :] <= -settings.floor_altitude_m)
+    opti.subject_to(opti.bounded(-side, x_var[SWAY : HEAVE + 1, :], side))
+    opti.subject_to(x_var[DOWN, :] <= -settings.floor_altitude_m)
     if settings.altitude_band_m is not None:
         z_des, band = -settings.altitude_m, settings.altitude_band_m
-        opti.subject_to(opti.bounded(z_des - band, x_var[2, :], z_des + band))
+        opti.subject_to(opti.bounded(z_des - band, x_var[DOWN, :], z_des + band))
     if settings.onset_x_m is not None:
         # Hold the line until the onset; the allowance opens steeply (but smoothly enough for
         # the solver) once x passes it.
         hold_psi = math.radians(settings.hold_psi_deg)
         for k in range(steps + 1):
-            opening = 20.0 * ca.fmax(0.0, x_var[0, k] - settings.onset_x_m)
+            opening = 20.0 * ca.fmax(0.0, x_var[NORTH, k] - settings.onset_x_m)
             hold_y = settings.hold_y_m + opening
-            opti.subject_to(opti.bounded(-hold_y, x_var[1, k], hold_y))
-            opti.subject_to(opti.bounded(-hold_psi - opening, x_var[5, k], hold_psi + opening))
+            opti.subject_to(opti.bounded(-hold_y, x_var[EAST, k], hold_y))
+            opti.subject_to(opti.bounded(-hold_psi - opening, x_var[YAW, k], hold_psi + opening))
     opti.subject_to(x_var[:, 0] == start_state[:NX])
     opti.subject_to(a_var[:, 0] == start_applied)
-    opti.subject_to(x_var[0, steps] == settings.arena_end_x_m)
+    opti.subject_to(x_var[NORTH, steps] == settings.arena_end_x_m)
     opti.subject_to(opti.bounded(1.0, t_var, 30.0))
     # The final offset, plus a small smoothness term so the optimum is unique and realisable.
     smooth = ca.sumsqr(ca.diff(thrust_cmd, 1, 1) / GF_TO_N) + ca.sumsqr(mass_rate / rate)
-    opti.minimize(x_var[1, steps] ** 2 + 1e-5 * smooth)
+    opti.minimize(x_var[EAST, steps] ** 2 + 1e-5 * smooth)
     _guess(
         opti,
         (x_var, a_var, thrust_cmd, mass_rate, t_var),
@@ -294,7 +295,7 @@ def _step_function(model: VehicleModel, wind: WindExpression, tau_s: float) -> c
     f_cmd, mass_dot, dt = ca.SX.sym("f_cmd"), ca.SX.sym("mass_dot", 2), ca.SX.sym("dt")
 
     def rates(xs: ca.SX, as_: ca.SX) -> tuple[ca.SX, ca.SX]:
-        return model.f(xs, as_, wind(xs[:3])), ca.vertcat((f_cmd - as_[0]) / tau_s, mass_dot)
+        return model.f(xs, as_, wind(xs[P_NED])), ca.vertcat((f_cmd - as_[0]) / tau_s, mass_dot)
 
     k1 = rates(x, a)
     k2 = rates(x + dt / 2 * k1[0], a + dt / 2 * k1[1])

@@ -24,7 +24,8 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from station.model.dynamics import NU, NX, VehicleModel
+from firmware_protocol.state import DOWN, HEAVE, PITCH, POSE, ROLL, SURGE, SWAY, YAW
+from station.model.dynamics import NU, NX, POSE_SIZE, VehicleModel
 from station.params.vehicle import GF_TO_N, VehicleParams
 
 Backend = Literal["fast", "dompc"]
@@ -33,7 +34,7 @@ TerminalCost = Literal["stage", "lqr", "lqr-longitudinal"]
 WeightUnits = Literal["si", "gf-mm"]
 PoseWeightUnits = Literal["si", "milli"]
 
-BOUNDED_STATES = (6, 7, 8, 3, 4, 5)
+BOUNDED_STATES = (SURGE, SWAY, HEAVE, ROLL, PITCH, YAW)
 """Indices of the bounded states: forward, lateral, vertical speed and the three Euler angles."""
 
 
@@ -218,13 +219,13 @@ def paper_mpc_settings(**overrides) -> MpcSettings:
 def mhe_pose_weights(settings: MheSettings) -> np.ndarray:
     """Pu (6,) in SI (per m², rad²), from the settings' units."""
     scale = 1e6 if settings.pose_weight_units == "milli" else 1.0
-    return np.full(6, settings.pose_weight * scale)
+    return np.full(POSE_SIZE, settings.pose_weight * scale)
 
 
 def mpc_reference(settings: MpcSettings) -> np.ndarray:
     x_des = np.zeros(NX)
-    x_des[2] = -settings.altitude_m
-    x_des[6] = settings.forward_speed_ref_mps
+    x_des[DOWN] = -settings.altitude_m
+    x_des[SURGE] = settings.forward_speed_ref_mps
     return x_des
 
 
@@ -234,7 +235,7 @@ def mpc_state_weights(settings: MpcSettings) -> np.ndarray:
         raise ValueError(f"state_weights needs {NX} entries, got {q.size}")
     if settings.thrust_mode == "speed":
         q = q.copy()
-        q[6] += settings.forward_speed_weight
+        q[SURGE] += settings.forward_speed_weight
     return q
 
 
@@ -336,5 +337,5 @@ def discrete_step(
 def initial_state_from_pose(pose: np.ndarray) -> np.ndarray:
     """A first guess from one pose: at rest. The arrival cost lets the MHE correct it."""
     x = np.zeros(NX)
-    x[:6] = pose
+    x[POSE] = pose
     return x

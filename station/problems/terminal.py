@@ -31,6 +31,7 @@ import casadi as ca
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
+from firmware_protocol.state import DOWN, HEAVE, NORTH, PITCH, PITCH_RATE, SURGE
 from station.model.dynamics import NU, NW, NX, VehicleModel
 from station.params.vehicle import GF_TO_N, VehicleParams
 
@@ -42,10 +43,13 @@ def trim(params: VehicleParams, speed_mps: float, altitude_m: float, saturate: b
     """(x_trim (12,), u_trim (3,)): steady level flight at body forward speed `speed_mps`."""
     model = VehicleModel(params, saturate=saturate)
     z = ca.SX.sym("z", 4)  # θ, v_z, F, δx
-    x = ca.vertcat(0, 0, -altitude_m, 0, z[0], 0, speed_mps, 0, z[1], 0, 0, 0)
+    x = ca.SX.zeros(NX)
+    x[DOWN] = -altitude_m
+    x[SURGE] = speed_mps
+    x[PITCH], x[HEAVE] = z[0], z[1]
     u = ca.vertcat(z[2], z[3], 0)
     xdot = model.derivatives(x, u, ca.DM.zeros(NW))
-    residual = ca.vertcat(xdot[6], xdot[8], xdot[10], xdot[2])
+    residual = ca.vertcat(xdot[SURGE], xdot[HEAVE], xdot[PITCH_RATE], xdot[DOWN])
     solve = ca.rootfinder("trim", "newton", ca.Function("r", [z], [residual]))
     guess = np.array([0.0, 0.0, 10.0 * GF_TO_N, 0.0])
     sol = np.asarray(solve(guess)).ravel()
@@ -55,9 +59,9 @@ def trim(params: VehicleParams, speed_mps: float, altitude_m: float, saturate: b
     return x_trim, np.array([sol[2], sol[3], 0.0])
 
 
-ALL_STATES = tuple(range(1, NX))
+ALL_STATES = tuple(i for i in range(NX) if i != NORTH)
 """Every state but p_x."""
-LONGITUDINAL_STATES = (2, 4, 6, 8, 10)
+LONGITUDINAL_STATES = (DOWN, PITCH, SURGE, HEAVE, PITCH_RATE)
 """p_z, θ, v_x, v_z, ω_y: decoupled from the lateral ones at (symmetric) trim."""
 LONGITUDINAL_INPUTS = (0, 1)
 """F, δx (the arm vehicle's; δy drives the lateral motion)."""

@@ -47,6 +47,7 @@ from firmware_protocol.messages import (
     Setpoint,
     Telemetry,
 )
+from firmware_protocol.state import POSE
 from station.common.lifecycle import SolveStats
 from station.common.percentiles import summary
 from station.flight.catalogue import make_pair
@@ -397,7 +398,7 @@ class StationRuntime:
         p, est = self._input.pose_ned, out.estimate or self._estimate
         if t_flight is not None and p is not None and est is not None:
             x = np.array(est.x, dtype=float)
-            x[:6] = p  # positions and angles as measured, rates as estimated
+            x[POSE] = p  # positions and angles as measured, rates as estimated
             u = self._command if out.u is None else out.u  # the flight's end sends nothing new
             # As in the lockstep result: the tick that ends the flight counts as controlled
             # once the controller has taken over.

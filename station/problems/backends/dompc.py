@@ -21,7 +21,8 @@ import warnings
 import casadi as ca
 import numpy as np
 
-from station.model.dynamics import NU, NW, NX, POSE_SIZE
+from firmware_protocol.state import POSE
+from station.model.dynamics import NU, NW, NX
 from station.params.vehicle import VehicleParams
 from station.problems import ocp
 from station.problems.backends.types import MheSolution, MheWindow, MpcSolution
@@ -154,7 +155,7 @@ class DompcMhe:
         wind = model.set_variable("_p", "wind", (NW, 1))
         weight = model.set_variable("_tvp", "meas_weight", (1, 1))
         model.set_rhs("x", step(x, u, wind))
-        model.set_meas("pose", x[:POSE_SIZE], meas_noise=True)
+        model.set_meas("pose", x[POSE], meas_noise=True)
         model.set_meas("u_meas", u, meas_noise=False)
         model.setup()
         mhe = do_mpc.estimator.MHE(model, p_est_list=["wind"])

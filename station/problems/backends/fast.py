@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from station.model.dynamics import NU, NW, NX, POSE_SIZE
+from firmware_protocol.state import POSE
+from station.model.dynamics import NU, NW, NX
 from station.params.vehicle import VehicleParams
 from station.problems import ocp
 from station.problems.backends.condensed import mhe_trajectory, mpc_trajectory
@@ -246,8 +247,8 @@ class FastMhe:
         """X̄, H, g, S of the Gauss-Newton step in θ (H, g: half the Hessian and gradient)."""
         n = self.settings.horizon
         xs, s = self.trajectory(theta, window.inputs.T)
-        s_pose = s.reshape(n + 1, NX, NX + NW)[1:, :POSE_SIZE, :]
-        resid = xs[:POSE_SIZE, 1:].T - window.poses
+        s_pose = s.reshape(n + 1, NX, NX + NW)[1:, POSE, :]
+        resid = xs[POSE, 1:].T - window.poses
         w = window.weights[:, None] * self.pu
         h = np.einsum("ki,kij,kil->jl", w, s_pose, s_pose) + np.diag(self.prior_w)
         g = np.einsum("ki,kij,ki->j", w, s_pose, resid)
@@ -288,7 +289,7 @@ class FastMhe:
 
     def cost(self, theta: np.ndarray, xs: np.ndarray, window: MheWindow) -> float:
         st = self.settings
-        resid = xs[:POSE_SIZE, 1:].T - window.poses
+        resid = xs[POSE, 1:].T - window.poses
         return float(
             st.arrival_state_weight * np.sum((theta[:NX] - window.x_prior) ** 2)
             + st.wind_prior_weight * np.sum((theta[NX:] - window.wind_prior) ** 2)
