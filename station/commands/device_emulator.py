@@ -10,8 +10,8 @@ It speaks firmware_protocol over the device link exactly as the firmware does
 (sim_device/mocap_wire.py) and the ground truth (sim_device/truth_wire.py) on their own links.
 stdout carries JSON lines: first ``{"ready": true, "listen": URI, ...}`` once every link is
 open (with the bound port when ``--listen`` asked for port 0), last ``{"stopped": true, ...}``
-with counters. With ``--lockstep`` the lines in between answer the lockstep protocol of
-sim_device/runner.py, read from stdin.
+with counters. It runs on the wall clock unless ``--lockstep``; with it the lines in between
+answer the lockstep protocol of sim_device/runner.py, read from stdin.
 SIGINT and SIGTERM stop it cleanly, closing every link. This module is the composition root: it
 may import sim_device and station.params.vehicle.
 """
@@ -69,13 +69,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="seeds wind turbulence, mocap noise, faults")
     mode = p.add_mutually_exclusive_group()
+    # Both flags write `lockstep`, and argparse takes a shared dest's default from the first
+    # flag added (store_false: True), so each names the default: real time. A lockstep emulator
+    # started by hand or by a service quits at once, at the end of its stdin.
     mode.add_argument(
-        "--realtime", dest="lockstep", action="store_false", help="run on the wall clock (default)"
+        "--realtime",
+        dest="lockstep",
+        action="store_false",
+        default=False,
+        help="run on the wall clock (default)",
     )
     mode.add_argument(
         "--lockstep",
         dest="lockstep",
         action="store_true",
+        default=False,
         help="advance time only when told on stdin",
     )
     p.add_argument("--mocap", metavar="URI", help="publish the mocap stream (60 Hz) on this link")

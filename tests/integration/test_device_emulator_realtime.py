@@ -7,6 +7,7 @@ timestamps, which must sit on their period grids whatever the machine's load.
 from __future__ import annotations
 
 import json
+import select
 import signal
 import subprocess
 import sys
@@ -15,11 +16,11 @@ import time
 import pytest
 
 from firmware_protocol.keys import load_key
-from firmware_protocol.messages import Arm, DeviceState, Heartbeat, Release, Setpoint
+from firmware_protocol.messages import Arm, DeviceState, Heartbeat, Release, Setpoint, Telemetry
 from firmware_protocol.timing import TELEMETRY_PERIOD_MS
 from station.mocap.adapter import MocapInput
 from station.mocap.datagram import MocapStream
-from tests.integration.device_client import ROOT, DeviceClient
+from tests.integration.device_client import ROOT, START_TIMEOUT_S, DeviceClient
 from tests.integration.emulator_fixtures import emulator, key_file
 
 __all__ = ["emulator", "key_file"]  # fixtures used by name
@@ -62,6 +63,32 @@ def test_realtime_flight_with_mocap_and_a_clean_sigterm(emulator, key_file):
     station = MocapInput()
     pose = station.push(samples[-1])
     assert pose[2] < 0  # above the floor, NED
+
+
+def test_without_a_mode_flag_it_runs_on_the_wall_clock_with_stdin_closed(key_file):
+    # Started by hand or by a service manager, stdin is a terminal or /dev/null: a lockstep
+    # emulator would read end of input and quit at once instead of serving the device link.
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "station.cli", "device-emulator",
+         "--listen", "udp://127.0.0.1:0", "--key", str(key_file)],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        cwd=ROOT,
+    )  # fmt: skip
+    try:
+        readable, _, _ = select.select([proc.stdout], [], [], START_TIMEOUT_S)
+        ready = json.loads(proc.stdout.readline() or "{}") if readable else {}
+        assert ready.get("mode") == "realtime", ready
+        peer = f"udp://127.0.0.1:0?peer=127.0.0.1:{ready['udp_port']}"
+        with DeviceClient(peer, load_key(key_file)) as client:
+            client.send(Heartbeat())
+            # Telemetry flows on the wall clock: nobody steps the time.
+            client.wait_for(lambda f: isinstance(f.message, Telemetry), 5.0, "telemetry")
+        assert proc.poll() is None
+    finally:
+        proc.terminate()
+        out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0, err
+    assert json.loads(out.strip().splitlines()[-1])["stopped"] is True
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,22 @@
+"""`rgblimp device-emulator`'s options as a user reads and gives them: defaults and their help."""
+
+from __future__ import annotations
+
+import pytest
+
+from station.cli import build_parser
+
+REQUIRED = ["device-emulator", "--listen", "udp://127.0.0.1:0", "--key", "vehicle.key"]
+
+
+def _help() -> str:
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    return " ".join(sub.choices["device-emulator"].format_help().split())
+
+
+@pytest.mark.parametrize(
+    ("flags", "lockstep"), [([], False), (["--realtime"], False), (["--lockstep"], True)]
+)
+def test_the_emulator_runs_on_the_wall_clock_unless_told_lockstep(flags, lockstep):
+    assert build_parser().parse_args([*REQUIRED, *flags]).lockstep is lockstep
+    assert "--realtime run on the wall clock (default)" in _help()
