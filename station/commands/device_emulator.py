@@ -93,7 +93,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--telemetry-hz",
         type=float,
         default=1000 / TELEMETRY_PERIOD_MS,
-        help="telemetry rate (default 40, FIRMWARE.md)",
+        help="telemetry rate (default %(default)g Hz, FIRMWARE.md)",
     )
     p.add_argument(
         "--faults", metavar="FILE", help="fault injection settings (TOML, see sim_device/faults.py)"

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
+from firmware_protocol.timing import TELEMETRY_PERIOD_MS
 from station.cli import build_parser
 
 REQUIRED = ["device-emulator", "--listen", "udp://127.0.0.1:0", "--key", "vehicle.key"]
@@ -20,3 +23,10 @@ def _help() -> str:
 def test_the_emulator_runs_on_the_wall_clock_unless_told_lockstep(flags, lockstep):
     assert build_parser().parse_args([*REQUIRED, *flags]).lockstep is lockstep
     assert "--realtime run on the wall clock (default)" in _help()
+
+
+def test_the_telemetry_rate_help_prints_the_default_it_uses():
+    printed = re.search(r"--telemetry-hz TELEMETRY_HZ telemetry rate \(default ([0-9.]+)", _help())
+    assert printed, _help()
+    default = build_parser().parse_args(REQUIRED).telemetry_hz
+    assert float(printed.group(1)) == default == 1000 / TELEMETRY_PERIOD_MS
