@@ -166,6 +166,7 @@ def _lockstep_summary(args: argparse.Namespace, result: FlightResult) -> dict:
         "link": {},
         "log": args.log,
         "error": None,
+        "problem": None,
     }
     if args.stats:
         out["loop"] = {"ticks": result.counters["ticks"], "simulated_s": float(result.t_s[-1])}

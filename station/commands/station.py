@@ -8,7 +8,9 @@ It runs station/runtime/loop.py (40 Hz control, 10 Hz heartbeat, readiness, safe
 flight log) and, unless --no-dashboard, the viser dashboard (ui/dashboard.py) on 127.0.0.1:8080; the
 operator arms, releases, aborts and changes the controller there. It runs until Ctrl-C, SIGTERM or
 --duration, then leaves the device safe (Abort in flight, Disarm when armed), closes every link
-and flushes the log. This module is part of the composition root: it wires the dashboard in.
+and flushes the log. It exits 1 when the control loop failed or the device never answered (why on
+stderr, and as "problem" in --json). This module is part of the composition root: it wires the
+dashboard in.
 """
 
 from __future__ import annotations
@@ -145,6 +147,8 @@ def wait_live(done: Callable[[], bool], duration_s: float | None) -> str:
 
 
 def summary(runtime: StationRuntime, stats: bool) -> dict[str, Any]:
+    """The station's end, for people and scripts; keys are only ever added ("problem": why the
+    device was never heard, else None)."""
     snap = runtime.snapshot()
     out: dict[str, Any] = {
         "state": snap.state,
@@ -155,6 +159,7 @@ def summary(runtime: StationRuntime, stats: bool) -> dict[str, Any]:
         "link": snap.link,
         "log": runtime.config.log_path,
         "error": None if runtime.error is None else repr(runtime.error),
+        "problem": None if runtime.session is None else runtime.session.silence(snap.t_s),
     }
     if stats:
         out["loop"] = runtime.tick_stats()
@@ -186,7 +191,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"station stopped in state {result['state']} {result['abort_reason']}".rstrip())
         if args.stats:
             print(f"control loop: {result['loop']}")
-    return 0 if runtime.error is None else 1
+    if result["problem"] is not None:
+        print(f"rgblimp station: {result['problem']}", file=sys.stderr)
+    return 0 if runtime.error is None and result["problem"] is None else 1
 
 
 def _human(args: argparse.Namespace):

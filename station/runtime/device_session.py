@@ -66,6 +66,7 @@ class DeviceSession:
         # A UDP device link is read by the control loop itself (receiver="caller"): every recv
         # is on this one thread, and a frame then skips the hand-over from a receive thread.
         receiver = "caller" if uri.startswith("udp://") else "thread"
+        self.uri = uri
         self.link: Link = open_link(uri, queue_size=queue_size, receiver=receiver)
         self.identity: Identity | None = None
         self.refused: Counter[str] = Counter()
@@ -78,6 +79,16 @@ class DeviceSession:
 
     def close(self) -> None:
         self.link.close()
+
+    def silence(self, waited_s: float) -> str | None:
+        """Why nothing could fly, in the operator's words, when the device never identified
+        itself in `waited_s` of Hellos; None once it has."""
+        if self.identity is not None:
+            return None
+        return (
+            f"no Identity from the device at {self.uri} within {waited_s:.1f} s:"
+            " is it powered, on this network, and is the key right?"
+        )
 
     # -- sending ---------------------------------------------------------------------------------
     def send(self, message: object) -> int | None:

@@ -39,8 +39,11 @@ def test_station_reads_a_natnet_unicast_stream(tmp_path):
         result = _station(_key(tmp_path), uri, "--duration", "4", "--json")
     finally:
         motive.close()
-    assert result.returncode == 0, result.stderr
-    counters = json.loads(result.stdout)["counters"]
+    # No vehicle answers: the station says so and fails, and still counts the mocap it received.
+    assert result.returncode == 1, result.stderr
+    summary = json.loads(result.stdout)
+    assert summary["problem"].startswith(f"no Identity from the device at {DEVICE}"), summary
+    counters = summary["counters"]
     assert counters["mocap frames"] == motive.sent - len(fake.LOST_FRAMES), counters
     assert counters["mocap untracked"] == len(fake.LOST_FRAMES)
     assert counters["mocap malformed"] == 1

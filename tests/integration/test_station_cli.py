@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -11,6 +12,7 @@ import time
 
 import pytest
 
+from firmware_protocol.keys import generate_key, write_key
 from station.runtime.flight_log import read_log
 from station.simulation.emulated_vehicle import EmulatedVehicle
 from tests.integration.device_client import ROOT
@@ -78,9 +80,48 @@ def test_station_flies_nothing_until_told_and_stops_cleanly(tmp_path):
         emulator = vehicle.stop()
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
-    assert summary["state"] == "READY", summary
+    assert summary["state"] == "READY" and summary["problem"] is None, summary
     assert summary["counters"].get("setpoints sent", 0) == 0
     assert emulator.get("state") == "DISARMED", (emulator, vehicle.stderr_text[-3000:])
+
+
+@pytest.fixture
+def silent_device():
+    """A UDP socket on 127.0.0.1 that takes the station's datagrams and never answers."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        yield f"udp://127.0.0.1:0?peer=127.0.0.1:{sock.getsockname()[1]}"
+
+
+@pytest.fixture
+def key_path(tmp_path):
+    path = tmp_path / "vehicle.key"
+    write_key(path, generate_key())
+    return path
+
+
+def test_a_station_that_never_hears_the_device_says_why_and_fails(silent_device, key_path):
+    common = [
+        "station", "--device", silent_device, "--mocap", "udp://127.0.0.1:0",
+        "--key", str(key_path), "--controller", "pid", "--no-dashboard", "--duration", "1.5",
+    ]  # fmt: skip
+    why = re.compile(
+        rf"no Identity from the device at {re.escape(silent_device)} within 1\.[45] s: is it"
+        r" powered, on this network, and is the key right\?"
+    )
+
+    result = _rgblimp(*common)
+    assert result.returncode == 1, result.stderr
+    assert "station stopped in state DISCONNECTED" in result.stdout
+    assert why.search(result.stderr), result.stderr
+
+    result = _rgblimp(*common, "--json")
+    assert result.returncode == 1, result.stderr
+    summary = json.loads(result.stdout)
+    old_keys = {"state", "abort_reason", "end_reason", "controller", "counters", "link", "log"}
+    assert old_keys | {"error", "problem"} <= set(summary), summary
+    assert summary["state"] == "DISCONNECTED" and summary["error"] is None
+    assert why.fullmatch(summary["problem"]), summary["problem"]
 
 
 def test_station_errors_are_worded(tmp_path):
