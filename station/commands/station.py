@@ -57,7 +57,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--device", required=True, metavar="URI", help="device link URI")
+    p.add_argument(
+        "--device", required=True, metavar="URI",
+        help="device link URI: the device's udp://IP:PORT (sent to from any local port),"
+        " udp://BIND:PORT?peer=IP:PORT or zenoh://...",
+    )  # fmt: skip
     p.add_argument(
         "--mocap", required=True, metavar="URI",
         help="where mocap datagrams arrive (a link URI), or natnet://SERVER_IP?rigid_body=ID for"
@@ -177,6 +181,8 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     runtime, dashboard = start_live(config, args)
     try:
+        if runtime.session.notice:
+            print(f"device link: {runtime.session.notice}", flush=True, file=_human(args))
         if dashboard is not None:
             print(f"dashboard: {dashboard.url}", flush=True, file=_human(args))
         wait_live(lambda: not runtime.running, args.duration)

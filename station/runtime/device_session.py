@@ -14,16 +14,23 @@ Threads: everything here runs on the caller's (control loop) thread. A UDP link 
 ``receiver="caller"`` (see `comms.link`): `receive` reads the socket itself, so no receive thread
 runs and the kernel's socket buffer is the queue (its drops are counted in the link stats);
 ``receiver=thread`` in the device URI restores the receive thread and its `queue_size` queue.
+
+A UDP device URI without ``peer=`` means "bind here" (comms.uri), but ``udp://192.168.4.1:47000``
+given for the device is the device's own address: when binding it fails because it is not an
+address of this machine, the session binds any port and sends there instead
+(``udp://0.0.0.0:0?peer=192.168.4.1:47000``), and `notice` says so. Only the station's device
+link reads the URI this way; other links keep comms' meaning.
 """
 
 from __future__ import annotations
 
+import errno
 import secrets
 import time
 from collections import Counter
 from dataclasses import dataclass
 
-from comms import Link, LinkError, open_link
+from comms import Link, LinkError, LinkOpenError, UdpSpec, open_link, parse_uri
 from firmware_protocol.codec import (
     Codec,
     DecodeError,
@@ -37,6 +44,32 @@ from firmware_protocol.timing import COMMAND_ATTEMPTS, COMMAND_RETRY_MS
 
 STATION_SENDER_ID = 0
 HELLO_RETRY_S = 0.5
+_NOT_OURS = (errno.EADDRNOTAVAIL, errno.EADDRINUSE)
+"""Bind failures that suggest the device's address was given as the station's."""
+
+
+def _open_device_link(uri: str, queue_size: int, receiver: str) -> tuple[Link, str, str]:
+    """(link, the URI it was opened with, a notice for the operator or ""): see the module
+    docstring. A port in use gets the peer form in its error: the device may listen there."""
+    try:
+        return open_link(uri, queue_size=queue_size, receiver=receiver), uri, ""
+    except LinkOpenError as exc:
+        spec = parse_uri(uri)
+        cause = exc.__cause__
+        why = cause.errno if isinstance(cause, OSError) else None
+        if not isinstance(spec, UdpSpec) or spec.peer is not None or why not in _NOT_OURS:
+            raise
+        v6 = ":" in spec.host
+        peer = f"[{spec.host}]:{spec.port}" if v6 else f"{spec.host}:{spec.port}"
+        query = f"peer={peer}" + (f"&receiver={spec.receiver}" if spec.receiver else "")
+        as_peer = f"udp://{'[::]' if v6 else '0.0.0.0'}:0?{query}"
+        if why == errno.EADDRINUSE:
+            raise LinkOpenError(f"{exc}; if the device listens there, give {as_peer}") from exc
+    notice = (
+        f"{uri}: {peer} is not an address of this machine, so it is taken as the device's:"
+        f" sending to it from {as_peer}"
+    )
+    return open_link(as_peer, queue_size=queue_size, receiver=receiver), as_peer, notice
 
 
 @dataclass
@@ -66,8 +99,7 @@ class DeviceSession:
         # A UDP device link is read by the control loop itself (receiver="caller"): every recv
         # is on this one thread, and a frame then skips the hand-over from a receive thread.
         receiver = "caller" if uri.startswith("udp://") else "thread"
-        self.uri = uri
-        self.link: Link = open_link(uri, queue_size=queue_size, receiver=receiver)
+        self.link, self.uri, self.notice = _open_device_link(uri, queue_size, receiver)
         self.identity: Identity | None = None
         self.refused: Counter[str] = Counter()
         self.nacks: Counter[str] = Counter()

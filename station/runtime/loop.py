@@ -154,6 +154,8 @@ class StationRuntime:
             m = self.machine
             m.bands = with_mocap_band(m.bands, self.sources.mocap_rate_hz)
             self.log = FlightLog(c.log_path) if c.log_path else None
+            if self.session.notice:
+                self._event(self.session.notice)
         except BaseException:
             self._close_all()
             raise

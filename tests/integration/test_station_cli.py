@@ -12,7 +12,9 @@ import time
 
 import pytest
 
+from comms import LinkOpenError, open_link
 from firmware_protocol.keys import generate_key, write_key
+from station.runtime.device_session import DeviceSession
 from station.runtime.flight_log import read_log
 from station.simulation.emulated_vehicle import EmulatedVehicle
 from tests.integration.device_client import ROOT
@@ -122,6 +124,46 @@ def test_a_station_that_never_hears_the_device_says_why_and_fails(silent_device,
     assert old_keys | {"error", "problem"} <= set(summary), summary
     assert summary["state"] == "DISCONNECTED" and summary["error"] is None
     assert why.fullmatch(summary["problem"]), summary["problem"]
+
+
+NOT_LOCAL = "203.0.113.1"  # TEST-NET-3 (RFC 5737): documentation only, no machine's address
+
+
+def test_the_devices_own_address_as_device_uri_is_taken_as_its_peer(key_path):
+    uri = f"udp://{NOT_LOCAL}:47000"
+    as_peer = f"udp://0.0.0.0:0?peer={NOT_LOCAL}:47000"
+    with pytest.raises(LinkOpenError, match="cannot bind"):
+        open_link(uri)  # comms keeps its meaning for every other link: bind there
+    session = DeviceSession(uri, key=None)
+    try:
+        assert session.link.peer == (NOT_LOCAL, 47000) and session.uri == as_peer
+    finally:
+        session.close()
+
+    result = _rgblimp(
+        "station", "--device", uri, "--mocap", "udp://127.0.0.1:0", "--key", str(key_path),
+        "--controller", "pid", "--no-dashboard", "--duration", "1.5", "--json",
+    )  # fmt: skip
+    assert result.returncode == 1, result.stderr
+    told = "not an address of this machine, so it is taken as the device's: sending to it from"
+    assert f"{told} {as_peer}" in result.stderr, result.stderr
+    problem = json.loads(result.stdout)["problem"]
+    assert problem.startswith(f"no Identity from the device at {as_peer} within"), problem
+
+
+def test_a_device_uri_on_a_busy_local_port_names_the_peer_form(key_path):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+        busy.bind(("127.0.0.1", 0))
+        port = busy.getsockname()[1]
+        result = _rgblimp(
+            "station", "--device", f"udp://127.0.0.1:{port}", "--mocap", "udp://127.0.0.1:0",
+            "--key", str(key_path), "--controller", "pid", "--no-dashboard", "--duration", "1",
+        )  # fmt: skip
+    assert result.returncode == 2, result.stderr
+    assert "in use" in result.stderr, result.stderr
+    assert f"if the device listens there, give udp://0.0.0.0:0?peer=127.0.0.1:{port}" in (
+        result.stderr
+    )
 
 
 def test_station_errors_are_worded(tmp_path):
