@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
 
-def _rgblimp(*args: str) -> subprocess.CompletedProcess:
+def _rgblimp(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "station.cli", *args], capture_output=True, text=True, timeout=300
-    )
+        [sys.executable, "-m", "station.cli", *args],
+        capture_output=True, text=True, timeout=300, env=env,
+    )  # fmt: skip
 
 
 def test_fly_prints_a_track_that_moves_forward():
@@ -63,3 +65,16 @@ def test_a_lockstep_flight_writes_the_same_flight_log_as_the_station(tmp_path):
 def test_real_time_only_options_are_refused_in_lockstep():
     result = _rgblimp("fly", "--lockstep", "--manual")
     assert result.returncode == 2 and "--manual needs the real-time flight" in result.stderr
+
+
+def test_fly_says_it_compiles_the_solvers_only_while_the_cache_is_cold(tmp_path):
+    env = {**os.environ, "RGBLIMP_CACHE_DIR": str(tmp_path / "cache")}  # empty: one cold build
+    args = ("fly", "--lockstep", "--duration", "1.2", "--controller", "mhe-mpc", "--json")
+    cold = _rgblimp(*args, env=env)
+    assert cold.returncode == 0, cold.stderr
+    assert cold.stderr.count("compiling") == 1, cold.stderr
+    assert json.loads(cold.stdout)["controller"] == "mhe-mpc"  # the notice stays off the JSON
+
+    warm = _rgblimp(*args, env=env)
+    assert warm.returncode == 0, warm.stderr
+    assert "compiling" not in warm.stderr + warm.stdout, warm.stderr
