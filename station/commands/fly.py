@@ -6,7 +6,8 @@ mocap and ground-truth streams), the real-time station (station/runtime/loop.py)
 and the live dashboard (ui/dashboard.py; its URL is printed). Once the vehicle is READY the
 station arms and releases it (`--manual`: wait for the operator's buttons), flies until |y| ≥ 2 m
 (a safety abort), x ≥ 6 m, the floor or `--duration`, prints the track, keeps the dashboard up for
-`--linger` seconds and shuts everything down (child ended, links closed, log flushed).
+`--linger` seconds and shuts everything down (child ended, links closed, log flushed); Ctrl-C
+does the same, the report included, and exits 130.
 
 `--lockstep` flies the same flight core (station/flight/core.py: estimator, controller, safety
 supervisor, end and abort rules) against the plant in simulated time (station/simulation/
@@ -27,6 +28,7 @@ import numpy as np
 from station.commands.station import (
     add_live_arguments,
     announce_builds,
+    exit_code,
     start_live,
     summary,
     wait_live,
@@ -123,12 +125,15 @@ def run(args: argparse.Namespace) -> int:
         if why:
             print(f"note: {why}", file=sys.stderr)
     announce_builds(args)
-    report = _fly_lockstep(args, params) if args.lockstep else _fly_realtime(args)
+    if args.lockstep:  # Ctrl-C there raises KeyboardInterrupt: 130 from station.cli
+        report, how = _fly_lockstep(args, params), "done"
+    else:
+        report, how = _fly_realtime(args)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
         _print_report(report)
-    return 0
+    return exit_code(how, failed=False)
 
 
 def _fly_lockstep(args: argparse.Namespace, params: VehicleParams) -> dict:
@@ -173,7 +178,8 @@ def _lockstep_summary(args: argparse.Namespace, result: FlightResult) -> dict:
     return out
 
 
-def _fly_realtime(args: argparse.Namespace) -> dict:
+def _fly_realtime(args: argparse.Namespace) -> tuple[dict, str]:
+    """The report, and how the run ended (`wait_live`'s word, the linger's if it lingered)."""
     human = sys.stderr if args.json else sys.stdout
     with EmulatedVehicle(
         wind=args.wind, seed=args.seed, vehicle=args.vehicle, transport=args.transport
@@ -189,17 +195,17 @@ def _fly_realtime(args: argparse.Namespace) -> dict:
                 print(f"dashboard: {dashboard.url}", file=human, flush=True)
             _say(human, args, "waiting for READY, then arming and releasing")
             # Real time is bounded: readiness and arming take a second or two, then the flight.
-            how = wait_live(lambda: runtime.finished.is_set() or not vehicle.running,
-                            args.duration + 60.0)  # fmt: skip
+            how = ended = wait_live(lambda: runtime.finished.is_set() or not vehicle.running,
+                                    args.duration + 60.0)  # fmt: skip
             if dashboard is not None and args.linger > 0 and how == "done":
                 _say(human, args, f"flight over; dashboard up for {args.linger:g} s more")
-                wait_live(lambda: False, args.linger)
+                ended = wait_live(lambda: False, args.linger)
         finally:
             if dashboard is not None:
                 dashboard.stop()
             runtime.stop()
             emulator = vehicle.stop()
-    return _realtime_report(args, runtime, emulator, how)
+    return _realtime_report(args, runtime, emulator, how), ended
 
 
 def _say(human, args: argparse.Namespace, text: str) -> None:

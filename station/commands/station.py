@@ -8,9 +8,9 @@ It runs station/runtime/loop.py (40 Hz control, 10 Hz heartbeat, readiness, safe
 flight log) and, unless --no-dashboard, the viser dashboard (ui/dashboard.py) on 127.0.0.1:8080; the
 operator arms, releases, aborts and changes the controller there. It runs until Ctrl-C, SIGTERM or
 --duration, then leaves the device safe (Abort in flight, Disarm when armed), closes every link
-and flushes the log. It exits 1 when the control loop failed or the device never answered (why on
-stderr, and as "problem" in --json). This module is part of the composition root: it wires the
-dashboard in.
+and flushes the log. It exits 130 after Ctrl-C, else 1 when the control loop failed or the device
+never answered (why on stderr, and as "problem" in --json), else 0. This module is part of the
+composition root: it wires the dashboard in.
 """
 
 from __future__ import annotations
@@ -150,6 +150,18 @@ def wait_live(done: Callable[[], bool], duration_s: float | None) -> str:
         signal.signal(signal.SIGTERM, previous)
 
 
+def exit_code(how: str, failed: bool) -> int:
+    """The exit status once the device is safe and the summary printed, `how` from `wait_live`.
+
+    Ctrl-C: 130, what a shell expects of an interrupted program (a script running it stops
+    there). SIGTERM is how a supervisor (a service manager, a test harness) asks for the stop it
+    then waits for, and the station stops cleanly: 0, which service managers count as a clean
+    stop where 143 counts as a failure unless declared."""
+    if how == "interrupted":
+        return 130
+    return 1 if failed else 0
+
+
 def summary(runtime: StationRuntime, stats: bool) -> dict[str, Any]:
     """The station's end, for people and scripts; keys are only ever added ("problem": why the
     device was never heard, else None)."""
@@ -185,7 +197,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"device link: {runtime.session.notice}", flush=True, file=_human(args))
         if dashboard is not None:
             print(f"dashboard: {dashboard.url}", flush=True, file=_human(args))
-        wait_live(lambda: not runtime.running, args.duration)
+        how = wait_live(lambda: not runtime.running, args.duration)
     finally:
         if dashboard is not None:
             dashboard.stop()
@@ -199,7 +211,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"control loop: {result['loop']}")
     if result["problem"] is not None:
         print(f"rgblimp station: {result['problem']}", file=sys.stderr)
-    return 0 if runtime.error is None and result["problem"] is None else 1
+    return exit_code(how, failed=runtime.error is not None or result["problem"] is not None)
 
 
 def _human(args: argparse.Namespace):

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
+import select
+import signal
 import socket
 import subprocess
 import sys
@@ -218,6 +221,76 @@ def test_a_killed_station_leaves_a_readable_log_of_what_it_received(tmp_path):
     frames = [r["frame_number"] for r in records["/mocap"]]
     assert len(frames) >= 90 and frames == sorted(set(frames))
     assert records["/telemetry"] and records["/events"]
+
+
+def _foreground_job() -> None:
+    """In the child before exec: SIGINT at its default, as a shell starts a foreground job (a
+    background job's children would inherit SIGINT ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def _start_job(*args: str) -> subprocess.Popen:
+    """`rgblimp ARGS` in a process group of its own, which a terminal's Ctrl-C signals whole."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "station.cli", *args], cwd=ROOT, stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True, process_group=0, preexec_fn=_foreground_job,
+    )  # fmt: skip
+
+
+def _end_job(proc: subprocess.Popen) -> None:
+    """Kill what is left of the job (a failed test), the child's own children included."""
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGKILL)
+    if proc.returncode is None:
+        proc.communicate(timeout=10)
+
+
+@pytest.mark.parametrize(
+    ("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 0)], ids=["SIGINT", "SIGTERM"]
+)
+def test_ctrl_c_on_the_station_leaves_the_device_safe_and_exits_130(tmp_path, sig, code):
+    log = tmp_path / "station.mcap"
+    with EmulatedVehicle() as vehicle:
+        proc = _start_job(
+            "station", "--device", vehicle.device_uri, "--mocap", vehicle.mocap_uri,
+            "--key", str(vehicle.key_path), "--controller", "pid", "--no-dashboard",
+            "--log", str(log), "--json",
+        )  # fmt: skip
+        try:
+            deadline = time.monotonic() + 30  # the loop runs once the device's frames are logged
+            while time.monotonic() < deadline and (
+                not log.exists() or not read_log(log)["/telemetry"]
+            ):
+                time.sleep(0.1)
+            os.killpg(proc.pid, sig)
+            out, err = proc.communicate(timeout=30)
+        finally:
+            _end_job(proc)
+        emulator = vehicle.stop()
+    assert proc.returncode == code, err
+    summary = json.loads(out)  # printed as on any other stop
+    assert summary["state"] in ("CONNECTED", "READY") and summary["problem"] is None, summary
+    assert emulator.get("state") == "DISARMED", emulator
+
+
+def test_ctrl_c_on_a_real_time_flight_prints_the_report_and_exits_130():
+    proc = _start_job(
+        "fly", "--controller", "pid", "--no-dashboard", "--duration", "20", "--linger", "0"
+    )
+    try:
+        readable, _, _ = select.select([proc.stdout], [], [], 60)
+        line = proc.stdout.readline() if readable else ""
+        assert line.startswith("waiting for READY"), line  # the emulator and station are up
+        time.sleep(1.5)  # well into the flight: READY, armed and released take about a second
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+        with pytest.raises(ProcessLookupError):
+            os.killpg(proc.pid, 0)  # nothing of the job is left: its emulator child ended too
+    finally:
+        _end_job(proc)
+    assert proc.returncode == 130, err
+    assert "rgblimp-q, pid, wind calm (real time)" in out, out
+    assert "(interrupted)" in out or "not flown" in out, out
 
 
 def test_an_emulator_that_dies_says_so_instead_of_an_empty_summary():
