@@ -1,8 +1,11 @@
 """Wind fields for the plant: uniform wind and the paper's tower fan (a turbulent plane jet).
 
 Every field has `wind_at(p_ned_m, t_s) -> v_w` (NED, m/s). Named scenarios match the paper's
-conditions: "calm", "headwind-0.5", "headwind-1.0" (fan at (6, 0) m blowing −x),
-"crosswind-0.5", "crosswind-1.0" (fan at (3, −2) m blowing +y), and "uniform:vx,vy,vz".
+conditions: "calm", "headwind-0.5", "headwind-1.0" (the headwind fan), "crosswind-0.5",
+"crosswind-1.0" (the crosswind fan), and "uniform:vx,vy,vz". Where the fans stand is the
+arena's (the station's arena file: the paper's are at (6, 0) m blowing −x and (3, −2) m blowing
++y, 1.5 m up); the caller passes them as `FanSites`, since this room cannot read the station's
+files.
 
 The fan (MODEL.md, Experiment) is a bladeless tower fan about 1 m tall with a vertical slot, so its
 outflow is modelled as a plane jet: a potential core of constant speed, then a centreline speed
@@ -24,9 +27,8 @@ from typing import Protocol
 import numpy as np
 
 NOMINAL_DISTANCE_M = 2.0
-"""The nominal speed is measured this far in front of the fan (paper §V)."""
-FAN_HEIGHT_M = 1.5
-"""Fan centre height; NED z = −1.5."""
+"""The nominal speed is measured this far in front of the fan (paper §V): the model's unit of a
+fan's strength."""
 
 
 class _FloatOps:
@@ -72,7 +74,7 @@ class FanJet:
 
     nominal_speed_mps: float
     position_ned_m: tuple[float, float, float]
-    """The fan outlet's centre (z = −FAN_HEIGHT_M)."""
+    """The fan outlet's centre."""
     direction_ned: tuple[float, float]
     """Horizontal blowing direction (unit vector, x and y)."""
     seed: int = 0
@@ -185,30 +187,42 @@ class FanJet:
 
 SCENARIOS = {
     "calm": "no wind",
-    "headwind-0.5": "fan at (6, 0) m blowing −x, 0.5 m/s nominal",
-    "headwind-1.0": "fan at (6, 0) m blowing −x, 1.0 m/s nominal",
-    "crosswind-0.5": "fan at (3, −2) m blowing +y, 0.5 m/s nominal",
-    "crosswind-1.0": "fan at (3, −2) m blowing +y, 1.0 m/s nominal",
+    "headwind-0.5": "the headwind fan, 0.5 m/s nominal",
+    "headwind-1.0": "the headwind fan, 1.0 m/s nominal",
+    "crosswind-0.5": "the crosswind fan, 0.5 m/s nominal",
+    "crosswind-1.0": "the crosswind fan, 1.0 m/s nominal",
     "uniform:vx,vy,vz": "uniform wind, NED m/s, e.g. uniform:-0.5,0,0",
 }
 
 
-def headwind_fan(nominal_speed_mps: float, seed: int = 0) -> FanJet:
-    return FanJet(nominal_speed_mps, (6.0, 0.0, -FAN_HEIGHT_M), (-1.0, 0.0), seed=seed)
+@dataclass(frozen=True)
+class FanSite:
+    """Where a fan stands and where it blows (NED, metres)."""
+
+    position_ned_m: tuple[float, float, float]
+    direction_ned: tuple[float, float]
+
+    def jet(self, nominal_speed_mps: float, seed: int = 0) -> FanJet:
+        return FanJet(nominal_speed_mps, self.position_ned_m, self.direction_ned, seed=seed)
 
 
-def crosswind_fan(nominal_speed_mps: float, seed: int = 0) -> FanJet:
-    return FanJet(nominal_speed_mps, (3.0, -2.0, -FAN_HEIGHT_M), (0.0, 1.0), seed=seed)
+@dataclass(frozen=True)
+class FanSites:
+    """The fans of the named scenarios, as the arena places them."""
+
+    headwind: FanSite
+    crosswind: FanSite
 
 
-def parse_wind_scenario(name: str, seed: int = 0) -> WindField:
-    """The wind field a scenario name stands for; WindScenarioError lists the valid names."""
+def parse_wind_scenario(name: str, sites: FanSites, seed: int = 0) -> WindField:
+    """The wind field a scenario name stands for, with the arena's fans; WindScenarioError lists
+    the valid names."""
     text = name.strip()
     if text == "calm":
         return UniformWind()
-    for prefix, build in (("headwind-", headwind_fan), ("crosswind-", crosswind_fan)):
+    for prefix, site in (("headwind-", sites.headwind), ("crosswind-", sites.crosswind)):
         if text in (f"{prefix}0.5", f"{prefix}1.0"):
-            return build(float(text[len(prefix) :]), seed)
+            return site.jet(float(text[len(prefix) :]), seed)
     if text.startswith("uniform:"):
         parts = text[len("uniform:") :].split(",")
         try:

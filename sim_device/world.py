@@ -89,7 +89,7 @@ class World:
         wind: WindField,
         mocap: MocapEmulatorConfig,
         seed: int,
-        start_altitude_m: float = 1.5,
+        start_altitude_m: float,
         actuator_params: ActuatorParams | None = None,
         t0_s: float = 0.0,
     ) -> None:

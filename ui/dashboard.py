@@ -24,6 +24,7 @@ import viser
 
 from firmware_protocol.state import P_NED
 from station.common.errors import UserError
+from station.params.arena import Arena, paper_arena
 from station.runtime.flight_state import Intent, IntentKind
 from station.runtime.snapshot import StationSnapshot
 from ui.scene import ArenaScene
@@ -96,9 +97,11 @@ class Dashboard:
         port: int = 8080,
         controllers: Sequence[str] = (),
         wind: str | None = None,
+        arena: Arena | None = None,
         update_hz: float = 15.0,
     ) -> None:
         self.station = station
+        self.arena = arena or paper_arena()
         self.host, self.port = host, port
         self.controllers = tuple(controllers)
         self.wind = wind
@@ -123,7 +126,7 @@ class Dashboard:
         self.server = server
         self.port = server.get_port()
         self._build_gui(server)
-        self.scene = ArenaScene(server, self.wind)
+        self.scene = ArenaScene(server, self.wind, self.arena)
         self._thread = threading.Thread(target=self._update_loop, name="dashboard-update",
                                         daemon=True)  # fmt: skip
         self._thread.start()

@@ -15,12 +15,9 @@ import viser
 import viser.transforms as tf
 
 from firmware_protocol.state import EULER, P_NED
+from station.params.arena import Arena
 from station.runtime.snapshot import StationSnapshot
 
-ARENA_LENGTH_M = 6.0
-ARENA_WIDTH_M = 4.0
-FANS_NED_M = {"headwind": (6.0, 0.0), "crosswind": (3.0, -2.0)}
-"""Where the paper's fan stands for each wind scenario (MODEL.md, Experiment), NED x, y."""
 _C = np.diag([1.0, -1.0, -1.0])
 
 
@@ -37,25 +34,26 @@ def wxyz_from_euler_ned(phi: float, theta: float, psi: float) -> np.ndarray:
 class ArenaScene:
     """Scene nodes of one viser server; `update(snapshot)` moves them."""
 
-    def __init__(self, server: viser.ViserServer, wind: str | None) -> None:
+    def __init__(self, server: viser.ViserServer, wind: str | None, arena: Arena) -> None:
         scene = server.scene
+        length, half_width = arena.limits.length_m, arena.limits.lateral_limit_m
         scene.set_up_direction("+z")
         # Behind and above the releaser, looking down the arena.
         server.initial_camera.position = (-2.5, -4.5, 3.5)
         server.initial_camera.look_at = (3.0, 0.0, 0.8)
         server.initial_camera.up = (0.0, 0.0, 1.0)
         scene.add_grid(
-            "/arena/floor", width=ARENA_LENGTH_M, height=ARENA_WIDTH_M, cell_size=0.5,
-            position=(ARENA_LENGTH_M / 2, 0.0, 0.0), plane_color=(235, 235, 225),
+            "/arena/floor", width=length, height=2 * half_width, cell_size=0.5,
+            position=(length / 2, 0.0, 0.0), plane_color=(235, 235, 225),
             plane_opacity=0.6, cell_color=(150, 150, 150), section_color=(90, 90, 90),
         )  # fmt: skip
-        self._add_boundaries(scene)
+        self._add_boundaries(scene, length, half_width)
+        fans = {"headwind": arena.fans.headwind, "crosswind": arena.fans.crosswind}
         kind = (wind or "").split("-", 1)[0]
-        if kind in FANS_NED_M:
-            x, y = FANS_NED_M[kind]
+        if kind in fans:
             scene.add_box(
                 "/arena/fan", color=(90, 90, 200), dimensions=(0.25, 0.25, 1.0),
-                position=tuple(zup_from_ned((x, y, -1.5))),
+                position=tuple(zup_from_ned(fans[kind].position_ned_m)),
             )  # fmt: skip
             scene.add_label("/arena/fan/label", f"fan ({wind})", position=(0.0, 0.0, 0.6))
         self.blimp = scene.add_frame("/blimp", axes_length=0.3, axes_radius=0.01)
@@ -76,10 +74,9 @@ class ArenaScene:
         self._trail_len = -1
 
     @staticmethod
-    def _add_boundaries(scene: viser.SceneApi) -> None:
-        """The lateral limits |y| = 2 m (the abort rule) and the arena's end, as red lines."""
-        y = ARENA_WIDTH_M / 2
-        corners = [(0, -y, 0), (ARENA_LENGTH_M, -y, 0), (ARENA_LENGTH_M, y, 0), (0, y, 0)]
+    def _add_boundaries(scene: viser.SceneApi, length: float, y: float) -> None:
+        """The lateral limits |y| (the abort rule) and the arena's end, as red lines."""
+        corners = [(0, -y, 0), (length, -y, 0), (length, y, 0), (0, y, 0)]
         segments = np.array([[corners[i], corners[(i + 1) % 4]] for i in range(3)], dtype=float)
         scene.add_line_segments("/arena/limits", segments, colors=(200, 40, 40), thickness=0.02)
 

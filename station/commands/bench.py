@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from typing import Any
@@ -33,6 +34,7 @@ from station.commands.winds import check_wind
 from station.common.errors import UserError
 from station.experiments.bench import FAST, REFERENCE, bench
 from station.flight.catalogue import BACKENDS
+from station.params.arena import paper_arena
 from station.params.vehicle import load_vehicle
 from station.simulation.lockstep import FlightSettings
 
@@ -86,8 +88,8 @@ def run(args: argparse.Namespace) -> int:
     check_wind("--wind", args.wind)
     flight = FlightSettings(
         wind=args.wind,
-        wind_repeat_m=6.0,
-        arena_length_m=None,
+        wind_repeat_m=paper_arena().limits.length_m,
+        arena_length_m=math.inf,
         time_limit_s=duration,
         seed=args.seed,
     )

@@ -27,13 +27,13 @@ import sys
 from typing import Any
 
 from sim_device.actuators import ActuatorParams
-from sim_device.wind import parse_wind_scenario
 from station.commands.winds import check_wind
 from station.common.errors import UserError
 from station.experiments.bound import bound_report
 from station.flight import catalogue
 from station.params.vehicle import load_vehicle
 from station.problems.flight_bound import BoundSettings
+from station.simulation.winds import wind_field
 
 
 def register(subparsers: Any) -> None:
@@ -73,7 +73,7 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    field = parse_wind_scenario(check_wind("--wind", args.wind))
+    field = wind_field(check_wind("--wind", args.wind))
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
     for name in names:
         if name not in catalogue.NAMES:

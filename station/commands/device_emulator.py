@@ -34,11 +34,13 @@ from sim_device.faults import FaultConfig, LinkFaults, MocapFaults
 from sim_device.firmware import FirmwareConfig
 from sim_device.mocap import MocapEmulatorConfig
 from sim_device.runner import run_lockstep, run_realtime
-from sim_device.wind import WindScenarioError, parse_wind_scenario
+from sim_device.wind import WindScenarioError
 from sim_device.world import World
 from station.common.errors import UserError
 from station.common.settings import load_toml
+from station.params.arena import load_arena
 from station.params.vehicle import load_vehicle
+from station.simulation.winds import wind_field
 
 _LINK_FLAGS = {
     "loss_percent": "--loss-percent",
@@ -61,6 +63,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--vehicle", default="rgblimp-q", help="vehicle name or TOML (default rgblimp-q)"
     )
+    p.add_argument(
+        "--arena", default="paper", metavar="NAME|FILE",
+        help="the arena: the release height and where the fans stand (default paper)",
+    )  # fmt: skip
     p.add_argument(
         "--wind",
         default=None,
@@ -159,9 +165,10 @@ def run(args: argparse.Namespace) -> int:
     except KeyFileError as exc:
         raise UserError(f"--key: {exc}") from None
     params = load_vehicle(args.vehicle)
+    arena = load_arena(args.arena)
     faults = fault_config(args)
     try:
-        wind = parse_wind_scenario(faults.wind, seed=args.seed)
+        wind = wind_field(faults.wind, args.seed, arena)
     except WindScenarioError as exc:
         raise UserError(f"wind: {exc}") from None
     if params.arm is None:
@@ -187,7 +194,10 @@ def run(args: argparse.Namespace) -> int:
         dropout_probability=m.burst_start_probability,
         dropout_burst_frames=m.dropout_burst_frames,
     )
-    world = World(params, wind=wind, mocap=mocap_config, seed=args.seed)
+    world = World(
+        params, wind=wind, mocap=mocap_config, seed=args.seed,
+        start_altitude_m=arena.release.altitude_m,
+    )  # fmt: skip
 
     stopping = []
     links: list[Link] = []

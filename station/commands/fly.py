@@ -38,12 +38,12 @@ from station.commands.winds import check_wind
 from station.common.errors import UserError
 from station.flight import catalogue
 from station.flight.metrics import FlightMetrics, flight_metrics
+from station.flight.safety import SafetyLimits
+from station.params.arena import load_arena
 from station.params.vehicle import VehicleParams, load_vehicle
 from station.runtime.loop import StationConfig
 from station.simulation.emulated_vehicle import EmulatedVehicle
 from station.simulation.lockstep import FlightResult, FlightSettings, run_flight
-
-START_ALTITUDE_M = 1.5
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -132,13 +132,15 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(report, indent=2))
     else:
-        _print_report(report)
+        _print_report(report, load_arena(args.arena).release.altitude_m)
     return exit_code(how, failed=False)
 
 
 def _fly_lockstep(args: argparse.Namespace, params: VehicleParams) -> dict:
     try:
-        settings = FlightSettings(wind=args.wind, time_limit_s=args.duration, seed=args.seed)
+        settings = FlightSettings.in_arena(
+            load_arena(args.arena), wind=args.wind, time_limit_s=args.duration, seed=args.seed
+        )
         estimator, controller = catalogue.make_pair(args.controller, params)
         estimator.setup()
         controller.setup()
@@ -181,13 +183,16 @@ def _lockstep_summary(args: argparse.Namespace, result: FlightResult) -> dict:
 def _fly_realtime(args: argparse.Namespace) -> tuple[dict, str]:
     """The report, and how the run ended (`wait_live`'s word, the linger's if it lingered)."""
     human = sys.stderr if args.json else sys.stdout
+    arena = load_arena(args.arena)
     with EmulatedVehicle(
-        wind=args.wind, seed=args.seed, vehicle=args.vehicle, transport=args.transport
-    ) as vehicle:
+        wind=args.wind, seed=args.seed, vehicle=args.vehicle, transport=args.transport,
+        arena=args.arena,
+    ) as vehicle:  # fmt: skip
         config = StationConfig(
             device_uri=vehicle.device_uri, mocap_uri=vehicle.mocap_uri, key=vehicle.key,
             truth_uri=vehicle.truth_uri, controller=args.controller, log_path=args.log,
-            max_flight_s=args.duration, auto_fly=not args.manual,
+            max_flight_s=args.duration, auto_fly=not args.manual, limits=SafetyLimits.of(arena),
+            takeoff_s=arena.release.takeoff_s, takeoff_thrust_gf=arena.release.takeoff_thrust_gf,
         )  # fmt: skip
         runtime, dashboard = start_live(config, args, wind=args.wind)
         try:
@@ -244,7 +249,11 @@ def _realtime_report(args: argparse.Namespace, runtime, emulator: dict, how: str
         u = np.array([s.u for s in samples])
         controlled = np.array([s.controlled for s in samples], dtype=bool)
         metrics = flight_metrics(
-            x, u, controlled, START_ALTITUDE_M, runtime.config.control_period_s
+            x,
+            u,
+            controlled,
+            load_arena(args.arena).release.altitude_m,
+            runtime.config.control_period_s,
         )
         metrics = replace(metrics, duration_s=float(t[-1]))
         report["track"] = _track(t, x)
@@ -252,11 +261,11 @@ def _realtime_report(args: argparse.Namespace, runtime, emulator: dict, how: str
     return report
 
 
-def _print_report(report: dict) -> None:
+def _print_report(report: dict, altitude_m: float) -> None:
     mode = " (real time)" if report.get("mode") == "realtime" else ""
     print(
         f"{report['vehicle']}, {report['controller']}, wind {report['wind']}{mode}:"
-        f" released at x = 0, {START_ALTITUDE_M} m up"
+        f" released at x = 0, {altitude_m:g} m up"
     )
     track = report["track"]
     if not track:

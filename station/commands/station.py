@@ -28,8 +28,10 @@ from comms import LinkError
 from firmware_protocol.keys import KeyFileError, load_key
 from station.common.errors import UserError
 from station.flight import catalogue
+from station.flight.safety import SafetyLimits
 from station.model import codegen
 from station.model.codegen import CodegenError
+from station.params.arena import load_arena
 from station.params.vehicle import load_vehicle
 from station.runtime.loop import StationConfig, StationRuntime
 
@@ -37,6 +39,13 @@ from station.runtime.loop import StationConfig, StationRuntime
 def add_live_arguments(p: argparse.ArgumentParser) -> None:
     """Options shared by `station` and the real-time `fly`."""
     p.add_argument("--vehicle", default="rgblimp-q", help="vehicle name or .toml (rgblimp-q)")
+    p.add_argument(
+        "--arena",
+        default="paper",
+        metavar="NAME|FILE",
+        help="the arena: its limits, release and fans (paper; or a .toml like"
+        " station/params/arenas/paper.toml)",
+    )
     p.add_argument("--log", metavar="FILE", help="write every sample to this MCAP flight log")
     p.add_argument(
         "--dashboard-port", type=int, default=8080, help="dashboard port (8080; 0 = any)"
@@ -107,7 +116,7 @@ def start_live(
 
         dashboard = Dashboard(
             runtime, host=args.dashboard_host, port=args.dashboard_port,
-            controllers=catalogue.OPERATOR_CHOICES, wind=wind,
+            controllers=catalogue.OPERATOR_CHOICES, wind=wind, arena=load_arena(args.arena),
         )  # fmt: skip
         try:
             dashboard.start()
@@ -187,9 +196,11 @@ def run(args: argparse.Namespace) -> int:
         key = load_key(args.key)
     except KeyFileError as exc:
         raise UserError(f"--key: {exc}") from None
+    arena = load_arena(args.arena)
     config = StationConfig(
         device_uri=args.device, mocap_uri=args.mocap, key=key, truth_uri=args.truth,
-        controller=args.controller, log_path=args.log,
+        controller=args.controller, log_path=args.log, limits=SafetyLimits.of(arena),
+        takeoff_s=arena.release.takeoff_s, takeoff_thrust_gf=arena.release.takeoff_thrust_gf,
     )  # fmt: skip
     runtime, dashboard = start_live(config, args)
     try:

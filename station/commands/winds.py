@@ -6,8 +6,9 @@ any child process starts or any solver is built; the scenarios themselves are si
 
 from __future__ import annotations
 
-from sim_device.wind import SCENARIOS, WindScenarioError, parse_wind_scenario
+from sim_device.wind import SCENARIOS, WindScenarioError
 from station.common.errors import UserError
+from station.simulation.winds import wind_field
 
 HELP = "wind scenario: " + ", ".join(SCENARIOS)
 
@@ -15,7 +16,7 @@ HELP = "wind scenario: " + ", ".join(SCENARIOS)
 def check_wind(option: str, name: str) -> str:
     """`name` if it is a wind scenario; else a UserError naming `option` and the scenarios."""
     try:
-        parse_wind_scenario(name)
+        wind_field(name)
     except WindScenarioError as exc:
         raise UserError(f"{option}: {exc}") from None
     return name

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -43,12 +43,13 @@ import numpy as np
 from firmware_protocol.state import DOWN, EAST, EULER, OMEGA_BODY, STATE_SIZE, V_BODY
 from station.common.lifecycle import ControlOutput, SolveStats, StateEstimate
 from station.model.dynamics import rotation_body_to_ned
+from station.params.arena import paper_arena
 from station.params.vehicle import VehicleParams, arm_command_si
 
 
 @dataclass(frozen=True)
 class PidSettings:
-    altitude_ref_m: float = 1.5
+    altitude_ref_m: float = field(default_factory=lambda: paper_arena().release.altitude_m)
     # lateral offset → heading reference
     lateral_kp_rad_per_m: float = 0.36
     lateral_ki_rad_per_ms: float = 0.05

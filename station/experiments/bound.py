@@ -11,6 +11,7 @@ controllers in the same scenario beside it. `rgblimp bound` prints the report
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 from typing import Any
 
@@ -61,7 +62,7 @@ def takeoff_state(params: VehicleParams, wind: str, actuators: ActuatorParams) -
         params,
         estimator,
         controller,
-        dataclasses.replace(settings, time_limit_s=settings.takeoff_s, arena_length_m=None),
+        dataclasses.replace(settings, time_limit_s=settings.takeoff_s, arena_length_m=math.inf),
     )
     applied = np.array([settings.takeoff_thrust_gf * GF_TO_N, 0.0, 0.0])
     return flight.x_true[-1], applied

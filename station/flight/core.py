@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -45,6 +45,7 @@ from station.common.lifecycle import (
 )
 from station.estimation.actuators import ActuatorModel
 from station.flight.safety import SafetyLimits, SafetySupervisor
+from station.params.arena import paper_arena
 from station.params.vehicle import VehicleParams, arm_command_si
 
 Phase = Literal["armed", "takeoff", "control", "ended", "aborted"]
@@ -52,11 +53,14 @@ Phase = Literal["armed", "takeoff", "control", "ended", "aborted"]
 
 @dataclass(frozen=True)
 class FlightRules:
-    """The experiment's take-off and time limit (the arena's limits are in SafetyLimits)."""
+    """The experiment's take-off and time limit (the arena's limits are in SafetyLimits); the
+    take-off is the arena's (station/params/arena.py) unless given."""
 
-    takeoff_s: float = 1.0
+    takeoff_s: float = field(default_factory=lambda: paper_arena().release.takeoff_s)
     """The take-off thrust is held this long after the release; then the controller commands."""
-    takeoff_thrust_gf: float = 10.0
+    takeoff_thrust_gf: float = field(
+        default_factory=lambda: paper_arena().release.takeoff_thrust_gf
+    )
     max_flight_s: float | None = None
     """The flight ends ("time-limit") after this long; None: no limit."""
     estimator_reset_after: int = 8

@@ -13,26 +13,35 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from firmware_protocol.state import DOWN, EAST, NORTH
 from station.common.lifecycle import SolveStats
+from station.params.arena import Arena, paper_arena
 from station.params.vehicle import VehicleParams
+
+
+def _paper(name: str) -> Any:
+    return field(default_factory=lambda: getattr(paper_arena().limits, name))
 
 
 @dataclass(frozen=True)
 class SafetyLimits:
-    lateral_limit_m: float = 2.0
+    """The supervisor's limits; the arena's (station/params/arena.py) unless given, `of(arena)`
+    for another arena's."""
+
+    lateral_limit_m: float = _paper("lateral_limit_m")
     """The arena rule: abort when |y| reaches it."""
-    arena_length_m: float = 6.0
-    """The flight is over when x reaches it."""
-    altitude_min_m: float = -0.1
+    arena_length_m: float = _paper("length_m")
+    """The flight is over when x reaches it (math.inf: an unbounded arena)."""
+    altitude_min_m: float = _paper("below_floor_m")
     """Below this the pose is nonsense (under the floor): abort."""
-    altitude_max_m: float = 3.5
+    altitude_max_m: float = _paper("ceiling_m")
     """The arena's ceiling: abort above it."""
-    floor_m: float = 0.05
+    floor_m: float = _paper("landed_m")
     """At or below this altitude the vehicle has landed: the flight is over."""
     mocap_timeout_s: float = 0.5
     link_timeout_s: float = 1.0
@@ -44,6 +53,19 @@ class SafetyLimits:
             raise ValueError("SafetyLimits: lateral_limit_m, mocap/link timeouts must be > 0")
         if not self.altitude_min_m < self.floor_m < self.altitude_max_m:
             raise ValueError("SafetyLimits: need altitude_min_m < floor_m < altitude_max_m")
+
+    @classmethod
+    def of(cls, arena: Arena, **overrides: Any) -> SafetyLimits:
+        """The limits of `arena`, with any field overridden."""
+        lim = arena.limits
+        values: dict[str, Any] = {
+            "lateral_limit_m": lim.lateral_limit_m,
+            "arena_length_m": lim.length_m,
+            "altitude_min_m": lim.below_floor_m,
+            "altitude_max_m": lim.ceiling_m,
+            "floor_m": lim.landed_m,
+        }
+        return cls(**(values | overrides))
 
 
 @dataclass(frozen=True)

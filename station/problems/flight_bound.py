@@ -31,13 +31,14 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
 from firmware_protocol.state import DOWN, EAST, HEAVE, NORTH, P_NED, PITCH, ROLL, SURGE, SWAY, YAW
 from station.model.dynamics import NX, VehicleModel
+from station.params.arena import paper_arena
 from station.params.vehicle import GF_TO_N, VehicleParams
 
 MIN_COARSE_STEPS = 20
@@ -51,12 +52,12 @@ WindExpression = Callable[[ca.MX], ca.MX]
 class BoundSettings:
     max_abs_psi_deg: float = 5.0
     """|ψ| stays within this over the whole controlled flight."""
-    altitude_m: float = 1.5
+    altitude_m: float = field(default_factory=lambda: paper_arena().release.altitude_m)
     altitude_band_m: float | None = 0.3
     """|altitude − altitude_m| stays within this (None: only the floor and the state bounds)."""
     floor_altitude_m: float = 0.2
     """Altitude stays above this always (without it the optimum dives through the floor)."""
-    arena_end_x_m: float = 6.0
+    arena_end_x_m: float = field(default_factory=lambda: paper_arena().limits.length_m)
     thrust_time_constant_s: float = 0.1
     mass_rate_limit_mps: float = 0.1
     onset_x_m: float | None = None
@@ -124,10 +125,12 @@ def onset_x_m(
     wind: Callable[[np.ndarray], np.ndarray],
     altitude_m: float,
     speed_mps: float,
-    x_range_m: tuple[float, float] = (0.0, 6.0),
+    x_end_m: float | None = None,
 ) -> float | None:
-    """Where a vehicle flying along y = 0 first meets a mean wind of `speed_mps` (None: never)."""
-    for x in np.arange(x_range_m[0], x_range_m[1], 0.01):
+    """Where a vehicle flying along y = 0 first meets a mean wind of `speed_mps` before the
+    arena's end (`x_end_m`, the arena file's by default); None: never."""
+    end = paper_arena().limits.length_m if x_end_m is None else x_end_m
+    for x in np.arange(0.0, end, 0.01):
         if np.linalg.norm(wind(np.array([x, 0.0, -altitude_m]))) >= speed_mps:
             return float(x)
     return None

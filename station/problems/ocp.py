@@ -18,7 +18,7 @@ Conventions shared with do-mpc (so the reference is a faithful do-mpc configurat
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import casadi as ca
@@ -26,6 +26,7 @@ import numpy as np
 
 from firmware_protocol.state import DOWN, HEAVE, PITCH, POSE, ROLL, SURGE, SWAY, YAW
 from station.model.dynamics import NU, NX, POSE_SIZE, VehicleModel
+from station.params.arena import paper_arena
 from station.params.vehicle import GF_TO_N, VehicleParams
 
 Backend = Literal["fast", "dompc"]
@@ -114,8 +115,8 @@ class MpcSettings:
     """"si": Qu per N² and m² (free to act); "gf-mm": per gf² and mm² (freezes the controller:
     measured in the model loop from 0.5 m / 10° off the line, |δ| stays under 1.5 mm and the
     cost is 4.3× the SI controller's; tests/unit/test_mpc.py)."""
-    altitude_m: float = 1.5
-    """x_des: p_z = −altitude_m (NED), p_y = 0, ψ = 0, ω = 0."""
+    altitude_m: float = field(default_factory=lambda: paper_arena().release.altitude_m)
+    """x_des: p_z = −altitude_m (NED), p_y = 0, ψ = 0, ω = 0 (the arena's release altitude)."""
     saturate_aero: bool = True
     """Saturate α/β to the fits' range in the prediction model (station.model.dynamics's
     default)."""

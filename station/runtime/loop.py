@@ -54,6 +54,7 @@ from station.flight.catalogue import make_pair
 from station.flight.core import FlightCore, FlightRules, TickInput, TickOutput
 from station.flight.counters import station_counters
 from station.flight.safety import SafetyLimits
+from station.params.arena import paper_arena
 from station.params.vehicle import VehicleParams, arm_command_si, arm_command_wire
 from station.runtime.device_session import DeviceSession
 from station.runtime.flight_log import FlightLog, tick_records
@@ -80,8 +81,10 @@ class StationConfig:
     log_path: str | None = None
     control_period_s: float = 0.025
     heartbeat_period_s: float = 0.1
-    takeoff_s: float = 1.0
-    takeoff_thrust_gf: float = 10.0
+    takeoff_s: float = field(default_factory=lambda: paper_arena().release.takeoff_s)
+    takeoff_thrust_gf: float = field(
+        default_factory=lambda: paper_arena().release.takeoff_thrust_gf
+    )
     setpoint_valid_ms: int = 100
     max_flight_s: float | None = None
     auto_fly: bool = False

@@ -47,7 +47,8 @@ class EmulatedVehicle:
     """See the module docstring."""
 
     def __init__(self, *, wind: str = "calm", seed: int = 0, vehicle: str = "rgblimp-q",
-                 extra_args: tuple[str, ...] = (), transport: str = "udp") -> None:  # fmt: skip
+                 extra_args: tuple[str, ...] = (), transport: str = "udp",
+                 arena: str = "paper") -> None:  # fmt: skip
         if transport not in ("udp", "zenoh"):
             raise ValueError(f"transport {transport!r}; expected udp or zenoh")
         self.transport = transport
@@ -69,7 +70,7 @@ class EmulatedVehicle:
         args = [
             sys.executable, "-m", "station.cli", "device-emulator",
             "--listen", listen, "--key", str(self.key_path), "--realtime",
-            "--vehicle", vehicle, "--wind", wind, "--seed", str(seed),
+            "--vehicle", vehicle, "--arena", arena, "--wind", wind, "--seed", str(seed),
             "--mocap", f"udp://127.0.0.1:0?peer=127.0.0.1:{self.mocap_port}",
             "--truth", f"udp://127.0.0.1:0?peer=127.0.0.1:{self.truth_port}",
             *extra_args,

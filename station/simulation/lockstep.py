@@ -35,7 +35,7 @@ import numpy as np
 from sim_device.actuators import ActuatorParams
 from sim_device.mocap import MocapEmulatorConfig, MocapFrame
 from sim_device.plant import PlantError
-from sim_device.wind import WindField, parse_wind_scenario
+from sim_device.wind import WindField
 from sim_device.world import World
 from station.common.lifecycle import Controller, Estimator, SolveStats
 from station.flight.core import FlightCore, FlightRules, TickInput, TickOutput
@@ -43,8 +43,10 @@ from station.flight.counters import station_counters
 from station.flight.metrics import FlightMetrics, flight_metrics
 from station.flight.safety import SafetyLimits
 from station.mocap.adapter import MocapInput, MocapSample
+from station.params.arena import Arena, paper_arena
 from station.params.vehicle import VehicleParams
 from station.runtime.flight_log import FlightLog, mocap_record, tick_records
+from station.simulation.winds import wind_field
 
 PRE_RELEASE_S = 0.075
 """ARMED in the releaser before t = 0: take-off setpoints and the safety checks, three ticks, as
@@ -63,17 +65,35 @@ class FlightSettings:
     """The wind is zero before this time (a fan switched on mid-flight)."""
     time_limit_s: float = 20.0
     control_dt_s: float = 0.025
-    takeoff_s: float = 1.0
-    takeoff_thrust_gf: float = 10.0
-    start_altitude_m: float = 1.5
-    arena_length_m: float | None = 6.0
-    """The flight ends when x reaches it; None: an unbounded "virtual" arena."""
-    lateral_limit_m: float = 2.0
+    arena: Arena = field(default_factory=paper_arena)
+    """Where the flight runs (station/params/arena.py): its fans, and the defaults of the five
+    settings below (the paper's arena's; `in_arena` takes another's)."""
+    takeoff_s: float = field(default_factory=lambda: paper_arena().release.takeoff_s)
+    takeoff_thrust_gf: float = field(
+        default_factory=lambda: paper_arena().release.takeoff_thrust_gf
+    )
+    start_altitude_m: float = field(default_factory=lambda: paper_arena().release.altitude_m)
+    arena_length_m: float = field(default_factory=lambda: paper_arena().limits.length_m)
+    """The flight ends when x reaches it; math.inf: an unbounded "virtual" arena."""
+    lateral_limit_m: float = field(default_factory=lambda: paper_arena().limits.lateral_limit_m)
     seed: int = 0
     """Seeds the wind turbulence and the mocap noise."""
     mocap: MocapEmulatorConfig = field(default_factory=MocapEmulatorConfig)
     actuators: ActuatorParams | None = None
     """The plant's actuators (None: the vehicle's, its file's [actuators] table)."""
+
+    @classmethod
+    def in_arena(cls, arena: Arena, **overrides: Any) -> FlightSettings:
+        """The settings of a flight in `arena`: its release and limits, then the overrides."""
+        values: dict[str, Any] = {
+            "arena": arena,
+            "takeoff_s": arena.release.takeoff_s,
+            "takeoff_thrust_gf": arena.release.takeoff_thrust_gf,
+            "start_altitude_m": arena.release.altitude_m,
+            "arena_length_m": arena.limits.length_m,
+            "lateral_limit_m": arena.limits.lateral_limit_m,
+        }
+        return cls(**(values | overrides))
 
     def __post_init__(self) -> None:
         if not self.control_dt_s > 0 or not self.time_limit_s > 0 or self.takeoff_s < 0:
@@ -82,9 +102,10 @@ class FlightSettings:
             raise ValueError(f"FlightSettings.wind_repeat_m must be > 0, got {self.wind_repeat_m}")
 
     def limits(self) -> SafetyLimits:
-        """The core's safety limits for this flight (the station's defaults otherwise)."""
-        length = math.inf if self.arena_length_m is None else self.arena_length_m
-        return SafetyLimits(lateral_limit_m=self.lateral_limit_m, arena_length_m=length)
+        """The core's safety limits for this flight: the arena's, with the overrides."""
+        return SafetyLimits.of(
+            self.arena, lateral_limit_m=self.lateral_limit_m, arena_length_m=self.arena_length_m
+        )
 
     def rules(self) -> FlightRules:
         return FlightRules(
@@ -164,7 +185,7 @@ def _sample(frame: MocapFrame) -> MocapSample:
 
 def make_wind(settings: FlightSettings) -> WindField:
     """The flight's wind field: the scenario, repeated and switched on as the settings say."""
-    wind: WindField = parse_wind_scenario(settings.wind, seed=settings.seed)
+    wind: WindField = wind_field(settings.wind, settings.seed, settings.arena)
     if settings.wind_repeat_m is not None:
         wind = RepeatingWind(wind, settings.wind_repeat_m)
     if settings.wind_start_s > 0:

@@ -78,3 +78,29 @@ def test_fly_says_it_compiles_the_solvers_only_while_the_cache_is_cold(tmp_path)
     warm = _rgblimp(*args, env=env)
     assert warm.returncode == 0, warm.stderr
     assert "compiling" not in warm.stderr + warm.stdout, warm.stderr
+
+
+def test_a_labs_arena_file_sets_the_limits_the_core_flies_by(tmp_path):
+    from station.params.arena import arenas_dir
+
+    arena = tmp_path / "narrow.toml"
+    arena.write_text(
+        (arenas_dir() / "paper.toml")
+        .read_text()
+        .replace("lateral_limit_m = 2.0", "lateral_limit_m = 0.5")
+    )
+    result = _rgblimp(
+        "fly", "--lockstep", "--controller", "open-loop", "--wind", "uniform:0,0.8,0",
+        "--arena", str(arena), "--json",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["exit_reason"] == "lateral-limit"
+    assert report["station"]["state"] == "ABORTED" and "0.5 m" in report["station"]["abort_reason"]
+    assert 0.5 <= report["track"][-1]["y_m"] < 0.6
+    bad = tmp_path / "bad.toml"
+    bad.write_text("name = 'x'\n")
+    result = _rgblimp("fly", "--lockstep", "--arena", str(bad))
+    assert (
+        result.returncode == 2 and "bad.toml" in result.stderr and "Traceback" not in result.stderr
+    )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -50,7 +51,7 @@ def test_the_experiment_take_off_then_control_and_the_arena_end():
 
 
 def test_lateral_limit_and_time_limit_end_a_flight():
-    drifting = _fly(OpenLoopController, wind="uniform:0,0.8,0", arena_length_m=None)
+    drifting = _fly(OpenLoopController, wind="uniform:0,0.8,0", arena_length_m=math.inf)
     assert drifting.exit_reason == "lateral-limit"
     assert abs(drifting.x_true[-1, 1]) >= 2.0
     short = _fly(OpenLoopController, wind="calm", time_limit_s=2.0)
@@ -135,7 +136,7 @@ def test_mhe_wind_estimate_within_0p1_mps_2_s_after_a_constant_wind_starts(direc
         wind=f"uniform:{np.cos(a):.6f},{np.sin(a):.6f},0",
         wind_start_s=2.0,
         time_limit_s=6.0,
-        arena_length_m=None,
+        arena_length_m=math.inf,
         lateral_limit_m=50.0,
     )
     result = run_flight(PARAMS, estimator, controller, settings)
@@ -173,7 +174,7 @@ def test_lqr_preset_keeps_off_the_floor_for_60_s_in_the_repeated_crosswind():
         "mhe-mpc-fast-lqr",
         wind="crosswind-1.0",
         wind_repeat_m=6.0,
-        arena_length_m=None,
+        arena_length_m=math.inf,
         time_limit_s=60.0,
     )
     assert result.exit_reason == "time-limit"

@@ -19,13 +19,13 @@ import numpy as np
 import pytest
 
 from sim_device.actuators import IDEAL_ACTUATORS, ActuatorParams
-from sim_device.wind import crosswind_fan
 from station.experiments.bound import replay, takeoff_state
 from station.params.vehicle import GF_TO_N, load_vehicle
 from station.problems.flight_bound import BoundSettings, onset_x_m, solve_bound
+from station.simulation.winds import wind_field
 
 PARAMS = load_vehicle("rgblimp-q")
-FAN = crosswind_fan(1.0)
+FAN = wind_field("crosswind-1.0")
 SETTINGS = BoundSettings(steps=50)  # under 3 × MIN_COARSE_STEPS: one start each
 
 

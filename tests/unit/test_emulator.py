@@ -10,9 +10,9 @@ from sim_device.emulator import Emulator
 from sim_device.faults import FaultConfig, LinkFaults
 from sim_device.firmware import FirmwareConfig
 from sim_device.mocap import MocapEmulatorConfig
-from sim_device.wind import parse_wind_scenario
 from sim_device.world import World
 from station.params.vehicle import load_vehicle
+from station.simulation.winds import wind_field
 
 KEY = bytes(range(32))
 PARAMS = load_vehicle("rgblimp-q")
@@ -21,9 +21,10 @@ PARAMS = load_vehicle("rgblimp-q")
 def _emulator(seed: int, faults: FaultConfig | None = None) -> Emulator:
     world = World(
         PARAMS,
-        wind=parse_wind_scenario("headwind-0.5", seed),
+        wind=wind_field("headwind-0.5", seed),
         mocap=MocapEmulatorConfig(),
         seed=seed,
+        start_altitude_m=1.5,
     )
     return Emulator(
         world=world,

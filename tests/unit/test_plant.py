@@ -8,8 +8,8 @@ import pytest
 from firmware_protocol.units import GF_TO_N
 from sim_device.actuators import IDEAL_ACTUATORS, ActuatorParams
 from sim_device.plant import Plant, PlantError
-from sim_device.wind import parse_wind_scenario
 from station.params.vehicle import load_vehicle
+from station.simulation.winds import wind_field
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +29,7 @@ def _fly(params, *, substep, wind="headwind-1.0", seed=3):
     plant = Plant(
         params,
         _start(),
-        wind=parse_wind_scenario(wind, seed=seed),
+        wind=wind_field(wind, seed=seed),
         max_substep_s=substep,
     )
     for k in range(400):
@@ -117,6 +117,6 @@ def test_non_finite_values_are_rejected_with_a_readable_error(params_q):
 
 
 def test_true_wind_is_the_field_at_the_vehicle(params_q):
-    wind = parse_wind_scenario("uniform:-0.5,0.25,0")
+    wind = wind_field("uniform:-0.5,0.25,0")
     plant = Plant(params_q, _start(), wind=wind)
     np.testing.assert_allclose(plant.true_wind_ned_mps(), [-0.5, 0.25, 0.0])

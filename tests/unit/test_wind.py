@@ -10,8 +10,8 @@ from sim_device.wind import (
     FanJet,
     UniformWind,
     WindScenarioError,
-    parse_wind_scenario,
 )
+from station.simulation.winds import wind_field
 
 
 def _at(x, y=0.0, height=1.5):
@@ -20,14 +20,14 @@ def _at(x, y=0.0, height=1.5):
 
 @pytest.mark.parametrize("speed", [0.5, 1.0])
 def test_fans_give_the_nominal_speed_2_m_in_front_at_1_5_m_height(speed):
-    head = parse_wind_scenario(f"headwind-{speed}")
-    cross = parse_wind_scenario(f"crosswind-{speed}")
+    head = wind_field(f"headwind-{speed}")
+    cross = wind_field(f"crosswind-{speed}")
     np.testing.assert_allclose(head.mean_wind_at(_at(4.0)), [-speed, 0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(cross.mean_wind_at(_at(3.0, 0.0)), [0.0, speed, 0.0], atol=1e-12)
 
 
 def test_jet_attenuates_widens_and_stays_a_bar():
-    fan = parse_wind_scenario("headwind-1.0")
+    fan = wind_field("headwind-1.0")
     speeds = [-fan.mean_wind_at(_at(6.0 - s))[0] for s in (1.0, 2.0, 4.0, 8.0)]
     assert speeds == sorted(speeds, reverse=True)
     # Beyond the core the centreline speed falls as 1/sqrt(distance) (the soft vertical edges
@@ -44,7 +44,7 @@ def test_jet_attenuates_widens_and_stays_a_bar():
 
 
 def test_turbulence_grows_downstream_is_time_correlated_and_repeatable():
-    fan = parse_wind_scenario("headwind-1.0", seed=4)
+    fan = wind_field("headwind-1.0", seed=4)
     times = np.arange(0.0, 120.0, 0.05)
 
     def series(x):
@@ -57,37 +57,35 @@ def test_turbulence_grows_downstream_is_time_correlated_and_repeatable():
     # Gusts are smooth: consecutive 50 ms samples are strongly correlated.
     fluctuation = far[:, 0] - far[:, 0].mean()
     assert np.corrcoef(fluctuation[:-1], fluctuation[1:])[0, 1] > 0.9
-    again = parse_wind_scenario("headwind-1.0", seed=4)
-    other = parse_wind_scenario("headwind-1.0", seed=5)
+    again = wind_field("headwind-1.0", seed=4)
+    other = wind_field("headwind-1.0", seed=5)
     assert np.array_equal(again.wind_at(_at(1.0), 3.3), fan.wind_at(_at(1.0), 3.3))
     assert not np.allclose(other.wind_at(_at(1.0), 3.3), fan.wind_at(_at(1.0), 3.3))
 
 
 def test_scenario_names_parse_and_errors_say_what_was_expected():
-    assert isinstance(parse_wind_scenario("calm"), UniformWind)
-    assert isinstance(parse_wind_scenario("crosswind-0.5"), FanJet)
-    uniform = parse_wind_scenario("uniform:-0.5,0.2,0")
+    assert isinstance(wind_field("calm"), UniformWind)
+    assert isinstance(wind_field("crosswind-0.5"), FanJet)
+    uniform = wind_field("uniform:-0.5,0.2,0")
     np.testing.assert_allclose(uniform.wind_at(_at(0.0), 0.0), [-0.5, 0.2, 0.0])
     for name in SCENARIOS:
         if ":" not in name:
-            parse_wind_scenario(name)
+            wind_field(name)
     with pytest.raises(WindScenarioError, match="unknown wind scenario 'headwind-2'.*known: calm"):
-        parse_wind_scenario("headwind-2")
+        wind_field("headwind-2")
     with pytest.raises(WindScenarioError, match="expected uniform:vx,vy,vz"):
-        parse_wind_scenario("uniform:1,2")
+        wind_field("uniform:1,2")
     with pytest.raises(WindScenarioError, match="expected uniform:vx,vy,vz"):
-        parse_wind_scenario("uniform:1,nan,0")
+        wind_field("uniform:1,nan,0")
 
 
 def test_the_symbolic_mean_field_is_the_plants_mean_field():
     # station/problems/flight_bound.py optimises against this expression; it must be the same field.
     import casadi as ca
 
-    from sim_device.wind import crosswind_fan, headwind_fan
-
     rng = np.random.default_rng(3)
     p = ca.SX.sym("p", 3)
-    for fan in (crosswind_fan(1.0), headwind_fan(0.5)):
+    for fan in (wind_field("crosswind-1.0"), wind_field("headwind-0.5")):
         expression = ca.Function("w", [p], [ca.vertcat(*fan.mean_wind_expression(p, ca))])
         points = np.column_stack(
             [rng.uniform(-1, 8, 300), rng.uniform(-3, 3, 300), rng.uniform(-2.5, -0.2, 300)]
