@@ -1,2 +1,20 @@
-"""Offline experiments on the simulation shells: model validation against recorded
-flights, MPC and PID tuning."""
+"""Offline experiments on the simulation shells: the closed-loop comparison, the solver and
+link benches, the performance bound, MPC and PID tuning, model validation on recorded flights."""
+
+from __future__ import annotations
+
+from station.experiments.bench import bench
+from station.experiments.bound import bound_report
+from station.experiments.compare import compare
+from station.experiments.tuning import Outcome, pareto_front, search
+from station.experiments.validation import validate_directory
+
+__all__ = [
+    "Outcome",
+    "bench",
+    "bound_report",
+    "compare",
+    "pareto_front",
+    "search",
+    "validate_directory",
+]

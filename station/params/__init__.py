@@ -1,1 +1,28 @@
-"""Vehicle parameter sets (data files in `vehicles/`) and their strict loader."""
+"""Parameters as data: the vehicles (`vehicles/*.toml`) and the arena and experiment
+(`arenas/*.toml`), each read strictly into frozen dataclasses."""
+
+from __future__ import annotations
+
+from station.params.arena import Arena, load_arena, paper_arena
+from station.params.vehicle import (
+    GF_TO_N,
+    ActuatorLags,
+    VehicleParams,
+    arm_command_si,
+    arm_command_wire,
+    available_vehicles,
+    load_vehicle,
+)
+
+__all__ = [
+    "ActuatorLags",
+    "Arena",
+    "GF_TO_N",
+    "VehicleParams",
+    "arm_command_si",
+    "arm_command_wire",
+    "available_vehicles",
+    "load_arena",
+    "load_vehicle",
+    "paper_arena",
+]
