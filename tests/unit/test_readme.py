@@ -52,3 +52,37 @@ def test_cli_help_works_without_a_traceback():
         [sys.executable, "-m", "station.cli", "--help"], capture_output=True, text=True, timeout=60
     )
     assert result.returncode == 0 and "rgblimp" in result.stdout
+
+
+def _table_rows() -> dict[str, str]:
+    """The command cell of each row of the README's command table, by subcommand."""
+    rows = {}
+    for line in README.splitlines():
+        match = re.match(r"^\| `rgblimp ([a-z-]+)", line)
+        if match:
+            rows[match.group(1)] = re.split(r"(?<!\\)\|", line)[1]
+    return rows
+
+
+def test_every_option_of_every_command_is_in_the_readme_table():
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    rows = _table_rows()
+    missing = []
+    for name, command in sub.choices.items():
+        for action in command._actions:
+            for option in action.option_strings:
+                if option.startswith("--") and option != "--help":
+                    if not re.search(re.escape(option) + r"(?![\w-])", rows.get(name, "")):
+                        missing.append(f"rgblimp {name} {option}")
+    assert not missing, "options missing from the README's command table: " + ", ".join(missing)
+
+
+def test_the_layout_table_lists_every_station_subpackage():
+    from tests.unit.test_layering import RANKS
+
+    listed = set(re.findall(r"^\| `station/(\w+)/`", README, flags=re.MULTILINE))
+    packages = {r for r in RANKS if r != "cli"}
+    assert packages <= listed, packages - listed
+    for folder in ("examples", "docs"):
+        assert f"| `{folder}/` |" in README
