@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from firmware_protocol.state import EAST, NORTH
 from station.params import load_vehicle
 from station.runtime import Intent, IntentKind, StationConfig, StationRuntime
 from station.simulation import EmulatedVehicle
@@ -54,7 +55,7 @@ def main() -> None:
     end = runtime.track[-1]
     print(
         f"{snap.state}: {snap.end_reason or snap.abort_reason} after {end.t_s:.2f} s,"
-        f" x {end.x[0]:.2f} m, y {end.x[1]:+.3f} m"
+        f" x {end.x[NORTH]:.2f} m, y {end.x[EAST]:+.3f} m"
     )
     c = snap.counters
     print(

@@ -25,6 +25,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from firmware_protocol.state import DOWN, EAST, NORTH, V_BODY, YAW
 from station.commands.station import (
     add_live_arguments,
     announce_builds,
@@ -96,11 +97,11 @@ def _track(t_s: np.ndarray, x: np.ndarray, every_s: float = 1.0) -> list[dict[st
             rows.append(
                 {
                     "t_s": round(float(t), 3),
-                    "x_m": float(x[k][0]),
-                    "y_m": float(x[k][1]),
-                    "altitude_m": float(-x[k][2]),
-                    "heading_deg": math.degrees(float(x[k][5])),
-                    "speed_mps": float(np.linalg.norm(x[k][6:9])),
+                    "x_m": float(x[k][NORTH]),
+                    "y_m": float(x[k][EAST]),
+                    "altitude_m": float(-x[k][DOWN]),
+                    "heading_deg": math.degrees(float(x[k][YAW])),
+                    "speed_mps": float(np.linalg.norm(x[k][V_BODY])),
                 }
             )
             next_t += every_s

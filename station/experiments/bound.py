@@ -18,6 +18,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from firmware_protocol.state import DOWN, EAST, YAW
 from sim_device.actuators import IDEAL_ACTUATORS, ActuatorParams
 from sim_device.plant import Plant
 from sim_device.wind import FanJet, UniformWind, WindField
@@ -120,9 +121,9 @@ def bound_entry(
     ideal = replay(params, field, result, x0, IDEAL_ACTUATORS)
     lagged = replay(params, field, result, x0, actuators)
     entry["replay"] = {
-        "ideal_actuators_final_y_m": float(ideal[-1, 1]),
-        "plant_actuators_final_y_m": float(lagged[-1, 1]),
-        "plant_actuators_max_abs_psi_deg": float(np.degrees(np.abs(lagged[:, 5]).max())),
+        "ideal_actuators_final_y_m": float(ideal[-1, EAST]),
+        "plant_actuators_final_y_m": float(lagged[-1, EAST]),
+        "plant_actuators_max_abs_psi_deg": float(np.degrees(np.abs(lagged[:, YAW]).max())),
     }
     return entry
 
@@ -144,7 +145,7 @@ def controller_entry(
         params, estimator, controller, FlightSettings(wind=wind, seed=seed, actuators=actuators)
     )
     m = flight.metrics
-    altitude = -flight.x_true[flight.controlled, 2]
+    altitude = -flight.x_true[flight.controlled, DOWN]
     return {
         "controller": name,
         "final_y_m": m.final_y_m,

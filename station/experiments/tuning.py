@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from firmware_protocol.state import DOWN
 from station.flight.catalogue import make_controller, make_estimator
 from station.params.vehicle import load_vehicle
 from station.problems.ocp import MpcSettings
@@ -107,7 +108,7 @@ def evaluate(
             estimator.setup()
             controller.setup()
             result = run_flight(params, estimator, controller, FlightSettings(wind=wind, seed=seed))
-            altitude = -result.x_true[result.controlled, 2]
+            altitude = -result.x_true[result.controlled, DOWN]
             ys.append(abs(result.metrics.final_y_m))
             psis.append(result.metrics.max_abs_psi_deg)
             lows.append(float(np.min(altitude)))

@@ -70,11 +70,12 @@ def test_every_option_of_every_command_is_in_the_readme_table():
     rows = _table_rows()
     missing = []
     for name, command in sub.choices.items():
-        for action in command._actions:
-            for option in action.option_strings:
-                if option.startswith("--") and option != "--help":
-                    if not re.search(re.escape(option) + r"(?![\w-])", rows.get(name, "")):
-                        missing.append(f"rgblimp {name} {option}")
+        options = [o for a in command._actions for o in a.option_strings if o.startswith("--")]
+        for option in options:
+            if option != "--help" and not re.search(
+                re.escape(option) + r"(?![\w-])", rows.get(name, "")
+            ):
+                missing.append(f"rgblimp {name} {option}")
     assert not missing, "options missing from the README's command table: " + ", ".join(missing)
 
 
