@@ -9,11 +9,12 @@ Threads (who reads the transport is chosen at open: ``receiver=``)
       collects items with `recv`.
     * ``receiver="caller"`` (UDP only): no receive thread. `recv` reads the socket itself, in the
       calling thread, and decodes and counts there. This spares the hand-over between two
-      threads (a wake-up of the reader on every frame: tens of microseconds on a busy machine)
-      for a caller that reads the link from one thread, like the station's control loop. Frames
-      are counted in `stats` when `recv` reads them, not when they arrive, so rates and
-      ``last_frame_age_s`` are as fresh as the caller's last `recv`; without a fixed peer, the
-      reply address is learnt then too. Concurrent `recv` calls are serialised by a lock.
+      threads (a wake-up of the reader on every frame, the dearer the busier the machine:
+      docs/experiments.md, Link latency) for a caller that reads the link from one thread, like
+      the station's control loop. Frames are counted in `stats` when `recv` reads them, not when
+      they arrive, so rates and ``last_frame_age_s`` are as fresh as the caller's last `recv`;
+      without a fixed peer, the reply address is learnt then too. Concurrent `recv` calls are
+      serialised by a lock.
       `pending()` can only say whether a datagram waits (1 or 0: it is not decoded yet).
 
 Receive modes (chosen at open)
@@ -82,10 +83,10 @@ class Inbox:
     `queue.SimpleQueue`, written out): the single producer discards from the head to keep the
     bound. Why not `queue.SimpleQueue` itself: in CPython 3.11 its ``get(timeout=...)`` waits
     forever when a signal arrives just as the timeout runs out (it then recomputes a negative
-    timeout, which means "block"): a device emulator stuck in it ignored SIGTERM in about 1 run
-    in 40, and 500 ``get(timeout=0.002)`` calls under a 0.5 ms SIGALRM never return
-    (tests/unit/test_link_inbox.py; a SimpleQueue hangs within 5-30 of them).
-    ``threading.Lock.acquire(timeout=...)`` handles that case.
+    timeout, which means "block"): a device emulator stuck in it now and then ignored SIGTERM,
+    and a run of short ``get(timeout=...)`` calls under a fast SIGALRM soon hangs
+    (docs/experiments.md, Link inbox). ``threading.Lock.acquire(timeout=...)`` handles that
+    case; tests/unit/test_link_inbox.py checks that every wait of this Inbox ends.
     """
 
     def __init__(self, mode: str, size: int, stats: LinkStats) -> None:

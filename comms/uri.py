@@ -44,10 +44,9 @@ Zenoh
                         writes each message on the link from the sending thread instead of going
                         through the transmit queue and its thread, and needs QoS off, so Zenoh
                         priorities are not kept; a peer without it (e.g. a plain zenohd) makes
-                        the pair fall back to the standard transport. Measured with `rgblimp
-                        bench-link`, 20 alternating runs each on loopback: p50 median 136 us
-                        (LowLatency) vs 145 us, but p99 over 1 ms in 2 of 20 runs (up to
-                        2.5 ms) vs never (at most 0.81 ms): the standard transport is the default
+                        the pair fall back to the standard transport. The standard transport
+                        is the default: LowLatency gains little at the median and stalls now
+                        and then in the tail (docs/experiments.md, Link latency)
     shm=1               allow Zenoh shared memory (default off: our frames are far below its size
                         threshold, and it adds a segment per process for nothing)
     ==================  ===========================================================================

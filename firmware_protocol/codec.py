@@ -367,7 +367,8 @@ class Codec:
         }
         # The sequence counter: `next` on an itertools.count is one C call, atomic under the GIL,
         # so encoders on several threads never share a number without a lock (a lock's acquire
-        # and release cost a call after a sleep ~1 us more). Taken modulo 2**32 when used.
+        # and release make a call after a sleep dearer: docs/experiments.md, Codec fast path).
+        # Taken modulo 2**32 when used.
         self._sequences = itertools.count(first_sequence)
         # The C fast path (see `native`) unless asked not to (comparisons) or not built.
         self._native = _NATIVE.Key(key) if native and _NATIVE is not None else None

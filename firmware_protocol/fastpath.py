@@ -6,11 +6,9 @@ several times its tight-loop figure. The general path (`codec._encode_checked`,
 `codec._decode_checked`) walks the message spec field by field through a few layers of helpers;
 the functions here do one message type's whole job in one frame: one struct call for header and
 payload, the CRC, the HMAC, and for decoding the value checks and the objects, built in place.
-Measured on a signed Setpoint, one call after each 500 us sleep, the old and the new codec
-alternating in one process (2 CPUs, load average 1.3-1.4): p50 `Codec.encode` 8-9 -> 5.5-6 us,
-`Codec.decode` (with the replay check) 9-9.6 -> 7-7.6 us; in a tight loop 2.7 -> 1.8 and
-3.5 -> 2.9 us. (A C codec through ctypes would not beat this: one ctypes call of a trivial C
-function already costs 3-4 us in the same cold conditions, before any Python object is built.)
+That makes both calls cheaper, after a sleep as in a tight loop (docs/experiments.md, Codec fast
+path). A C codec through ctypes would not beat it: one ctypes call of a trivial C function
+already costs about as much in the same cold conditions, before any Python object is built.
 
 They never decide anything the general path would decide differently: each returns None whenever
 anything is unusual (a value of another type, out of range, a CRC or tag that does not verify, a
@@ -72,11 +70,13 @@ _sha256 = _builtin_sha256()
 
 
 class Signer:
-    """HMAC-SHA256 with the key's pad blocks hashed once (twice as fast as hmac.digest).
+    """HMAC-SHA256 with the key's pad blocks hashed once (faster than hmac.digest, which hashes
+    them for every tag).
 
     The hash is CPython's own SHA-256 when it has one: as fast as OpenSSL's on our short frames
-    and about 40 % cheaper for a call with cold caches (a frame every 25 ms), since copying its
-    state is a plain memory copy instead of OpenSSL's EVP dispatch. Same digest either way.
+    and cheaper for a call with cold caches (a frame every 25 ms), since copying its state is a
+    plain memory copy instead of OpenSSL's EVP dispatch (docs/experiments.md, Codec fast path).
+    Same digest either way.
     """
 
     __slots__ = ("inner", "outer")

@@ -1,11 +1,11 @@
 """The codec's fast path in C: built with the system C compiler on first use, cached, loaded.
 
-Why: on the latency path (a frame after each sleep, cold caches) the pure-Python fast path costs
-about 7 us to encode and 7 us to decode a signed Setpoint, mostly interpreter dispatch; the C
-version (`native_codec.c`, one call per frame, the firmware's own CRC/SHA-256/HMAC code) costs a
-fraction of that. It is an accelerator only: the codec works the same without it (fastpath.py,
-then the general path), and anything the C code finds unusual goes to the Python paths, which
-decide. `status()` says which is in use and why.
+Why: on the latency path (a frame after each sleep, cold caches) the pure-Python fast path spends
+most of a signed Setpoint's encode and decode in interpreter dispatch; the C version
+(`native_codec.c`, one call per frame, the firmware's own CRC/SHA-256/HMAC code) costs a fraction
+of that (docs/experiments.md, Codec fast path). It is an accelerator only: the codec works the
+same without it (fastpath.py, then the general path), and anything the C code finds unusual goes
+to the Python paths, which decide. `status()` says which is in use and why.
 
 Build: `native_codec.c` (which includes `c/rgblimp_protocol.c`) is compiled with the compiler
 and flags Python was built with (sysconfig's LDSHARED, else `cc -shared`) against this Python's

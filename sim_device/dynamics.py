@@ -11,7 +11,8 @@ Input u (3), SI: paper vehicle (params.arm) [F_n, δx_m, δy_m]; original vehicl
 Wind: inertial (NED) velocity of the air, m/s.
 
 The inner arithmetic is on Python floats rather than 3-vectors of numpy: numpy's per-call overhead
-made one evaluation ~8x slower, and the plant evaluates this millions of times in a campaign.
+made one evaluation several times slower (docs/experiments.md, Plant), and the plant evaluates
+this millions of times in a campaign.
 
 `params` is duck-typed (a station VehicleParams or anything with the same attributes); this
 module must not import station.

@@ -26,7 +26,8 @@ from sim_device import actuators, dynamics
 from sim_device.wind import UniformWind, WindField
 
 DEFAULT_SUBSTEP_S = 0.01
-"""Largest internal RK4 step; halving a 12.5 ms step moves a 10 s flight's end ~0.1 mm (tested)."""
+"""Largest internal RK4 step: finer steps move a flight's end by a negligible amount
+(tests/unit/test_plant.py; docs/experiments.md, Plant)."""
 
 
 class PlantError(ValueError):

@@ -10,9 +10,9 @@ and the closed-loop cost (station/flight/metrics.py) and final |y| of each fligh
 The paper's arena is 6 m long and the vehicle flies ≈ 1 m/s, so a long flight (60 s by default)
 uses a virtual arena: no end in x, and the wind pattern of the scenario repeats every 6 m (the
 default crosswind-1.0 is crossed ten times in 60 s). The |y| ≥ 2 m limit stays; a flight that
-hits it ends early and says so (`exit_reason`). The do-mpc reference needs about 0.3 s per tick
-on this machine (with outliers of tens of seconds), so its 60 s flight takes 15 minutes or more;
-`--duration 10` gives the fast/reference ratios in about 3.
+hits it ends early and says so (`exit_reason`). The do-mpc reference is far slower per tick than
+the fast back end, with outliers far longer still, so its 60 s flight takes a long time;
+`--duration 10` gives the fast/reference ratios sooner (docs/experiments.md, Solver back ends).
 
 JSON (`--json`, one document; keys may be added, never renamed):
     {"reference": NAME, "fast": NAME,

@@ -127,8 +127,9 @@ def start_live(
 
 
 def announce_builds(args: argparse.Namespace) -> None:
-    """Say on the human channel when generated solver C is about to be compiled (a first run
-    compiles for about 15 s; later runs load it from the cache and say nothing)."""
+    """Say on the human channel when generated solver C is about to be compiled: on a first
+    run only (how long it takes: docs/experiments.md, Solver back ends); later runs load it
+    from the cache and say nothing."""
     out, said = _human(args), []
 
     def notice(name: str) -> None:

@@ -23,12 +23,12 @@ Gains (settings units: mm, gf, m, rad, s) were tuned on the lockstep plant with 
 and the pose-filter estimator (station/estimation/pose_filter.py): first by hand from the static
 gains of MODEL.md (loop bandwidths about 3:1 apart from roll to heading to lateral), then by a
 coordinate search over each gain (×/÷ 1.5 steps, two rounds) minimising the sum of the closed-loop
-cost (station/flight/metrics.py) over calm, headwind-1.0 and crosswind-1.0 flights: 28 362 → 2 497
-(open loop: 7 274). `python -m station.experiments.pid_tuning` reproduces it (prints, writes
-nothing). The search drove every integral gain to zero: on 7–10 s flights the transients dominate.
-The defaults keep small lateral and altitude integrals anyway, so that a steady offset (a uniform
-wind, a trim error) is removed; they cost 14 % on the tuning set (2 858). The gains below are
-rounded.
+cost (station/flight/metrics.py) over calm, headwind-1.0 and crosswind-1.0 flights, which it brought
+from far above the open loop's to well under it. `python -m station.experiments.pid_tuning`
+reproduces it (prints, writes nothing; the figures: docs/experiments.md, PID tuning). The search
+drove every integral gain to zero: on 7–10 s flights the transients dominate. The defaults keep
+small lateral and altitude integrals anyway, so that a steady offset (a uniform wind, a trim error)
+is removed, at a small cost on the tuning set. The gains below are rounded.
 """
 
 from __future__ import annotations

@@ -65,8 +65,9 @@ class BoundSettings:
     hold_y_m: float = 0.02
     hold_psi_deg: float = 0.6
     steps: int = 90
-    """Intervals of the whole flight (about 80 ms each for a 7 s flight; RK4 on them matches
-    the plant's 10 ms steps to a few mm at the end, measured by replay)."""
+    """Intervals of the whole flight (about 80 ms each for a 7 s flight): as fine as the bound
+    needs, checked by replaying it on the plant's finer steps (docs/experiments.md, Performance
+    bound)."""
     max_iterations: int = 1000
 
     def __post_init__(self) -> None:
@@ -178,11 +179,11 @@ def solve_bound(
     """The bound from `start_state` (12, the plant's state) with the actuators at `start_applied`
     ([F N, δx m, δy m]).
 
-    Local optima are real here (measured, the non-anticipating crosswind bound: 0.335, 0.356 and
-    0.366 m from different starts), so the full grid is solved from a straight guess and, when it
-    is fine enough to coarsen (≥ 3 × MIN_COARSE_STEPS intervals), once more from the best of the
-    straight guesses of each duration solved on a grid a third as fine; the best converged
-    solution is returned."""
+    Local optima are real here (different starts end at different bounds: docs/experiments.md,
+    Performance bound), so the full grid is solved from a straight guess and, when it is fine
+    enough to coarsen (≥ 3 × MIN_COARSE_STEPS intervals), once more from the best of the straight
+    guesses of each duration solved on a grid a third as fine; the best converged solution is
+    returned."""
     if params.arm is None:
         raise ValueError("the performance bound needs a vehicle with the moving-mass arm")
     args = (params, wind, start_state, start_applied)

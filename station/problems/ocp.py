@@ -57,8 +57,8 @@ class SolverSettings:
     """fast back end: exact (L1) penalty on state-bound violations, per unit of violation."""
     soft_bound_l2: float = 1e6
     """fast back end: quadratic penalty on state-bound violations, per unit² (the MHE's only
-    penalty: a bound the poses contradict is then exceeded by about multiplier / 2e6, e.g.
-    0.03 m/s for the speed bound in a tailwind)."""
+    penalty: a bound the poses contradict is then exceeded by about multiplier / 2e6;
+    docs/experiments.md, MHE settings)."""
     ipopt_max_iter: int = 3000
     """reference back end: IPOPT iteration limit (IPOPT's default)."""
     ipopt_tol: float = 1e-8
@@ -79,20 +79,22 @@ class MheSettings:
     pose_weight: float = 5.0
     """Pu = this·1₆ on the mocap pose residual, per unit² in `pose_weight_units`."""
     pose_weight_units: PoseWeightUnits = "milli"
-    """"milli": Pu per mm² of position and per mrad² of attitude, i.e. 5e6 per m² and rad²
-    (a 1 m/s wind is recovered to 0.1 m/s in about 1.3 s); "si": per m² and rad², read
-    literally (the wind prior Pw = 50 then outweighs the pose by orders of magnitude: a
-    crosswind takes about 4 s, an along-track wind is not recovered at all)."""
+    """"milli": Pu per mm² of position and per mrad² of attitude, i.e. 5e6 per m² and rad²;
+    "si": per m² and rad², read literally. "milli" by default: read in SI, the wind prior
+    Pw = 50 outweighs the pose by orders of magnitude, so a crosswind is recovered slowly and
+    an along-track wind not at all, where "milli" recovers either within the 2 s the
+    estimator is asked for (docs/experiments.md, MHE settings)."""
     initial_wind_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
     saturate_aero: bool = False
     """Use the controller model's α/β saturation. Off for the estimator: beyond the fits'
     range the saturated model has no sensitivity to the wind (a strong crosswind would be
-    unobservable) and its kinks (fmin/fmax) stall IPOPT (3000 iterations, measured)."""
+    unobservable) and its kinks (fmin/fmax) stall IPOPT (docs/experiments.md, MHE settings)."""
     bound_speed: bool = False
     """Apply the paper's speed bounds (0 ≤ v_x ≤ 1.5, |v_y|, |v_z| ≤ 1.5) in the estimator too.
     Off by default: v_b is ground-relative, so a tailwind over 0.5 m/s at 1 m/s airspeed
-    takes the truth past 1.5 m/s and a bounded estimator then misreads the wind (measured:
-    0.45 m/s error). The attitude bounds (|e| ≤ 90°) always apply."""
+    takes the truth past 1.5 m/s, and a bounded estimator then puts what the bound cuts off
+    into the wind estimate (docs/experiments.md, MHE settings). The attitude bounds
+    (|e| ≤ 90°) always apply."""
     pose_gate_m: float = 0.5
     """A pose whose position jumps more than this from the last accepted one is a glitch."""
     pose_gate_rad: float = 0.5
@@ -112,9 +114,10 @@ class MpcSettings:
     input_rate_weights: tuple[float, float, float] = (200.0, 300.0, 300.0)
     """Qu diagonal on u_k − u_{k−1}, per unit² of the inputs in `weight_units`."""
     weight_units: WeightUnits = "si"
-    """"si": Qu per N² and m² (free to act); "gf-mm": per gf² and mm² (freezes the controller:
-    measured in the model loop from 0.5 m / 10° off the line, |δ| stays under 1.5 mm and the
-    cost is 4.3× the SI controller's; tests/unit/test_mpc.py)."""
+    """"si": Qu per N² and m² (free to act); "gf-mm": per gf² and mm². "si" by default: the
+    paper says its weights follow the physical units, and read in gf and mm its Qu freezes
+    the controller (the moving mass barely moves, and the flight costs several times the SI
+    controller's; tests/unit/test_mpc.py; docs/experiments.md, MPC settings)."""
     altitude_m: float = field(default_factory=lambda: paper_arena().release.altitude_m)
     """x_des: p_z = −altitude_m (NED), p_y = 0, ψ = 0, ω = 0 (the arena's release altitude)."""
     saturate_aero: bool = True
@@ -122,10 +125,10 @@ class MpcSettings:
     default)."""
     thrust_mode: ThrustMode = "speed"
     """"paper": the cost as written (nothing rewards thrust); "speed": add a reference on the
-    forward speed; "thrust": add a reference on the thrust. Measured in the model loop (8 s,
-    no wind, from 0.5 m / 10° off the line): "paper" lets F sink to a mean of 4.1 gf and the
-    blimp slows to 0.24 m/s; "speed" keeps 9.5 gf and 0.96 m/s; "thrust" keeps 9.9 gf but
-    climbs 1.1 m (nothing then trades thrust against altitude)."""
+    forward speed; "thrust": add a reference on the thrust. "speed" by default: with "paper"
+    the thrust sinks towards its floor and the blimp slows to a crawl; "thrust" keeps the
+    thrust but the blimp climbs, since nothing then trades thrust against altitude
+    (docs/experiments.md, MPC settings)."""
     forward_speed_ref_mps: float = 1.0
     forward_speed_weight: float = 10.0
     """thrust_mode "speed": weight per (m/s)² on v_x − forward_speed_ref_mps."""
@@ -136,32 +139,33 @@ class MpcSettings:
     """Added to Qu on the moving-mass inputs (per m² of u_k − u_{k−1}): a soft model of the
     mass's rate limit, which the prediction model does not have. The mass moves at most
     100 mm/s (2.5 mm per sample); with Qu = 300 per m² alone a 45 mm jump costs 0.6, so the plan
-    slams the mass across its range in one sample and the winch needs 0.45 s to follow
-    (measured: ±45 mm commands flipping every few samples). 0 = the paper; `LQR_PRESET` 3e4
-    (lockstep, seeds 0-4, with the LQR terminal cost: headwind-1.0 mean cost 3861 → 1630,
-    crosswind-1.0 mean final y 0.43 → 0.36 m; with the "stage" terminal cost it did not help)."""
+    slams the mass across its range in one sample, the winch needs 0.45 s to follow, and the
+    commands flip from end to end. 0 = the paper; `LQR_PRESET` sets 3e4: with the LQR terminal
+    cost it lowers the headwind's cost and the crosswind's final offset, with the "stage"
+    terminal cost it does not help (docs/experiments.md, MPC settings)."""
     terminal_cost: TerminalCost = "stage"
     """Cost on the last predicted state x_M. "stage": Qx on x_M − x_des (the paper; do-mpc's
     usual mterm). "lqr": the infinite-horizon cost-to-go of the same stage cost around steady
     level flight (station.problems.terminal: trim and discrete Riccati equation), so the 0.5 s
-    horizon sees the slow altitude and lateral modes: it holds altitude (lockstep, calm: 1.5 m
-    → 0.9 m with "stage", 1.28-1.51 m with "lqr") but trades heading for lateral offset as an
-    infinite horizon does (ψ up to ≈ 0.3 rad per metre of offset). "lqr-longitudinal": the
-    cost-to-go of the longitudinal subsystem (p_z, θ, v_x, v_z, ω_y with F, δx) and Qx on the
-    lateral states (measured: holds altitude, but in the headwind jet the heading diverges)."""
+    horizon sees the slow altitude and lateral modes: it holds the altitude that "stage" lets
+    sink, but trades heading for lateral offset as an infinite horizon does. "lqr-longitudinal":
+    the cost-to-go of the longitudinal subsystem (p_z, θ, v_x, v_z, ω_y with F, δx) and Qx on
+    the lateral states: it holds altitude too, but in the headwind jet the heading swings wide
+    (docs/experiments.md, Terminal cost)."""
     trim_input_weights: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Weights (SI, per N², m²) on u − u_trim, u_trim = the inputs of steady level flight at
-    `forward_speed_ref_mps` (station.problems.terminal.trim: F ≈ 9.6 gf, δx ≈ 14 mm, δy = 0). 0 =
-    the paper. (Measured with the "stage" terminal cost, up to (2000, 3000, 0): the calm flight
-    still sinks below 1.1 m.)"""
+    `forward_speed_ref_mps` (station.problems.terminal.trim; δy = 0). 0 = the paper: with the
+    "stage" terminal cost even large weights do not keep the calm flight from sinking
+    (docs/experiments.md, MPC settings)."""
     terminal_scale: float = 1.0
     """The terminal weight (either kind) is multiplied by this (1 = as stated)."""
     input_delay_s: float = 0.0
     """Delay compensation: the plan starts from x̂ predicted this far ahead with the commands
     already sent (the actuators' first-order lags, ≈ 0.1 s on the vehicle, act like a delay of
     their time constant). 0 = the paper (the plan starts at x̂). Rounded to whole samples.
-    Measured (lockstep, crosswind-1.0, seeds 0-2, "stage" terminal cost) with 0.1 s: max |ψ|
-    8.3-9.7° → 5.7-7.6°; but the 60 s bench flight then reaches the floor at 42 s."""
+    `LQR_PRESET` sets 0.1 s. With the "stage" terminal cost alone it narrows the heading's
+    swings in the crosswind, but a long flight then sinks to the floor sooner
+    (docs/experiments.md, MPC settings)."""
     solver: SolverSettings = SolverSettings()
 
 

@@ -2,9 +2,10 @@
 
 Why: the paper's horizon is 0.5 s, shorter than the vehicle's slow modes (pitch/altitude and
 heading/lateral offset take seconds), so the MPC with the stage weight Qx on the last state is
-myopic: it buys forward speed with altitude it never sees coming back (measured: 1.5 → 1.0 m in
-5 s of calm flight). A terminal cost equal to the infinite-horizon cost-to-go of the same stage
-cost near trim removes the myopia without lengthening the horizon (so without extra solve time).
+myopic: it buys forward speed with altitude it never sees coming back (a calm flight sinks from
+its release altitude: docs/experiments.md, Terminal cost). A terminal cost equal to the
+infinite-horizon cost-to-go of the same stage cost near trim removes the myopia without
+lengthening the horizon (so without extra solve time).
 
 - Trim: level flight (ż = 0) at the body forward speed `forward_speed_ref_mps`, at the
   reference altitude, ψ = 0, no wind, δy = 0, no rotation; unknowns θ, v_z, F, δx, solved from
@@ -16,13 +17,13 @@ cost near trim removes the myopia without lengthening the horizon (so without ex
   both back ends state it the same way (do-mpc's terminal term takes no input).
   p_x is dropped: nothing depends on it and it is not weighted (an undetectable integrator).
 
-What it changes, measured on the plant (lockstep, `rgblimp compare`, seeds 0-4; pair
-`mhe-mpc-fast-lqr` = this plus delay compensation and the mass-rate weight, station.problems.ocp):
-calm: altitude 1.28-1.51 m instead of sinking to 0.92 m, cost 37 instead of 468 (PID 102).
-Crosswind: the paper's weights, seen to the end, trade heading for offset (ψ up to about
-0.3 rad per metre of y): final y 0.36 m mean instead of 0.73 m, but max |ψ| 26° instead of 8°;
-and holding 1.5 m puts the vehicle in the fan jet's core (peak 1.18 m/s, ∫|w|dt 1.22 m) where
-the paper form, sunk to 1.1-1.2 m, met 0.87 m/s (0.77 m).
+What it changes on the plant, flown by the pair `mhe-mpc-fast-lqr` (this plus delay
+compensation and the mass-rate weight, station.problems.ocp) against the paper's form
+(docs/experiments.md, Terminal cost): in calm air it holds the release altitude where the paper's
+form sinks, at a fraction of the closed-loop cost. In the crosswind the paper's weights, seen to
+the end, trade heading for offset: the final offset shrinks, but the heading swings far wider;
+and holding the altitude keeps the vehicle in the fan jet's core, where the sunk paper form meets
+a weaker jet.
 """
 
 from __future__ import annotations

@@ -6,8 +6,8 @@
 The six flights: open loop, PID and the fast MHE-MPC, each in calm air and in the 1.0 m/s
 crosswind, seed 0, the paper's arena (DESIGN.md example 12). `before-core/` holds the traces of
 the lockstep runner before the flight core was shared with the real-time station (frozen at
-073ad94; docs/experiments.md says which numbers moved and why); `current/` holds what the code
-flies now, and tests/integration/test_traces.py checks that it still does.
+073ad94; which numbers moved and why: docs/experiments.md, Flight core merge); `current/` holds
+what the code flies now, and tests/integration/test_traces.py checks that it still does.
 """
 
 from __future__ import annotations

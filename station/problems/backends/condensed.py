@@ -4,9 +4,9 @@ Single shooting: one call simulates the RK4 model along the horizon (`mapaccum` 
 function that also returns the stage Jacobians A_k = ∂F/∂x, B_k = ∂F/∂u, E_k = ∂F/∂w) and chains
 the Jacobians into the trajectory's sensitivities to the decision variables (CasADi keeps the
 structural zeros of the lower-triangular input sensitivities). The QP's Hessian and gradient
-are then a few BLAS products in numpy (`station.problems.backends.fast`): measured here, that split
-is 2.5× faster than forming them in the generated C as well, and it keeps the weights out of the
-compiled library (one build serves every tuning).
+are then a few BLAS products in numpy (`station.problems.backends.fast`): that split is faster
+than forming them in the generated C as well (docs/experiments.md, Solver back ends), and it keeps
+the weights out of the compiled library (one build serves every tuning).
 
 MPC: decision U = (u_0..u_{M−1}); returns X̄ (12, M+1) and G = ∂(x_1..x_M)/∂U (12M, 3M).
 MHE: decision θ = (x_0, v_w); returns X̄ (12, N+1) and S = ∂(x_0..x_N)/∂θ (12(N+1), 15).

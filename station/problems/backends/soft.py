@@ -6,7 +6,8 @@ always feasible. Stage state z = [x, u_{k−1}] keeps the input-rate cost inside
 MHE, with 15 unknowns, softens its bounds in the condensed step itself.)
 
 Evaluated in CasADi's virtual machine, not compiled: it runs only on the rare ticks where a bound
-would be left, and compiling it would double the first build.
+would be left, and compiling it would make the first build much longer (docs/experiments.md,
+Solver back ends).
 """
 
 from __future__ import annotations
