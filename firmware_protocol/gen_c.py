@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import argparse
+import enum
 import re
 import sys
 from pathlib import Path
@@ -44,7 +45,7 @@ def c_name(spec: MessageSpec) -> str:
     return snake(spec.name)
 
 
-def _enum_block(enum_type: type) -> list[str]:
+def _enum_block(enum_type: type[enum.IntEnum] | type[enum.IntFlag]) -> list[str]:
     prefix = "RGB_" + snake(enum_type.__name__).upper()
     if enum_type is Capability:
         return [f"#define {prefix}_{m.name} 0x{int(m.value):04x}u" for m in enum_type]
@@ -54,6 +55,13 @@ def _enum_block(enum_type: type) -> list[str]:
     if enum_type is Reject:
         lines.append(f"#define RGB_REJECT_COUNT {len(Reject)}")
     return lines
+
+
+def _summary(enum_type: type) -> str:
+    """The first line of the enum's docstring, which heads its block in the C header."""
+    if not enum_type.__doc__:
+        raise ValueError(f"{enum_type.__name__} has no docstring to head its C header block")
+    return enum_type.__doc__.strip().splitlines()[0]
 
 
 def header_region() -> str:
@@ -79,7 +87,7 @@ def header_region() -> str:
         "",
     ]
     for enum_type in ENUMS:
-        lines += [f"/* {enum_type.__doc__.strip().splitlines()[0]} */", *_enum_block(enum_type), ""]
+        lines += [f"/* {_summary(enum_type)} */", *_enum_block(enum_type), ""]
     lines.append("/* Message ids and payload sizes in bytes. */")
     for spec in MESSAGES.values():
         upper = c_name(spec).upper()

@@ -95,8 +95,8 @@ SAMPLES: tuple[Any, ...] = (
         heartbeat_age_ms=64,
         rejected_counts=tuple(range(0, 3 * len(Reject), 3)),
     ),
-    Ack(command_msg_id=Arm.MSG_ID, command_seq=1234),
-    Nack(command_msg_id=Release.MSG_ID, command_seq=1235, reason=NackReason.NOT_ARMED),
+    Ack(command_msg_id=spec_of(Arm).msg_id, command_seq=1234),
+    Nack(command_msg_id=spec_of(Release).msg_id, command_seq=1235, reason=NackReason.NOT_ARMED),
 )
 DEVICE_MESSAGES = {"Identity", "Telemetry", "Ack", "Nack"}
 

@@ -93,7 +93,7 @@ class Reject(enum.IntEnum):
     TOO_MANY_SENDERS = 14  # a new sender while the receiver's replay table is full
 
 
-ENUMS: tuple[type[enum.IntEnum], ...] = (
+ENUMS: tuple[type[enum.IntEnum] | type[enum.IntFlag], ...] = (
     DeviceState,
     WatchdogState,
     NackReason,
@@ -109,16 +109,22 @@ ENUMS: tuple[type[enum.IntEnum], ...] = (
 class Hello:
     """Identity request; the device answers with Identity echoing `nonce` (proves it is fresh)."""
 
-    nonce: int = u32(0, doc="random per request; 0 = none")
+    nonce: int = u32(default=0, doc="random per request; 0 = none")
 
 
 @message(0x02)
 class Heartbeat:
     """Sent by both sides at 10 Hz; the sender's own time is the header's timestamp_us."""
 
-    echo_sequence: int = u32(0, doc="header sequence of the last Heartbeat heard from the peer")
-    echo_timestamp_us: int = u64(0, doc="header timestamp_us of that Heartbeat (peer's clock)")
-    echo_delay_us: int = u32(0, doc="time between receiving that Heartbeat and sending this one")
+    echo_sequence: int = u32(
+        default=0, doc="header sequence of the last Heartbeat heard from the peer"
+    )
+    echo_timestamp_us: int = u64(
+        default=0, doc="header timestamp_us of that Heartbeat (peer's clock)"
+    )
+    echo_delay_us: int = u32(
+        default=0, doc="time between receiving that Heartbeat and sending this one"
+    )
 
 
 @message(0x03)
@@ -168,7 +174,7 @@ class Identity:
     protocol_version: int = u8(doc="PROTOCOL_VERSION the firmware was built with")
     capabilities: int = u32(doc="Capability bits")
     boot_id: int = u32(doc="random at every boot")
-    hello_nonce: int = u32(0, doc="nonce of the Hello this answers (0 at boot)")
+    hello_nonce: int = u32(default=0, doc="nonce of the Hello this answers (0 at boot)")
 
 
 @message(0x21)
@@ -188,13 +194,15 @@ class Telemetry:
     q_radps: float = f32(doc="body rate about y, rad/s")
     r_radps: float = f32(doc="body rate about z, rad/s")
     last_setpoint_seq: int = u32(doc="header sequence of the last accepted Setpoint")
-    setpoint_age_ms: int = u16(AGE_UNKNOWN_MS, doc="since that Setpoint arrived (65535 = never)")
+    setpoint_age_ms: int = u16(
+        default=AGE_UNKNOWN_MS, doc="since that Setpoint arrived (65535 = never)"
+    )
     heartbeat_age_ms: int = u16(
-        AGE_UNKNOWN_MS, doc="since the last station Heartbeat (65535 = never)"
+        default=AGE_UNKNOWN_MS, doc="since the last station Heartbeat (65535 = never)"
     )
     rejected_counts: tuple[int, ...] = array_u16(
         len(Reject),
-        (0,) * len(Reject),
+        default=(0,) * len(Reject),
         doc="frames rejected since boot by Reject value - 1 (wraps)",
     )
 

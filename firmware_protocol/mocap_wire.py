@@ -71,7 +71,7 @@ def decode(data: bytes) -> MocapDatagram:
         body_id=body_id,
         frame_number=frame,
         capture_time_us=t_us,
-        position_zup_m=tuple(values[:3]),  # type: ignore[arg-type]
-        quaternion_xyzw=tuple(values[3:]),  # type: ignore[arg-type]
+        position_zup_m=tuple(values[:3]),
+        quaternion_xyzw=tuple(values[3:]),
         tracking_valid=bool(flags & FLAG_TRACKING_VALID),
     )

@@ -103,6 +103,8 @@ def _build(command: list[str], target: Path) -> str | None:
 def _load(path: Path) -> ModuleType:
     loader = importlib.machinery.ExtensionFileLoader(_MODULE, str(path))
     spec = importlib.util.spec_from_file_location(_MODULE, path, loader=loader)
+    if spec is None:
+        raise ImportError(f"{path} cannot be loaded as the module {_MODULE}")
     module = importlib.util.module_from_spec(spec)
     loader.exec_module(module)
     if getattr(module, "ABI", None) != ABI:

@@ -14,7 +14,7 @@ import math
 import operator
 import struct
 from collections.abc import Callable
-from typing import Any
+from typing import Any, TypeVar, dataclass_transform
 
 # struct code -> (C type, printable type name used in the schema text)
 C_TYPES = {
@@ -63,38 +63,40 @@ class WireField:
         return text
 
 
-def _wire(code: str, count: int, enum_type: Any, default: Any, doc: str):
+# The helpers return the dataclass field; `Any`, as `dataclasses.field` is typed, so that the
+# declaration `thrust_gf: float = f32()` type-checks against the field's own annotation.
+def _wire(code: str, count: int, enum_type: Any, default: Any, doc: str) -> Any:
     return dataclasses.field(default=default, metadata={"wire": (code, count, enum_type, doc)})
 
 
 _NO = dataclasses.MISSING
 
 
-def u8(default: Any = _NO, *, doc: str = ""):
+def u8(default: Any = _NO, *, doc: str = "") -> Any:
     return _wire("B", 1, None, default, doc)
 
 
-def u16(default: Any = _NO, *, doc: str = ""):
+def u16(default: Any = _NO, *, doc: str = "") -> Any:
     return _wire("H", 1, None, default, doc)
 
 
-def u32(default: Any = _NO, *, doc: str = ""):
+def u32(default: Any = _NO, *, doc: str = "") -> Any:
     return _wire("I", 1, None, default, doc)
 
 
-def u64(default: Any = _NO, *, doc: str = ""):
+def u64(default: Any = _NO, *, doc: str = "") -> Any:
     return _wire("Q", 1, None, default, doc)
 
 
-def f32(default: Any = _NO, *, doc: str = ""):
+def f32(default: Any = _NO, *, doc: str = "") -> Any:
     return _wire("f", 1, None, default, doc)
 
 
-def enum_u8(enum_type: type[enum.IntEnum], default: Any = _NO, *, doc: str = ""):
+def enum_u8(enum_type: type[enum.IntEnum], default: Any = _NO, *, doc: str = "") -> Any:
     return _wire("B", 1, enum_type, default, doc)
 
 
-def array_u16(count: int, default: Any = _NO, *, doc: str = ""):
+def array_u16(count: int, default: Any = _NO, *, doc: str = "") -> Any:
     return _wire("H", count, None, default, doc)
 
 
@@ -107,6 +109,8 @@ class MessageSpec:
     cls: type
     fields: tuple[WireField, ...]
     layout: struct.Struct
+    # Derived once in __post_init__, not per frame; outside equality, the repr and the schema.
+    _plan: _UnpackPlan = dataclasses.field(init=False, repr=False, compare=False)
 
     @property
     def size(self) -> int:
@@ -182,7 +186,6 @@ class MessageSpec:
             convert(raw[start] if stop is None else raw[start:stop])
 
     def __post_init__(self) -> None:
-        # Derived once, not per frame; not a field, so equality and the schema ignore it.
         object.__setattr__(self, "_plan", _UnpackPlan.of(self))
 
 
@@ -203,7 +206,8 @@ class _UnpackPlan:
 
     @classmethod
     def of(cls, spec: MessageSpec) -> _UnpackPlan:
-        converters, runs = [], []
+        converters: list[tuple[Callable[[Any], Any], int, int | None]] = []
+        runs: list[list[int]] = []
         index = 0
         for f in spec.fields:
             stop = None if f.count == 1 else index + f.count
@@ -319,27 +323,38 @@ def _identity(value: Any) -> Any:
 
 REGISTRY: dict[int, MessageSpec] = {}
 
+_Message = TypeVar("_Message")
 
-def message(msg_id: int) -> Callable[[type], type]:
-    """Class decorator: make `cls` a frozen dataclass, derive its layout, register its id."""
 
-    def register(cls: type) -> type:
+# dataclass_transform tells type checkers that a decorated class is a frozen dataclass whose
+# fields are declared with the helpers (a field has a default when the helper is given `default=`).
+@dataclass_transform(
+    frozen_default=True, field_specifiers=(u8, u16, u32, u64, f32, enum_u8, array_u16)
+)
+def message(msg_id: int) -> Callable[[type[_Message]], type[_Message]]:
+    """Class decorator: make `cls` a frozen dataclass, derive its layout, register its id.
+
+    The class also gets `MSG_ID` and `SPEC`; type checkers do not see them, so typed code reads
+    them through `messages.spec_of(cls)`."""
+
+    def register(cls: type[_Message]) -> type[_Message]:
         if not 0 < msg_id < 256:
             raise ValueError(f"{cls.__name__}: message id {msg_id} outside 1..255")
         if msg_id in REGISTRY:
             raise ValueError(f"{cls.__name__}: id 0x{msg_id:02x} already {REGISTRY[msg_id].name}")
-        cls = dataclasses.dataclass(frozen=True, slots=True)(cls)
+        # Any: the class attributes added below are not expressible in the type system.
+        built: Any = dataclasses.dataclass(frozen=True, slots=True)(cls)
         fields = []
-        for dc_field in dataclasses.fields(cls):
+        for dc_field in dataclasses.fields(built):
             if "wire" not in dc_field.metadata:
                 raise TypeError(f"{cls.__name__}.{dc_field.name}: declare it with u8()/f32()/...")
             code, count, enum_type, doc = dc_field.metadata["wire"]
             fields.append(WireField(dc_field.name, code, count, enum_type, doc))
         layout = struct.Struct("<" + "".join(f"{f.count}{f.code}" for f in fields))
-        spec = MessageSpec(msg_id, cls.__name__, cls, tuple(fields), layout)
-        cls.MSG_ID = msg_id
-        cls.SPEC = spec
+        spec = MessageSpec(msg_id, cls.__name__, built, tuple(fields), layout)
+        built.MSG_ID = msg_id
+        built.SPEC = spec
         REGISTRY[msg_id] = spec
-        return cls
+        return built
 
     return register
