@@ -6,8 +6,8 @@ follows smoothly and saturates on large steps). Commands are clamped to the vehi
 before they reach the actuators, as the firmware does.
 
 For the paper's vehicle the inputs are [F_n, δx_m, δy_m] (thrust, mass, mass); for the original
-RGBlimp [F_left_n, F_right_n, gondola_x_m] (thrust, thrust, mass). `params` is a duck-typed
-VehicleParams (this module must not import station).
+RGBlimp [F_left_n, F_right_n, gondola_x_m] (thrust, thrust, mass). `params` is anything with the
+attributes of `sim_device.vehicle.VehicleParameters` (this module must not import station).
 
 The time constants and the rate limit are the vehicle's (its file's [actuators] table, read
 by attribute: `ActuatorParams.of(params)`); a caller may fly others (ideal actuators, a slower
@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
+
+from sim_device.vehicle import VehicleParameters
 
 THRUST = "thrust"
 MASS = "mass"
@@ -50,7 +51,7 @@ class ActuatorParams:
                 )
 
     @classmethod
-    def of(cls, params: Any) -> ActuatorParams:
+    def of(cls, params: VehicleParameters) -> ActuatorParams:
         """The vehicle's own actuators (`params.actuators`, a VehicleParams table)."""
         a = params.actuators
         return cls(
@@ -63,28 +64,30 @@ class ActuatorParams:
 IDEAL_ACTUATORS = ActuatorParams(enabled=False)
 
 
-def input_kinds(params: Any) -> tuple[str, str, str]:
+def input_kinds(params: VehicleParameters) -> tuple[str, str, str]:
     """Which inputs are thrusts and which are moving-mass positions."""
     if params.arm is not None:
         return (THRUST, MASS, MASS)
     return (THRUST, THRUST, MASS)
 
 
-def input_limits(params: Any) -> tuple[np.ndarray, np.ndarray]:
+def input_limits(params: VehicleParameters) -> tuple[np.ndarray, np.ndarray]:
     """(lower, upper) bounds of the SI inputs: the vehicle's own (`input_bounds_si`)."""
     lower, upper = params.input_bounds_si()
     return np.array(lower, dtype=float), np.array(upper, dtype=float)
 
 
-def neutral_inputs(params: Any) -> np.ndarray:
+def neutral_inputs(params: VehicleParameters) -> np.ndarray:
     """Least thrust, moving mass at its nominal place (arm straight, gondola at its nominal x)."""
     lower, _ = input_limits(params)
     if params.arm is not None:
         return np.array([lower[0], 0.0, 0.0])
+    if params.gondola is None:
+        raise ValueError(f"vehicle {params.name!r} has neither a moving-mass arm nor a gondola")
     return np.array([lower[0], lower[1], params.gondola.gondola_position_m[0]])
 
 
-def clamp_inputs(params: Any, u: np.ndarray) -> np.ndarray:
+def clamp_inputs(params: VehicleParameters, u: np.ndarray) -> np.ndarray:
     lower, upper = input_limits(params)
     return np.clip(np.asarray(u, dtype=float), lower, upper)
 

@@ -14,19 +14,21 @@ The inner arithmetic is on Python floats rather than 3-vectors of numpy: numpy's
 made one evaluation several times slower (docs/experiments.md, Plant), and the plant evaluates
 this millions of times in a campaign.
 
-`params` is duck-typed (a station VehicleParams or anything with the same attributes); this
-module must not import station.
+`params` is anything with the attributes of `sim_device.vehicle.VehicleParameters` (a station
+VehicleParams, checked structurally); this module must not import station.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from firmware_protocol.state import EULER, HEAVE, PITCH_RATE, ROLL_RATE, SURGE, SWAY, YAW_RATE
 from firmware_protocol.state import STATE_SIZE as STATE_SIZE
+from sim_device.vehicle import ArmParameters, GondolaParameters, VehicleParameters
 
 INPUT_SIZE = 3
 _STILL_AIR_MPS = 1e-9
@@ -38,6 +40,18 @@ Mat = tuple[Vec, Vec, Vec]
 
 def _cross(a: Vec, b: Vec) -> Vec:
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _vec(entry: Callable[[int], float]) -> Vec:
+    return (entry(0), entry(1), entry(2))
+
+
+def _mat(entry: Callable[[int, int], float]) -> Mat:
+    return (
+        (entry(0, 0), entry(0, 1), entry(0, 2)),
+        (entry(1, 0), entry(1, 1), entry(1, 2)),
+        (entry(2, 0), entry(2, 1), entry(2, 2)),
+    )
 
 
 def _matvec(m: Mat, v: Vec) -> Vec:
@@ -105,7 +119,7 @@ def air_data(v_rel_body_mps: Any) -> tuple[float, float, float]:
     return speed, math.atan2(vz, vx), math.asin(min(1.0, max(-1.0, vy / speed)))
 
 
-def arm_mass_position_m(arm: Any, delta_x_m: float, delta_y_m: float) -> np.ndarray:
+def arm_mass_position_m(arm: ArmParameters, delta_x_m: float, delta_y_m: float) -> np.ndarray:
     """r̄(δx, δy) of the continuum arm (MODEL.md), exact, with no 0/0 at δ = 0.
 
     With γ = δ/d the formula is r̄ = [0, 0, h] + L·[(δx/d)·f(γ), (δy/d)·f(γ), sin(γ)/γ] where
@@ -119,7 +133,7 @@ def _sinc(a: float) -> float:
     return math.sin(a) / a if abs(a) > 1e-8 else 1.0
 
 
-def _arm_mass_position(arm: Any, delta_x_m: float, delta_y_m: float) -> Vec:
+def _arm_mass_position(arm: ArmParameters, delta_x_m: float, delta_y_m: float) -> Vec:
     d = arm.cable_distance_m
     length = arm.backbone_length_m
     gamma = math.hypot(delta_x_m, delta_y_m) / d
@@ -132,30 +146,40 @@ def _arm_mass_position(arm: Any, delta_x_m: float, delta_y_m: float) -> Vec:
     )
 
 
-def moving_mass_position_m(params: Any, u: Any) -> np.ndarray:
+def moving_mass_position_m(params: VehicleParameters, u: Any) -> np.ndarray:
     """Body-frame position of the moving mass (arm tip or gondola) for input u."""
     return np.array(_mass_position(params, float(u[1]), float(u[2])))
 
 
-def _mass_position(params: Any, u1: float, u2: float) -> Vec:
-    if params.arm is not None:
-        return _arm_mass_position(params.arm, u1, u2)
-    _, y, z = params.gondola.gondola_position_m
+def _gondola(params: VehicleParameters) -> GondolaParameters:
+    """The gondola of a vehicle without an arm (one of the two is always there)."""
+    gondola = params.gondola
+    if gondola is None:
+        raise ValueError(f"vehicle {params.name!r} has neither a moving-mass arm nor a gondola")
+    return gondola
+
+
+def _mass_position(params: VehicleParameters, u1: float, u2: float) -> Vec:
+    arm = params.arm
+    if arm is not None:
+        return _arm_mass_position(arm, u1, u2)
+    _, y, z = _gondola(params).gondola_position_m
     return (u2, float(y), float(z))
 
 
-def _thrust_wrench(params: Any, u: Vec, r_mass: Vec) -> tuple[Vec, Vec]:
+def _thrust_wrench(params: VehicleParameters, u: Vec, r_mass: Vec) -> tuple[Vec, Vec]:
     """Body-frame thrust force and moment about the centre of buoyancy."""
-    if params.arm is not None:
+    arm = params.arm
+    if arm is not None:
         force = (u[0], 0.0, 0.0)
-        return force, _cross(tuple(params.arm.thrust_point_m), force)
+        return force, _cross(arm.thrust_point_m, force)
     total = u[0] + u[1]
-    half_spacing = params.gondola.propeller_half_spacing_m
+    half_spacing = _gondola(params).propeller_half_spacing_m
     # ABNODE's convention: both propellers act at the gondola depth; their difference yaws.
     return (total, 0.0, 0.0), (0.0, total * r_mass[2], (u[0] - u[1]) * half_spacing)
 
 
-def _aero_wrench(params: Any, v_rel: Vec, omega: Vec) -> tuple[Vec, Vec]:
+def _aero_wrench(params: VehicleParameters, v_rel: Vec, omega: Vec) -> tuple[Vec, Vec]:
     """Body-frame aerodynamic force and moment (with rate damping), α and β unsaturated."""
     aero = params.aero
     speed, alpha, beta = air_data(v_rel)
@@ -181,7 +205,7 @@ def _aero_wrench(params: Any, v_rel: Vec, omega: Vec) -> tuple[Vec, Vec]:
     return _matvec(r_vb, wind_axes_force), _matvec(r_vb, wind_axes_moment)
 
 
-def derivatives(params: Any, x: Any, u: Any, wind_ned_mps: Any) -> np.ndarray:
+def derivatives(params: VehicleParameters, x: Any, u: Any, wind_ned_mps: Any) -> np.ndarray:
     """ẋ = f(x, u, v_w) of MODEL.md for either vehicle (see the module docstring for layouts)."""
     xs = [float(c) for c in x]
     us = (float(u[0]), float(u[1]), float(u[2]))
@@ -199,15 +223,13 @@ def derivatives(params: Any, x: Any, u: Any, wind_ned_mps: Any) -> np.ndarray:
     m_hull = mass.hull_mass_kg
     m_total = m_hull + m_bar
     com = mass.hull_com_m
-    l_g = tuple(m_hull * com[i] + m_bar * r_mass[i] for i in range(3))
+    l_g = _vec(lambda i: m_hull * com[i] + m_bar * r_mass[i])
     # I_t = I − m̄ [r̄]×² = I + m̄ (|r̄|² 1 − r̄ r̄ᵀ)
     r2 = r_mass[0] ** 2 + r_mass[1] ** 2 + r_mass[2] ** 2
-    inertia = tuple(
-        tuple(
+    inertia = _mat(
+        lambda i, j: (
             (mass.inertia_kgm2[i] + m_bar * r2 if i == j else 0.0) - m_bar * r_mass[i] * r_mass[j]
-            for j in range(3)
         )
-        for i in range(3)
     )
 
     wind_body = _tmatvec(r_bi, wind)
@@ -218,29 +240,27 @@ def derivatives(params: Any, x: Any, u: Any, wind_ned_mps: Any) -> np.ndarray:
     v_x_w = _cross(v, omega)
     w_l_w = _cross(_cross(omega, l_g), omega)
     net_weight = (m_total - mass.buoyancy_kg) * g
-    force = tuple(
-        m_total * v_x_w[i] + w_l_w[i] + net_weight * down_body[i] + f_aero[i] + f_thrust[i]
-        for i in range(3)
+    force = _vec(
+        lambda i: (
+            m_total * v_x_w[i] + w_l_w[i] + net_weight * down_body[i] + f_aero[i] + f_thrust[i]
+        )
     )
     l_vw = _cross(l_g, v_x_w)
     iw_w = _cross(_matvec(inertia, omega), omega)
     l_gravity = _cross(l_g, (g * down_body[0], g * down_body[1], g * down_body[2]))
-    torque = tuple(l_vw[i] + iw_w[i] + l_gravity[i] + t_aero[i] + t_thrust[i] for i in range(3))
+    torque = _vec(lambda i: l_vw[i] + iw_w[i] + l_gravity[i] + t_aero[i] + t_thrust[i])
 
     # Block elimination of [[m_t·1, −[l]×], [[l]×, I_t]] [v̇; ω̇] = [force; torque]:
     # v̇ = (force + l × ω̇)/m_t, hence (I_t + [l]×²/m_t) ω̇ = torque − l × force/m_t,
     # with [l]×² = l lᵀ − |l|² 1.
     l2 = l_g[0] ** 2 + l_g[1] ** 2 + l_g[2] ** 2
-    reduced = tuple(
-        tuple(
-            inertia[i][j] + (l_g[i] * l_g[j] - (l2 if i == j else 0.0)) / m_total for j in range(3)
-        )
-        for i in range(3)
+    reduced = _mat(
+        lambda i, j: inertia[i][j] + (l_g[i] * l_g[j] - (l2 if i == j else 0.0)) / m_total
     )
     l_f = _cross(l_g, force)
-    omega_dot = _solve3(reduced, tuple(torque[i] - l_f[i] / m_total for i in range(3)))
+    omega_dot = _solve3(reduced, _vec(lambda i: torque[i] - l_f[i] / m_total))
     l_wd = _cross(l_g, omega_dot)
-    v_dot = tuple((force[i] + l_wd[i]) / m_total for i in range(3))
+    v_dot = _vec(lambda i: (force[i] + l_wd[i]) / m_total)
 
     p_dot = _matvec(r_bi, v)
     c_phi, s_phi = math.cos(phi), math.sin(phi)

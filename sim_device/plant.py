@@ -11,7 +11,8 @@ Repeatability: the only randomness is the wind field's turbulence, fixed by the 
 built with (`wind.parse_wind_scenario(name, seed)`), so the same seed, start and commands give a
 bit-identical run.
 
-`params` is a duck-typed VehicleParams; this module must not import station.
+`params` is a `sim_device.vehicle.VehicleParameters` (a station VehicleParams, checked
+structurally); this module must not import station.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import numpy as np
 
 from firmware_protocol.state import OMEGA_BODY, P_NED, V_BODY
 from sim_device import actuators, dynamics
+from sim_device.vehicle import VehicleParameters
 from sim_device.wind import UniformWind, WindField
 
 DEFAULT_SUBSTEP_S = 0.01
@@ -54,7 +56,7 @@ class Plant:
 
     def __init__(
         self,
-        params: Any,
+        params: VehicleParameters,
         x0: Any,
         *,
         u0: Any | None = None,

@@ -234,6 +234,6 @@ def parse_wind_scenario(name: str, sites: FanSites, seed: int = 0) -> WindField:
                 f"wind scenario {name!r}: expected uniform:vx,vy,vz with three finite numbers "
                 "in m/s (NED), e.g. uniform:-0.5,0,0"
             )
-        return UniformWind(values)  # type: ignore[arg-type]
+        return UniformWind(values)
     known = ", ".join(SCENARIOS)
     raise WindScenarioError(f"unknown wind scenario {name!r} (known: {known})")

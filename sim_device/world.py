@@ -21,6 +21,7 @@ from firmware_protocol.units import arm_si_from_wire, arm_wire_from_si
 from sim_device.actuators import ActuatorParams
 from sim_device.mocap import MocapEmulator, MocapEmulatorConfig, MocapFrame
 from sim_device.plant import Plant
+from sim_device.vehicle import VehicleParameters
 from sim_device.wind import WindField
 
 BATTERY_FULL_V = 4.1
@@ -84,7 +85,7 @@ class World:
 
     def __init__(
         self,
-        params: Any,
+        params: VehicleParameters,
         *,
         wind: WindField,
         mocap: MocapEmulatorConfig,
