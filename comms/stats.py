@@ -25,12 +25,22 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable, Hashable
 from dataclasses import asdict, dataclass, field
+from typing import Protocol
 
 # Sequence numbers further behind the newest than this are treated as a sender restart rather than
 # a very late frame (a rebooted device starts counting again).
 RESTART_GAP = 1024
 RTT_SAMPLES = 128
 FOLD_EVERY = 256  # log entries a feeding thread lets accumulate before folding them in itself
+
+
+class HeartbeatEcho(Protocol):
+    """The echo fields of a received Heartbeat (firmware_protocol.messages.Heartbeat)."""
+
+    @property
+    def echo_timestamp_us(self) -> int: ...
+    @property
+    def echo_delay_us(self) -> int: ...
 
 
 class RateMeter:
@@ -83,13 +93,13 @@ class SequenceTracker:
             self.expected += delta
             self.received += 1
             self.highest = sequence
-            self._remember(sequence)
+            self._remember(sequence, sequence)
         elif sequence in self._seen:
             self.duplicates += 1
         else:
             self.reordered += 1
             self.received += 1
-            self._remember(sequence)
+            self._remember(sequence, self.highest)
 
     @property
     def lost(self) -> int:
@@ -102,10 +112,10 @@ class SequenceTracker:
         self.received += 1
         self._seen = {sequence}
 
-    def _remember(self, sequence: int) -> None:
+    def _remember(self, sequence: int, highest: int) -> None:
         self._seen.add(sequence)
         if len(self._seen) > 2 * RESTART_GAP:
-            floor = self.highest - RESTART_GAP
+            floor = highest - RESTART_GAP
             self._seen = {s for s in self._seen if (s - floor) % self.modulus < RESTART_GAP * 2}
 
 
@@ -263,7 +273,7 @@ class LinkStats:
             self._rtt_count += 1
         return rtt_us / 1000.0
 
-    def note_heartbeat(self, heartbeat: object, now_us: int) -> float | None:
+    def note_heartbeat(self, heartbeat: HeartbeatEcho, now_us: int) -> float | None:
         """Feed a received Heartbeat's echo fields (echo_timestamp_us, echo_delay_us); returns the
         RTT in ms, or None while the peer has not echoed one of ours yet (echo_timestamp_us 0)."""
         sent_us = heartbeat.echo_timestamp_us

@@ -187,6 +187,8 @@ class UdpLink(Link):
         codec = self._codec
         decode = None if codec is None else codec.decode
         log_received, clock = stats.received_log()
+        # The sender's address; True with a fixed peer (not asked for), None after an empty read.
+        sender: Any
         while not self._is_closed:
             stats.fold_if_long()
             try:
@@ -236,6 +238,8 @@ class UdpLink(Link):
     def _new_kernel_drops(self) -> int:
         """Datagrams the kernel dropped for this socket since the last call (a drop source of
         `stats`, called under its lock); 0 once the socket is closed."""
+        if _SO_MEMINFO is None:  # not registered then (see __init__)
+            return 0
         try:
             total = _MEMINFO.unpack(self._sock.getsockopt(socket.SOL_SOCKET, _SO_MEMINFO, 36))[8]
         except (OSError, struct.error):

@@ -17,8 +17,8 @@ from __future__ import annotations
 import contextlib
 import sys
 import threading
-from collections.abc import Sequence
-from typing import Protocol
+from collections.abc import Callable, Sequence
+from typing import Literal, Protocol
 
 import viser
 
@@ -135,16 +135,19 @@ class Dashboard:
         gui = server.gui
         self.status = gui.add_markdown("## State: –")
         submit = self.station.submit
-        buttons = (
+
+        def on_click(kind: IntentKind) -> Callable[[viser.GuiEvent], None]:
+            # viser's thread: enqueue the intent, nothing else.
+            return lambda _event: submit(Intent(kind))
+
+        buttons: tuple[tuple[str, IntentKind, Literal["green", "blue", "red", "gray"]], ...] = (
             ("Arm", IntentKind.ARM, "green"),
             ("Release", IntentKind.RELEASE, "blue"),
             ("Abort", IntentKind.ABORT, "red"),
             ("Reset abort", IntentKind.RESET_ABORT, "gray"),
         )
         for label, kind, color in buttons:
-            button = gui.add_button(label, color=color)
-            # viser's thread: enqueue the intent, nothing else.
-            button.on_click(lambda _event, kind=kind: submit(Intent(kind)))
+            gui.add_button(label, color=color).on_click(on_click(kind))
         if self.controllers:
             current = self.station.snapshot().controller or self.controllers[0]
             initial = current if current in self.controllers else self.controllers[0]

@@ -130,7 +130,8 @@ def announce_builds(args: argparse.Namespace) -> None:
     """Say on the human channel when generated solver C is about to be compiled: on a first
     run only (how long it takes: docs/experiments.md, Solver back ends); later runs load it
     from the cache and say nothing."""
-    out, said = _human(args), []
+    out = _human(args)
+    said: list[str] = []
 
     def notice(name: str) -> None:
         if not said:
@@ -205,7 +206,7 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     runtime, dashboard = start_live(config, args)
     try:
-        if runtime.session.notice:
+        if runtime.session is not None and runtime.session.notice:
             print(f"device link: {runtime.session.notice}", flush=True, file=_human(args))
         if dashboard is not None:
             print(f"dashboard: {dashboard.url}", flush=True, file=_human(args))

@@ -28,6 +28,7 @@ from station.model import codegen
 from station.model.dynamics import NU, NW, NX
 from station.params.vehicle import GF_TO_N, VehicleParams
 from station.problems import ocp
+from station.problems.backends.types import MpcBackend
 from station.problems.ocp import MpcSettings
 
 
@@ -35,12 +36,12 @@ class Mpc:
     def __init__(self, params: VehicleParams, settings: MpcSettings | None = None):
         self.params = params
         self.settings = settings or MpcSettings()
-        self.backend = None
+        self.backend: MpcBackend | None = None
         lo, hi = (np.array(b, dtype=float) for b in params.input_bounds_si())
         self.u_lo, self.u_hi = lo, hi
         self.x_lo, self.x_hi = ocp.state_bounds(params)
         self.delay_steps = max(0, round(self.settings.input_delay_s / self.settings.dt_s))
-        self._predict = None
+        self._predict: codegen.BufferedCall | None = None
         self.reset()
 
     def setup(self) -> None:
@@ -94,13 +95,16 @@ class Mpc:
         x = self._predict_ahead(x.copy(), wind)
         bounded = list(ocp.BOUNDED_STATES)
         x[bounded] = np.clip(x[bounded], self.x_lo, self.x_hi)
+        backend = self.backend
+        if backend is None:
+            raise RuntimeError("Mpc.setup() was not called")
         try:
-            sol = self.backend.solve(x, wind, self._u_prev.copy())
+            sol = backend.solve(x, wind, self._u_prev.copy())
         except Exception as exc:  # a solver must never raise into the loop
-            self.backend.reset()
+            backend.reset()
             return self._fallback(start, 0, f"solver error: {exc}")
         if not sol.success or not np.all(np.isfinite(sol.u)):
-            self.backend.reset()
+            backend.reset()
             return self._fallback(start, sol.iterations, sol.status or "solve failed")
         u = np.clip(sol.u[0], self.u_lo, self.u_hi)
         self._plan, self._plan_index = np.clip(sol.u, self.u_lo, self.u_hi), 1

@@ -27,7 +27,7 @@ from station.common.lifecycle import SolveStats, StateEstimate
 from station.model.dynamics import NU, NW, NX, POSE_SIZE
 from station.params.vehicle import VehicleParams
 from station.problems import ocp
-from station.problems.backends.types import MheWindow
+from station.problems.backends.types import MheBackend, MheSolution, MheWindow
 from station.problems.ocp import MheSettings
 
 
@@ -35,7 +35,7 @@ class Mhe:
     def __init__(self, params: VehicleParams, settings: MheSettings | None = None):
         self.params = params
         self.settings = settings or MheSettings()
-        self.backend = None
+        self.backend: MheBackend | None = None
         st = self.settings
         self._step_fn = ocp.discrete_step(
             params, st.dt_s, st.rk4_substeps, saturate=st.saturate_aero
@@ -101,30 +101,34 @@ class Mhe:
         self._inputs.append(u)
         self._measured.append(measured)
         window = self._window()
+        sol: MheSolution | None
         try:
+            if self.backend is None:
+                raise RuntimeError("Mhe.setup() was not called")
             sol = self.backend.solve(window)
             ok, status, iterations = sol.success, sol.status, sol.iterations
             finite = bool(np.all(np.isfinite(sol.x)) and np.all(np.isfinite(sol.wind_ned_mps)))
             ok = ok and finite
         except Exception as exc:  # a solver must never raise into the loop
             ok, status, iterations, sol = False, f"solver error: {exc}", 0, None
-        if ok:
+        if ok and sol is not None:  # ok only with a solution
             self._x_prior = sol.x[1].copy()
             self._w_prior = sol.wind_ned_mps.copy()
-            self._x_hat = sol.x[-1].copy()
+            x_hat = sol.x[-1].copy()
             self._restart = False
         else:
             self._x_prior = self._predict(self._x_prior, window.inputs[0])
             base = self._x_hat if self._x_hat is not None else window.x_prior
-            self._x_hat = self._predict(base, u)
+            x_hat = self._predict(base, u)
             self._restart = True
             if self.backend is not None:
                 self.backend.reset()
             notes.append(status if status != "ok" else "solve failed")
+        self._x_hat = x_hat
         if ok and notes:
             ok = False
         text = "; ".join(notes) if notes else status
-        return self._result(self._x_hat, start, iterations, ok, text)
+        return self._result(x_hat, start, iterations, ok, text)
 
     # -- helpers -----------------------------------------------------------------------------
     def _is_outlier(self, pose: np.ndarray) -> bool:

@@ -85,7 +85,7 @@ def replay(
     commands = None if ideal else replay_commands(result, actuators.mass_time_constant_s)
     for k in range(len(result.t_s) - 1):
         dt = result.t_s[k + 1] - result.t_s[k]
-        if ideal:
+        if commands is None:  # ideal actuators
             for j in range(REPLAY_SUBSTEPS):
                 s = (j + 0.5) / REPLAY_SUBSTEPS
                 plant.command((1 - s) * result.applied[k] + s * result.applied[k + 1])

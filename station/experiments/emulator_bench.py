@@ -31,7 +31,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from comms import open_link
+from comms import Link, open_link
+from comms.udp import UdpLink
 from firmware_protocol.codec import Codec, DecodeError, station_first_sequence
 from firmware_protocol.keys import generate_key, write_key
 from firmware_protocol.messages import (
@@ -96,11 +97,13 @@ def _bench(
         child = subprocess.Popen(
             [sys.executable, "-m", "station.cli", "device-emulator", "--realtime",
              "--listen", listen, "--key", str(key_path), "--telemetry-hz", "50",
-             "--mocap", f"udp://127.0.0.1:0?peer=127.0.0.1:{mocap.local_address[1]}",
-             "--truth", f"udp://127.0.0.1:0?peer=127.0.0.1:{truth.local_address[1]}"],
+             "--mocap", f"udp://127.0.0.1:0?peer=127.0.0.1:{_udp_port(mocap)}",
+             "--truth", f"udp://127.0.0.1:0?peer=127.0.0.1:{_udp_port(truth)}"],
             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
         try:
+            if child.stdout is None or child.stderr is None:
+                raise RuntimeError("the emulator was started without its output pipes")
             ready = json.loads(child.stdout.readline() or "{}")
             if not ready.get("ready"):
                 raise UserError(f"the emulator did not start: {child.stderr.read()[-2000:]}")
@@ -116,6 +119,13 @@ def _bench(
     figures["worst_event_lag_ms"] = summary.get("worst_event_lag_ms")
     figures["calibration_ms"] = round(calibration, 1)
     return figures
+
+
+def _udp_port(link: Link) -> int:
+    """The local port of a UDP link bound to port 0 (known only once it is open)."""
+    if not isinstance(link, UdpLink):
+        raise TypeError(f"{link.uri!r} is not a UDP link")
+    return link.local_address[1]
 
 
 def _drain(link) -> int:

@@ -141,10 +141,13 @@ class Receiver:
         )  # fmt: skip
 
     def ask(self, request: dict, timeout_s: float) -> dict:
-        self.proc.stdin.write(json.dumps(request) + "\n")
-        self.proc.stdin.flush()
-        readable, _, _ = select.select([self.proc.stdout], [], [], timeout_s)
-        line = self.proc.stdout.readline() if readable else ""
+        stdin, stdout = self.proc.stdin, self.proc.stdout
+        if stdin is None or stdout is None:
+            raise RuntimeError("bench-link: the receiver process was started without its pipes")
+        stdin.write(json.dumps(request) + "\n")
+        stdin.flush()
+        readable, _, _ = select.select([stdout], [], [], timeout_s)
+        line = stdout.readline() if readable else ""
         if not line:
             raise UserError(f"bench-link: the receiver process gave no answer to {request['op']}")
         answer = json.loads(line)

@@ -32,6 +32,7 @@ import time
 from collections.abc import Callable
 
 from comms import LinkError, open_link
+from comms.udp import UdpLink
 from firmware_protocol.codec import Codec
 from station.experiments.link_bench import BENCH_KEY, DEVICE_ID, STAMP, TRANSPORTS
 
@@ -103,6 +104,8 @@ class Ends(contextlib.ExitStack):
                 queue_size=1024,
             )
         )
+        if not isinstance(udp, UdpLink):
+            raise TypeError(f"{udp.uri!r} is not a UDP link")
         self.readers["udp"] = _link_reader(udp)
         self.ready["udp"] = udp.local_address[1]
         key = f"bench{os.getpid()}/1"

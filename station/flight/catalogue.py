@@ -22,13 +22,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard, get_args
 
 from station.common.errors import UserError
 from station.common.lifecycle import Controller, Estimator
 from station.common.settings import load_toml
 from station.params.vehicle import VehicleParams
-from station.problems.ocp import MheSettings, MpcSettings, SolverSettings
+from station.problems.ocp import Backend, MheSettings, MpcSettings, SolverSettings
 
 ALIASES = {"mhe-mpc": "mhe-mpc-fast"}
 PAIRS = (
@@ -100,8 +100,14 @@ def make_pair(name: str, params: VehicleParams) -> tuple[Estimator, Controller]:
     )
 
 
+def _is_backend(name: str) -> TypeGuard[Backend]:
+    return name in get_args(Backend)
+
+
 def _with_backend(solver: SolverSettings, backend: str) -> SolverSettings:
-    return replace(solver, backend=backend)  # type: ignore[arg-type]
+    if not _is_backend(backend):
+        raise ValueError(f"unknown solver back end {backend!r} (known: {get_args(Backend)})")
+    return replace(solver, backend=backend)
 
 
 def make_estimator(

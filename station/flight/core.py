@@ -162,8 +162,8 @@ class FlightCore:
         self._verdict = None
         self._estimator_failing = 0
         self.safety.new_flight()
-        for part in (self.estimator, self.controller):
-            _fresh(part)
+        _fresh(self.estimator)
+        _fresh(self.controller)
 
     def step(self, tick: TickInput) -> TickOutput:
         """The decision for one tick; see the module docstring."""
@@ -228,7 +228,7 @@ class FlightCore:
         return out
 
 
-def _fresh(part: object) -> None:
+def _fresh(part: Estimator | Controller) -> None:
     """Forget a previous flight: `reset()` where the object has one, else `setup()` again."""
     reset = getattr(part, "reset", None)
-    (reset or part.setup)()  # type: ignore[attr-defined]
+    (reset or part.setup)()

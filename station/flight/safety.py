@@ -114,7 +114,7 @@ class SafetySupervisor:
         elif stats is not None and not stats.success:
             reason = f"solver failed ({stats.status})"
         self.vetoed = bool(reason)
-        if reason:
+        if reason or proposal is None:  # a None proposal always has its reason
             self.vetoes[reason.split(" (")[0]] += 1
             if self._previous is not None and self._held < self.limits.hold_ticks:
                 self._held += 1

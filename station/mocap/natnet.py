@@ -256,13 +256,16 @@ def parse_server_info(payload: bytes | memoryview) -> ServerInfo:
     """Application name and versions of a NAT_SERVERINFO payload."""
     r = _Reader(payload, "NatNet server info")
     name = bytes(r.take(_SERVER_NAME_SIZE, "application name")).split(b"\0", 1)[0]
-    server = tuple(r.take(4, "server version"))
-    natnet = tuple(r.take(4, "NatNet version"))
     return ServerInfo(
         application=name.decode("utf-8", errors="replace"),
-        server_version=server,  # type: ignore[arg-type]
-        natnet_version=natnet,  # type: ignore[arg-type]
+        server_version=_version(r, "server version"),
+        natnet_version=_version(r, "NatNet version"),
     )
+
+
+def _version(r: _Reader, field: str) -> tuple[int, int, int, int]:
+    major, minor, build, revision = r.take(4, field)
+    return (major, minor, build, revision)
 
 
 def message(message_id: int, payload: bytes = b"") -> bytes:

@@ -96,21 +96,24 @@ class BufferedCall:
 
     def __init__(self, function: ca.Function):
         self._buf, self._eval = function.buffer()
-        self._args = []
+        # casadi's stubs list the buffer's size as a further argument of set_arg/set_res; the
+        # wrapper takes it from the buffer itself (hence the ignores). `arr.data` is the array's
+        # memoryview, the same as memoryview(arr).
+        self._args: list[np.ndarray] = []
         for i in range(function.n_in()):
             sp = function.sparsity_in(i)
             if not sp.is_dense():
                 raise ValueError(f"{function.name()}: input {i} must be dense")
             arr = np.zeros((sp.size2(), sp.size1()))
-            self._buf.set_arg(i, memoryview(arr))
+            self._buf.set_arg(i, arr.data)  # type: ignore[call-arg]
             self._args.append(arr)
-        self._outs = []
+        self._outs: list[np.ndarray] = []
         for i in range(function.n_out()):
             sp = function.sparsity_out(i)
             if not sp.is_dense():
                 raise ValueError(f"{function.name()}: output {i} must be dense")
             arr = np.zeros((sp.size2(), sp.size1()))
-            self._buf.set_res(i, memoryview(arr))
+            self._buf.set_res(i, arr.data)  # type: ignore[call-arg]
             # Column vectors come back 1-D, matrices as (rows, cols) views of the buffer.
             self._outs.append(arr.reshape(-1) if sp.size2() == 1 else arr.T)
 

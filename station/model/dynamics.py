@@ -14,6 +14,7 @@ expressions stay differentiable at zero airspeed.
 from __future__ import annotations
 
 from math import factorial
+from typing import TypeVar
 
 import casadi as ca
 
@@ -32,6 +33,9 @@ STATE_NAMES = (
 POSE_SIZE = POSE.stop - POSE.start
 """The measured output h(x): position and Euler angles (what motion capture gives)."""
 
+Expr = TypeVar("Expr", ca.SX, ca.MX, ca.DM)
+"""A CasADi matrix: symbolic (SX, MX) or numeric (DM); a function of one gives the same kind."""
+
 _SERIES_TERMS = 12
 # Taylor coefficients in z = γ² of (1 − cos γ)/γ² and sin γ/γ; exact to machine precision for
 # γ up to about 3 rad (the arm's limits reach 1.6 rad) and free of the 0/0 at δ = 0.
@@ -40,8 +44,8 @@ _SIN_OVER = [(-1) ** k / factorial(2 * k + 1) for k in range(_SERIES_TERMS)]
 
 
 def _horner(coefficients: list[float], z: ca.SX) -> ca.SX:
-    acc = coefficients[-1]
-    for c in reversed(coefficients[:-1]):
+    acc = coefficients[-1] * z + coefficients[-2]
+    for c in reversed(coefficients[:-2]):
         acc = acc * z + c
     return acc
 
@@ -55,7 +59,7 @@ def skew(a: ca.SX) -> ca.SX:
     )
 
 
-def rotation_body_to_ned(euler: ca.SX) -> ca.SX:
+def rotation_body_to_ned(euler: Expr) -> Expr:
     """R(φ, θ, ψ) = R_z(ψ) R_y(θ) R_x(φ), body → inertial."""
     phi, theta, psi = euler[0], euler[1], euler[2]
     cf, sf = ca.cos(phi), ca.sin(phi)
@@ -143,7 +147,7 @@ class VehicleModel:
         moment = ca.vertcat(0, total * r_bar[2], (u[0] - u[1]) * spacing)
         return ca.vertcat(total, 0, 0), moment
 
-    def derivatives(self, x: ca.SX, u: ca.SX, wind_ned: ca.SX) -> ca.SX:
+    def derivatives(self, x: ca.SX, u: ca.SX, wind_ned: ca.SX | ca.DM) -> ca.SX:
         p = self.params
         euler, v, omega = x[EULER], x[V_BODY], x[OMEGA_BODY]
         g = p.environment.gravity_mps2

@@ -44,8 +44,8 @@ from station.params.vehicle import GF_TO_N, VehicleParams
 MIN_COARSE_STEPS = 20
 """Coarser grids integrate the 7 s flight too roughly to guide the fine one."""
 
-WindExpression = Callable[[ca.MX], ca.MX]
-"""Mean wind (NED, m/s, 3-vector) at a symbolic NED position."""
+WindExpression = Callable[[ca.SX], ca.SX | ca.DM]
+"""Mean wind (NED, m/s, 3-vector) at a symbolic NED position (a constant wind: a DM)."""
 
 
 @dataclass(frozen=True)
@@ -227,6 +227,8 @@ def _solve_once(
     opti.subject_to(a_var[:, 1:] == a_next)
 
     arm, limits = params.arm, params.limits
+    if arm is None:
+        raise ValueError("the performance bound needs a vehicle with the moving-mass arm")
     f_lo, f_hi = (v * GF_TO_N for v in arm.thrust_range_gf)
     delta = arm.delta_limit_mm * 1e-3
     rate = settings.mass_rate_limit_mps
@@ -274,6 +276,7 @@ def _solve_once(
         {"print_time": False},
         {"print_level": 0, "max_iter": settings.max_iterations, "tol": 1e-8, "sb": "yes"},
     )
+    solution: ca.OptiSol | ca.OptiAdvanced
     try:
         solution = opti.solve()
         success = True

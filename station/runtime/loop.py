@@ -48,7 +48,7 @@ from firmware_protocol.messages import (
     Telemetry,
 )
 from firmware_protocol.state import POSE
-from station.common.lifecycle import SolveStats
+from station.common.lifecycle import SolveStats, StateEstimate
 from station.common.percentiles import summary
 from station.flight.catalogue import make_pair
 from station.flight.core import FlightCore, FlightRules, TickInput, TickOutput
@@ -198,6 +198,20 @@ class StationRuntime:
         }
 
     # -- the loop --------------------------------------------------------------------------------
+    @property
+    def _session(self) -> DeviceSession:
+        """The device session, for the loop (which `start` starts only once it is open)."""
+        if self.session is None:
+            raise RuntimeError("the station loop runs only after start() opened the device link")
+        return self.session
+
+    @property
+    def _sources(self) -> PoseSources:
+        """The pose sources, for the loop (which `start` starts only once they are open)."""
+        if self.sources is None:
+            raise RuntimeError("the station loop runs only after start() opened the mocap link")
+        return self.sources
+
     def _run(self) -> None:
         try:
             self._loop()
@@ -212,11 +226,11 @@ class StationRuntime:
         c = self.config
         self._t0 = time.monotonic()
         cpu0, process0 = time.thread_time(), time.process_time()
-        self._input = self.sources.input
+        self._input = self._sources.input
         self._rates = {n: RateWindow() for n in ("device heartbeat", "telemetry")}
-        self._rates["mocap"] = self.sources.rate
+        self._rates["mocap"] = self._sources.rate
         self._telemetry: Telemetry | None = None
-        self._estimate = None
+        self._estimate: StateEstimate | None = None
         self._command: np.ndarray | None = None
         self._released_at: float | None = None
         self._notice = ""
@@ -237,7 +251,7 @@ class StationRuntime:
                 self.counters["tick overruns"] += 1
                 next_tick = now + c.control_period_s
             if now >= next_heartbeat:
-                self.session.heartbeat(now)
+                self._session.heartbeat(now)
                 next_heartbeat += c.heartbeat_period_s
                 if now > next_heartbeat:
                     next_heartbeat = now + c.heartbeat_period_s
@@ -249,8 +263,8 @@ class StationRuntime:
     def _tick(self, now: float) -> None:
         t = now - self._t0
         self._receive_device(now, t)
-        pose = self.sources.read_mocap(t)
-        self.sources.read_truth()
+        pose = self._sources.read_mocap(t)
+        self._sources.read_truth()
         self._check_build()
         while True:
             try:
@@ -258,13 +272,13 @@ class StationRuntime:
             except queue.Empty:
                 break
             self._apply(intent, now, t)
-        link_age = math.inf if self.session.last_rx_s is None else now - self.session.last_rx_s
+        link_age = math.inf if self._session.last_rx_s is None else now - self._session.last_rx_s
         rates = {name: w.rate_hz(now) for name, w in self._rates.items()}
         self.machine.on_rates(rates, link_age, t)
         self._fly(now, t, pose is not None, link_age)
         if self.machine.state is FlightState.ABORTED:
             self._keep_device_aborted(now)
-        for outcome in self.session.retry(now):
+        for outcome in self._session.retry(now):
             self._notice = outcome.detail
             self._event(outcome.detail)
         self._publish(now, t, rates)
@@ -273,7 +287,7 @@ class StationRuntime:
 
     # -- inputs ----------------------------------------------------------------------------------
     def _receive_device(self, now: float, t: float) -> None:
-        frames, outcomes = self.session.receive(now)
+        frames, outcomes = self._session.receive(now)
         for frame in frames:
             m = frame.message
             if isinstance(m, Telemetry):
@@ -302,15 +316,15 @@ class StationRuntime:
             return
         kind = intent.kind
         if kind is IntentKind.ARM:
-            self.session.command(Arm(), now)
+            self._session.command(Arm(), now)
         elif kind is IntentKind.RELEASE:
-            self.session.command(Release(), now)
+            self._session.command(Release(), now)
         elif kind is IntentKind.ABORT:
-            self.session.command(Abort(), now)
+            self._session.command(Abort(), now)
             self._last_abort_send = now
         elif kind is IntentKind.RESET_ABORT:
-            self.session.cancel(Abort)
-            self.session.command(ResetAbort(), now)
+            self._session.cancel(Abort)
+            self._session.command(ResetAbort(), now)
             self._released_at = None
             self.finished.clear()
         elif kind is IntentKind.MODE and intent.value != self.config.controller:
@@ -325,10 +339,10 @@ class StationRuntime:
 
         def build() -> None:
             try:
-                pair = make_pair(name, self.params)
-                for part in pair:
-                    part.setup()
-                result.append(pair)
+                estimator, controller = make_pair(name, self.params)
+                estimator.setup()
+                controller.setup()
+                result.append((estimator, controller))
             except Exception as exc:  # shown to the operator; the old pair stays in force
                 result.append(exc)
 
@@ -358,22 +372,25 @@ class StationRuntime:
             state is FlightState.ARMED
             and c.auto_fly
             and self._released_at is None
-            and not self.session.has_pending(Release)
+            and not self._session.has_pending(Release)
         ):
             self.submit(Intent(IntentKind.RELEASE))
             self._released_at = -1.0  # asked; the device's RELEASED starts the clock
         if state not in (FlightState.ARMED, FlightState.FLYING):
             return
         released = state is FlightState.FLYING
-        if released and (self._released_at is None or self._released_at < 0):
-            self._released_at = now
-            self.core.release()
+        t_s = 0.0
+        if released:
+            if self._released_at is None or self._released_at < 0:
+                self._released_at = now
+                self.core.release()
+            t_s = now - self._released_at
         tel = self._telemetry
         out = self.core.step(
             TickInput(
                 released=released,
                 clock_s=now,
-                t_s=now - self._released_at if released else 0.0,
+                t_s=t_s,
                 pose_ned=self._input.pose_ned,
                 pose_is_new=pose_is_new,
                 pose_age_s=self._input.age_s(now),
@@ -391,8 +408,8 @@ class StationRuntime:
         """Do what the core decided: send its command, or end or abort the flight."""
         for text in out.events:
             self._recent.append(f"{t:7.2f} s  {text}")
-        flying = self._released_at is not None and self._released_at >= 0
-        t_flight = now - self._released_at if flying else None
+        released_at = self._released_at  # None before the release, -1 while it is asked for
+        t_flight = now - released_at if released_at is not None and released_at >= 0 else None
         for topic, record in tick_records(t, out, t_flight):
             self._write(topic, record)
         if out.estimate is not None:
@@ -412,20 +429,20 @@ class StationRuntime:
         if out.phase == "aborted":
             self.exit_reason = out.code
             self.machine.abort(out.abort, t)
-            self.session.command(Abort(), now)
+            self._session.command(Abort(), now)
             self._last_abort_send = now
             return
         if out.phase == "ended":
             self.exit_reason = out.end
             self.machine.end_flight(out.end, t)
-            self.session.command(Disarm(), now)
+            self._session.command(Disarm(), now)
             return
         if out.u is not None:  # only an ended or aborted flight has no command
             self._send_setpoint(out.u)
 
     def _send_setpoint(self, u: np.ndarray) -> None:
         thrust_gf, dx_mm, dy_mm = arm_command_wire(u)
-        self.session.send_setpoint(
+        self._session.send_setpoint(
             Setpoint(thrust_gf, dx_mm, dy_mm, valid_for_ms=self.config.setpoint_valid_ms)
         )
         self._command = u
@@ -443,8 +460,8 @@ class StationRuntime:
         tel = self._telemetry
         device_aborted = tel is not None and tel.state.name == "ABORTED"
         resend_due = now - self._last_abort_send >= 0.5 and not self.machine.reset_pending
-        if not device_aborted and resend_due and not self.session.has_pending(Abort):
-            self.session.command(Abort(), now)
+        if not device_aborted and resend_due and not self._session.has_pending(Abort):
+            self._session.command(Abort(), now)
             self._last_abort_send = now
         self.finished.set()
 
@@ -467,15 +484,15 @@ class StationRuntime:
         if m.state is FlightState.ENDED:
             self.finished.set()
         if self.counters["ticks"] % 4 == 0:
-            self._link_dict = self.session.link.stats.snapshot().to_dict()
+            self._link_dict = self._session.link.stats.snapshot().to_dict()
         self.counters["ticks"] += 1
-        tel, est, identity = self._telemetry, self._estimate, self.session.identity
-        pose, truth = self._input.pose_ned, self.sources.truth_state
+        tel, est, identity = self._telemetry, self._estimate, self._session.identity
+        pose, truth = self._input.pose_ned, self._sources.truth_state
         counters = station_counters(
             self.core,
-            {**self.counters, **self.sources.counters()},
-            rejected=self.session.refused,
-            nacks=self.session.nacks,
+            {**self.counters, **self._sources.counters()},
+            rejected=self._session.refused,
+            nacks=self._session.nacks,
             log_records=self.log.counts if self.log else None,
         )
         self._box.set(
@@ -492,7 +509,7 @@ class StationRuntime:
                 device_state="" if tel is None else tel.state.name,
                 watchdog="" if tel is None else tel.watchdog.name,
                 pose_ned=None if pose is None else tuple(float(v) for v in pose),
-                trail_ned_m=tuple(self.sources.trail),
+                trail_ned_m=tuple(self._sources.trail),
                 estimate_x=None if est is None else tuple(float(v) for v in est.x),
                 wind_hat_ned_mps=None if est is None else tuple(est.wind_ned_mps.tolist()),
                 wind_true_ned_mps=None if truth is None else truth["wind_ned_mps"],

@@ -48,7 +48,7 @@ class PoseSources:
         self.rate = RateWindow()
         self.trail: deque[tuple[float, float, float]] = deque(maxlen=TRAIL_POINTS)
         self.frames = 0
-        self.truth_state: dict[str, tuple[float, ...]] | None = None
+        self.truth_state: dict[str, tuple[float, float, float]] | None = None
         self.truth_malformed = 0
 
     @property
@@ -75,8 +75,8 @@ class PoseSources:
             try:
                 record = truth_wire.decode(data)
                 self.truth_state = {
-                    "p_ned_m": tuple(float(v) for v in record["p_ned_m"]),
-                    "wind_ned_mps": tuple(float(v) for v in record["wind_ned_mps"]),
+                    "p_ned_m": _vec3(record["p_ned_m"]),
+                    "wind_ned_mps": _vec3(record["wind_ned_mps"]),
                 }
             except (ValueError, KeyError, TypeError):
                 self.truth_malformed += 1
@@ -96,3 +96,9 @@ class PoseSources:
         self.mocap.close()
         if self.truth is not None:
             self.truth.close()
+
+
+def _vec3(values: Any) -> tuple[float, float, float]:
+    """The three numbers of a truth record's vector (ValueError for another count)."""
+    x, y, z = values
+    return (float(x), float(y), float(z))

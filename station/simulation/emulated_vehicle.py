@@ -82,8 +82,11 @@ class EmulatedVehicle:
         self.ready = self._ready_line()
 
     def _ready_line(self) -> dict[str, Any]:
-        readable, _, _ = select.select([self.proc.stdout], [], [], START_TIMEOUT_S)
-        line = self.proc.stdout.readline() if readable else ""
+        stdout = self.proc.stdout
+        if stdout is None:
+            raise RuntimeError("the device emulator was started without its stdout pipe")
+        readable, _, _ = select.select([stdout], [], [], START_TIMEOUT_S)
+        line = stdout.readline() if readable else ""
         try:
             ready = json.loads(line) if line else {}
         except ValueError:

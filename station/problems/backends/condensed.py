@@ -38,7 +38,8 @@ def mpc_trajectory(step: ca.Function, horizon: int, *, use_codegen: bool) -> cod
     acc = _stage(step, name).mapaccum(m)
     x0, us, ws = ca.MX.sym("x0", NX), ca.MX.sym("U", NU, m), ca.MX.sym("W", NW, m)
     xs, a, b, _e = acc(x0, us, ws)
-    blocks, g_k = [], ca.MX(NX, NU * m)
+    blocks: list[ca.MX] = []
+    g_k = ca.MX(NX, NU * m)
     for k in range(m):
         place = ca.horzcat(
             ca.MX(NX, NU * k), b[:, NU * k : NU * (k + 1)], ca.MX(NX, NU * (m - k - 1))
@@ -56,7 +57,7 @@ def mhe_trajectory(step: ca.Function, horizon: int, *, use_codegen: bool) -> cod
     acc = _stage(step, name).mapaccum(n)
     theta, us = ca.MX.sym("theta", NX + NW), ca.MX.sym("U", NU, n)
     xs, a, _b, e = acc(theta[:NX], us, ca.repmat(theta[NX:], 1, n))
-    s_k = ca.horzcat(ca.DM.eye(NX), ca.DM.zeros(NX, NW))
+    s_k: ca.MX | ca.DM = ca.horzcat(ca.DM.eye(NX), ca.DM.zeros(NX, NW))
     blocks = [s_k]
     for k in range(n):
         s_k = ca.mtimes(a[:, NX * k : NX * (k + 1)], s_k)

@@ -79,6 +79,13 @@ class FastMpc:
         self._u = None
         self._active = None
 
+    @property
+    def _guess(self) -> np.ndarray:
+        """The input guess U (3, M) of the solve under way (`solve` sets it before its steps)."""
+        if self._u is None:
+            raise RuntimeError("FastMpc: the input guess is read outside solve()")
+        return self._u
+
     @np.errstate(over="ignore", invalid="ignore")  # non-finite results are checked by the caller
     def qp(self, x0, u, winds, u_prev):
         """X̄, H, f, G of the Gauss-Newton QP in δU around the guess U."""
@@ -131,7 +138,7 @@ class FastMpc:
         if not ok or x_pred is None:
             self.reset()
             return MpcSolution(np.zeros((m, NU)), np.zeros((m + 1, NX)), total_iters, False, status)
-        return MpcSolution(self._u.T.copy(), x_pred.T.copy(), total_iters, True, status)
+        return MpcSolution(self._guess.T.copy(), x_pred.T.copy(), total_iters, True, status)
 
     def cost(self, xs: np.ndarray, u: np.ndarray, u_prev: np.ndarray) -> float:
         """The MPC cost of a trajectory (without the constant term of x_0)."""
@@ -147,21 +154,22 @@ class FastMpc:
         )
 
     def _line_search(self, xs, x0, winds, u_prev, u_new, x_pred):
-        current = self.cost(xs, self._u, u_prev)
-        step = u_new - self._u
+        u = self._guess
+        current = self.cost(xs, u, u_prev)
+        step = u_new - u
         t = 1.0
         for _ in range(_BACKTRACKS):
-            trial = self._u + t * step
+            trial = u + t * step
             xs_t = self.trajectory(x0, trial, winds)[0].copy()
             if self.cost(xs_t, trial, u_prev) <= current:
                 return trial, xs_t
             t *= 0.5
-        return self._u.copy(), xs
+        return u.copy(), xs
 
     def _qp_step(self, xs, h, f, g, x0, wind, u_prev):
         """One Gauss-Newton step around (xs, U): returns (U_new, X_pred, iterations, ok, status)."""
         m = self.settings.horizon
-        u_flat = self._u.T.ravel()
+        u_flat = self._guess.T.ravel()
         lo = np.tile(self.u_lo, m) - u_flat
         hi = np.tile(self.u_hi, m) - u_flat
         res = box_qp(h, f, lo, hi, self._active)
@@ -216,10 +224,11 @@ class FastMpc:
 
     def _soft_step(self, xs, x0, wind, u_prev, iters):
         m = self.settings.horizon
-        z = np.vstack([xs, np.concatenate([u_prev[:, None], self._u], axis=1)])
+        u = self._guess
+        z = np.vstack([xs, np.concatenate([u_prev[:, None], u], axis=1)])
         z_fix = np.concatenate([x0, u_prev])
         winds = np.tile(np.asarray(wind, float)[:, None], (1, m))
-        r = self.soft.step(z, self._u, winds, np.zeros(1), z_fix)
+        r = self.soft.step(z, u, winds, np.zeros(1), z_fix)
         status = "ok (state bound softened)" if r.success else f"soft QP failed: {r.status}"
         return r.u, r.z[:NX], iters + r.qp_iterations, r.success, status
 

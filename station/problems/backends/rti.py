@@ -121,7 +121,10 @@ class RtiSolver:
         znext, a_all, b_all = stage_map(zbar[:, :n], ubar, pst)
         sel = np.zeros((ns, nz))
         sel[np.arange(ns), list(pr.bounded)] = 1.0
-        rows, lba, uba = [], [], []
+        rows: list[ca.MX] = []
+        # numpy @ MX is an MX at run time (numpy defers to CasADi), an ndarray to numpy's stubs.
+        lba: list[ca.MX | ca.DM | np.ndarray] = []
+        uba: list[ca.MX | ca.DM | np.ndarray] = []
         eye_ns = ca.DM.eye(ns)
         for k in range(n):
             a_k = a_all[:, k * nz : (k + 1) * nz]
@@ -166,8 +169,12 @@ class RtiSolver:
     def _variable_bounds(self, zfix: ca.MX) -> tuple[ca.MX, ca.MX]:
         pr, ns = self.problem, self.ns
         free = INF * ca.DM.ones(pr.nz)
-        z0_lo, z0_hi = (zfix, zfix) if pr.fix_first_state else (-free, free)
-        lo, hi = [z0_lo], [z0_hi]
+        lo: list[ca.MX | ca.DM]
+        hi: list[ca.MX | ca.DM]
+        if pr.fix_first_state:
+            lo, hi = [zfix], [zfix]
+        else:
+            lo, hi = [-free], [free]
         for k in range(pr.horizon):
             lo.append(ca.vertcat(ca.DM(pr.u_lo), ca.DM.zeros(ns)))
             hi.append(ca.vertcat(ca.DM(pr.u_hi), INF * ca.DM.ones(ns)))

@@ -1,8 +1,10 @@
-"""What the MHE and MPC wrappers hand to a back end, and what a back end returns."""
+"""What the MHE and MPC wrappers hand to a back end, what a back end returns, and the back ends'
+interface (each solver, do-mpc's or the fast one, is one implementation of it)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -44,3 +46,25 @@ class MpcSolution:
     iterations: int
     success: bool
     status: str
+
+
+class MheBackend(Protocol):
+    """An MHE solver (DompcMhe, FastMhe)."""
+
+    def reset(self) -> None:
+        """Forget the warm start: the next window is solved from scratch."""
+        ...
+
+    def solve(self, window: MheWindow, iterations: int | None = None) -> MheSolution: ...
+
+
+class MpcBackend(Protocol):
+    """An MPC solver (DompcMpc, FastMpc)."""
+
+    def reset(self) -> None:
+        """Forget the warm start: the next problem is solved from scratch."""
+        ...
+
+    def solve(
+        self, x0: np.ndarray, wind: np.ndarray, u_prev: np.ndarray, iterations: int | None = None
+    ) -> MpcSolution: ...
