@@ -66,7 +66,8 @@ def open_link(
         from comms.udp import UdpLink
 
         return UdpLink(spec, **options, receiver=spec.receiver or receiver)
-    assert isinstance(spec, ZenohSpec)
+    if not isinstance(spec, ZenohSpec):
+        raise LinkUriError(f"link URI {uri!r}: no link implements {type(spec).__name__}")
     # Imported on demand: loading the Zenoh runtime costs time that UDP-only users need not pay.
     from comms.zenoh_link import ZenohLink
 

@@ -100,7 +100,7 @@ class Mhe:
         self._poses.append(pose if measured else self._poses_fill())
         self._inputs.append(u)
         self._measured.append(measured)
-        window = self._window()
+        window = self._window(self._x_prior)
         sol: MheSolution | None
         try:
             if self.backend is None:
@@ -143,15 +143,14 @@ class Mhe:
     def _poses_fill(self) -> np.ndarray:
         return self._poses[-1].copy() if self._poses else np.zeros(POSE_SIZE)
 
-    def _window(self) -> MheWindow:
+    def _window(self, x_prior: np.ndarray) -> MheWindow:
         n = self.settings.horizon
         missing = n - len(self._poses)
         poses = np.array([self._poses[0]] * missing + list(self._poses))
         inputs = np.array([self._inputs[0]] * missing + list(self._inputs))
         weights = np.array([0.0] * missing + [1.0 if m else 0.0 for m in self._measured])
-        assert self._x_prior is not None
         return MheWindow(
-            x_prior=self._x_prior.copy(),
+            x_prior=x_prior.copy(),
             wind_prior=self._w_prior.copy(),
             poses=poses,
             inputs=inputs,

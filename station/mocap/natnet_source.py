@@ -219,7 +219,9 @@ class NatNetStream(PollingSource):
 
     @property
     def version(self) -> tuple[int, int]:
-        assert self._version is not None
+        """The NatNet version frames are parsed as: the URI's, else what Motive announced."""
+        if self._version is None:  # the constructor raises rather than leave it unknown
+            raise RuntimeError(f"{self.uri}: the NatNet version is not known yet")
         return self._version
 
     def _socket(self, port: int) -> socket.socket:

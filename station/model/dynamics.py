@@ -122,7 +122,7 @@ class VehicleModel:
     # -- the physics -------------------------------------------------------------------------
     def moving_mass_position(self, u: ca.SX) -> ca.SX:
         """r̄(u): where the moving mass sits, body frame, metres."""
-        arm, gondola = self.params.arm, self.params.gondola
+        arm = self.params.arm
         if arm is not None:
             dx, dy = u[1], u[2]
             d, length = arm.cable_distance_m, arm.backbone_length_m
@@ -132,16 +132,16 @@ class VehicleModel:
             return ca.vertcat(
                 length * dx * f1 / d, length * dy * f1 / d, arm.base_depth_m + length * f2
             )
-        assert gondola is not None
+        gondola = self.params.require_gondola()
         return ca.vertcat(u[2], gondola.gondola_position_m[1], gondola.gondola_position_m[2])
 
     def thrust_wrench(self, u: ca.SX, r_bar: ca.SX) -> tuple[ca.SX, ca.SX]:
         """Propulsive force and moment about the centre of buoyancy, body frame."""
-        arm, gondola = self.params.arm, self.params.gondola
+        arm = self.params.arm
         if arm is not None:
             force = ca.vertcat(u[0], 0, 0)
             return force, ca.cross(ca.DM(arm.thrust_point_m), force)
-        assert gondola is not None
+        gondola = self.params.require_gondola()
         total = u[0] + u[1]
         spacing = gondola.propeller_half_spacing_m
         moment = ca.vertcat(0, total * r_bar[2], (u[0] - u[1]) * spacing)

@@ -170,10 +170,18 @@ class VehicleParams:
             f_lo, f_hi = (v * GF_TO_N for v in self.arm.thrust_range_gf)
             d = self.arm.delta_limit_mm * MM_TO_M
             return (f_lo, -d, -d), (f_hi, d, d)
-        assert self.gondola is not None
-        f_lo, f_hi = (v * GF_TO_N for v in self.gondola.thrust_range_gf)
-        x_lo, x_hi = self.gondola.gondola_x_range_m
+        gondola = self.require_gondola()
+        f_lo, f_hi = (v * GF_TO_N for v in gondola.thrust_range_gf)
+        x_lo, x_hi = gondola.gondola_x_range_m
         return (f_lo, f_lo, x_lo), (f_hi, f_hi, x_hi)
+
+    def require_gondola(self) -> TwinPropellerGondola:
+        """The gondola of a vehicle without the arm (`__post_init__` ensures one of the two)."""
+        if self.gondola is None:
+            raise SettingsError(
+                f"vehicle {self.name!r}: exactly one of the tables [arm] and [gondola] is required"
+            )
+        return self.gondola
 
 
 def vehicles_dir() -> Path:
