@@ -167,6 +167,8 @@ class Link(ABC):
     # `_accept` then records each accepted datagram's sender as `_peer` (a flag, not a hook
     # method: no call per frame where there is nothing to do).
     _reply_to_sender = False
+    _peer: Any = None
+    """Where a reply-to-sender transport answers (set by `_accept`); see `forget_peer`."""
 
     def __init__(
         self,
@@ -230,6 +232,12 @@ class Link(ABC):
     @property
     def closed(self) -> bool:
         return self._closed.is_set()
+
+    def forget_peer(self) -> None:
+        """Forget the reply address learnt from the last valid sender, as a rebooted device's
+        memory does (no effect with a fixed peer, or on transports without one)."""
+        if self._reply_to_sender:
+            self._peer = None
 
     def pending(self) -> int:
         """Items waiting to be collected with `recv`."""

@@ -12,6 +12,11 @@ instead would make its recorded frames fresh again), then freshness: per sender,
 must be newer than the last accepted one (serial-number arithmetic on 32 bits, so the counter may
 wrap: a frame is newer when it is 1..2**31-1 ahead) and the timestamp must not go backwards.
 
+Signing (`session.py`): with a key, Hello and Identity are signed with the vehicle key, every
+other frame with the session key of one device boot (`Codec(boot_id=...)` or `Codec.bind`): a
+station binds when it accepts an Identity answering its Hello, a device at boot. Until then a
+keyed codec encodes nothing but Hello and Identity and refuses every other frame as BAD_TAG.
+
 `decode` raises only `DecodeError` subclasses; each has `.reason` (a `Reject`) and a message a
 person can read. `ReplayError.frame` is the authenticated frame that was only too old, so a
 station can accept an Identity answering its own Hello nonce from a rebooted device
@@ -51,6 +56,7 @@ from firmware_protocol.schema import (
     PROTOCOL_VERSION,
     TAG_BYTES,
 )
+from firmware_protocol.session import SESSION_FREE, session_key
 from firmware_protocol.wire import fast_constructor
 
 __all__ = [
@@ -78,6 +84,15 @@ _CRC = struct.Struct("<I")
 DEVICE_MAX_PEERS = 4
 _SEQ_MOD = 1 << 32
 _SEQ_HALF = 1 << 31
+_SESSION_FREE_IDS = frozenset(s.msg_id for s in MESSAGES.values() if s.name in SESSION_FREE)
+_SESSION_FREE_CLASSES = frozenset(s.cls for s in MESSAGES.values() if s.name in SESSION_FREE)
+
+
+class _NoSession:
+    """The signer of a bound frame on a keyed codec that has no session yet: nothing verifies."""
+
+
+_NO_SESSION: Any = _NoSession()
 
 
 @dataclass(frozen=True, slots=True)
@@ -162,18 +177,32 @@ class EncodeError(ValueError):
 
 
 def encode_frame(
-    message: Any, *, sender_id: int, sequence: int, timestamp_us: int, key: bytes | None = None
+    message: Any,
+    *,
+    sender_id: int,
+    sequence: int,
+    timestamp_us: int,
+    key: bytes | None = None,
+    boot_id: int | None = None,
 ) -> bytes:
-    """One frame carrying `message`; signed when `key` is given. No state (see Codec)."""
-    signer = _Signer(key) if key is not None else None
-    return _encode(message, sender_id, sequence, timestamp_us, signer)
+    """One frame carrying `message`; signed when `key` is given (a bound message with the
+    session key of `boot_id`, see `session.py`). No state (see Codec)."""
+    return _encode(message, sender_id, sequence, timestamp_us, _signer_of(key, boot_id, message))
+
+
+def _signer_of(key: bytes | None, boot_id: int | None, message: Any) -> Any:
+    if key is None:
+        return None
+    if type(message) in _SESSION_FREE_CLASSES:
+        return _Signer(key)
+    return _NO_SESSION if boot_id is None else _Signer(session_key(key, boot_id))
 
 
 def _encode(
     message: Any, sender_id: int, sequence: int, timestamp_us: int, signer: _Signer | None
 ) -> bytes:
     fast = _FAST_ENCODE.get((type(message), signer is not None))
-    if fast is not None:
+    if fast is not None and signer is not _NO_SESSION:
         frame = fast(message, sender_id, sequence, timestamp_us, signer)
         if frame is not None:
             return frame
@@ -185,6 +214,11 @@ def _encode_any(
 ) -> bytes:
     """The general path: any message, every value checked (`_encode` tries the fast one)."""
     spec = spec_of(message)
+    if signer is _NO_SESSION:
+        raise EncodeError(
+            f"{spec.name} is signed with a device boot's session key, and there is no session "
+            "yet: send Hello and accept the Identity answering it first"
+        )
     flags = FLAG_SIGNED if signer is not None else 0
     body = _encode_checked(spec, message, flags, sender_id, sequence, timestamp_us)
     body += _CRC.pack(zlib.crc32(body, CRC_SEED))
@@ -214,9 +248,21 @@ def _encode_checked(
     return head + payload
 
 
-def decode_frame(data: bytes | bytearray | memoryview, *, key: bytes | None = None) -> Frame:
-    """Check and decode one frame without replay state (see Codec.decode for the full check)."""
-    return _decode(data, _Signer(key) if key is not None else None)
+def decode_frame(
+    data: bytes | bytearray | memoryview, *, key: bytes | None = None, boot_id: int | None = None
+) -> Frame:
+    """Check and decode one frame without replay state (see Codec.decode for the full check);
+    a bound message is verified with the session key of `boot_id`."""
+    if key is None:
+        return _decode(data, None)
+    vehicle = _Signer(key)
+    session = _NO_SESSION if boot_id is None else _Signer(session_key(key, boot_id))
+    return _decode(data, _pick(data, vehicle, session))
+
+
+def _pick(data: bytes | bytearray | memoryview, vehicle: Any, session: Any) -> Any:
+    """The signer that must verify this frame: by its message id (byte 4)."""
+    return vehicle if len(data) > 4 and data[4] in _SESSION_FREE_IDS else session
 
 
 def _decode(data: bytes | bytearray | memoryview, signer: _Signer | None) -> Frame:
@@ -224,7 +270,7 @@ def _decode(data: bytes | bytearray | memoryview, signer: _Signer | None) -> Fra
         data = bytes(memoryview(data))  # memoryview: an int or str is a TypeError, not zeros
     # Keyed by magic, version, flags and message id; None for anything unusual.
     fast = _FAST_DECODE.get(data[:5])
-    if fast is not None:
+    if fast is not None and signer is not _NO_SESSION:
         frame = fast(data, signer)
         if frame is not None:
             return frame
@@ -235,6 +281,12 @@ def _authenticate_and_unpack(
     data: bytes, body: bytes, signer: _Signer | None, spec: Any, signed: bool, tag_end: int
 ) -> Frame:
     """The last checks of both paths: signature (`body` is the signed part), payload values."""
+    if signer is _NO_SESSION:
+        raise AuthenticationError(
+            Reject.BAD_TAG,
+            f"{spec.name} is signed with a device boot's session key, and this side has no "
+            "session yet: only Hello and Identity are accepted until an Identity answers a Hello",
+        )
     if signer is not None:
         if not signed:
             raise AuthenticationError(
@@ -341,7 +393,9 @@ class Codec:
     bounds how many senders' replay state is kept (None: all 256 ids); a new sender beyond it is
     refused (TOO_MANY_SENDERS) until `reset_peer` frees a place, never admitted by forgetting one.
     `native=False` keeps this codec on the Python paths even where the C fast path is built
-    (`native.status()`); frames and verdicts are the same either way.
+    (`native.status()`); frames and verdicts are the same either way. `boot_id` binds it to the
+    session of that device boot at once (a device's own codec); a station calls `bind` when it
+    accepts an Identity answering its Hello (see `session.py`).
     """
 
     def __init__(
@@ -352,6 +406,7 @@ class Codec:
         first_sequence: int = 0,
         max_peers: int | None = None,
         native: bool = True,
+        boot_id: int | None = None,
     ):
         if not 0 <= sender_id <= 255:
             raise ValueError(f"sender_id {sender_id} outside 0..255")
@@ -362,6 +417,11 @@ class Codec:
         self.max_peers = max_peers
         self.sender_id = sender_id
         self._signer = _Signer(key) if key is not None else None
+        self._session_signer: _Signer | None = None
+        """Signs and verifies every frame but Hello and Identity; None until `bind`."""
+        self.boot_id: int | None = None
+        """The device boot whose session this codec speaks (None: not bound yet)."""
+        self._native_module = _NATIVE if native else None
         self._encoders = {
             cls: fn for (cls, signed), fn in _FAST_ENCODE.items() if signed == (key is not None)
         }
@@ -371,9 +431,32 @@ class Codec:
         # Taken modulo 2**32 when used.
         self._sequences = itertools.count(first_sequence)
         # The C fast path (see `native`) unless asked not to (comparisons) or not built.
-        self._native = _NATIVE.Key(key) if native and _NATIVE is not None else None
+        self._native = self._native_module.Key(key) if self._native_module is not None else None
+        self._native_session: Any = None
+        if key is None:  # unsigned: one (absent) key for every frame, no sessions
+            self._session_signer, self._native_session = None, self._native
         self._peers: dict[int, tuple[int, int]] = {}
         self._lock = threading.Lock()
+        if boot_id is not None:
+            self.bind(boot_id)
+
+    def bind(self, boot_id: int) -> None:
+        """Speak the session of device boot `boot_id` from now on (frames but Hello and Identity
+        are signed and verified with its session key); the replay state is kept."""
+        if not 0 <= boot_id <= 0xFFFFFFFF:
+            raise ValueError(f"boot_id {boot_id} outside 0..2**32-1")
+        self.boot_id = boot_id
+        if self._signer is None:
+            return
+        key = self._signer.session_key(boot_id)
+        self._session_signer = _Signer(key)
+        native = self._native_module
+        self._native_session = native.Key(key) if native is not None else None
+
+    def _signer_for(self, bound: bool) -> Any:
+        if self._signer is None or not bound:
+            return self._signer
+        return self._session_signer if self._session_signer is not None else _NO_SESSION
 
     @property
     def signed(self) -> bool:
@@ -386,9 +469,14 @@ class Codec:
         return int(repr(self._sequences)[6:-1]) & 0xFFFFFFFF
 
     def encode(self, message: Any, *, timestamp_us: int) -> bytes:
-        """A frame for `message` with the next sequence number (wraps at 2**32)."""
+        """A frame for `message` with the next sequence number (wraps at 2**32); EncodeError
+        for a bound message before `bind` (the sequence number is then not used up)."""
+        bound = type(message) not in _SESSION_FREE_CLASSES
+        signer = self._signer_for(bound)
+        if signer is _NO_SESSION:
+            return _encode_any(message, self.sender_id, 0, timestamp_us, signer)  # raises
         sequence = next(self._sequences) & 0xFFFFFFFF
-        native = self._native
+        native = self._native_session if bound else self._native
         if native is not None:
             frame = native.encode(message, self.sender_id, sequence, timestamp_us)
             if frame is not None:
@@ -397,10 +485,10 @@ class Codec:
         # sleep, cold caches) every call and lookup spared is worth a fraction of a microsecond.
         fast = self._encoders.get(type(message))
         if fast is not None:
-            frame = fast(message, self.sender_id, sequence, timestamp_us, self._signer)
+            frame = fast(message, self.sender_id, sequence, timestamp_us, signer)
             if frame is not None:
                 return frame
-        return _encode_any(message, self.sender_id, sequence, timestamp_us, self._signer)
+        return _encode_any(message, self.sender_id, sequence, timestamp_us, signer)
 
     def decode(self, data: bytes | bytearray | memoryview) -> Frame:
         """The checked frame; raises a DecodeError subclass (never anything else) on refusal."""
@@ -408,7 +496,8 @@ class Codec:
         # updates the replay window and builds the Frame (see `fastpath`): on the latency path
         # (a call after a sleep, cold caches) every call and lookup spared is worth a fraction
         # of a microsecond. Anything else (None) is decided, and refused, below.
-        native = self._native
+        bound = len(data) <= 4 or data[4] not in _SESSION_FREE_IDS
+        native = self._native_session if bound else self._native
         if native is not None:
             # The C fast path checks and builds the frame; the replay check is fastpath's
             # `_REPLAY` written out on the Header's fields (a call here would cost a frame).
@@ -436,7 +525,8 @@ class Codec:
 
     def _decode_any(self, data: bytes | bytearray | memoryview) -> Frame:
         """`decode` for any frame: every check, the replay window, the documented errors."""
-        frame = _decode(data, self._signer)
+        bound = len(data) <= 4 or data[4] not in _SESSION_FREE_IDS
+        frame = _decode(data, self._signer_for(bound))
         header = frame.header
         sender, sequence, timestamp_us = header.sender_id, header.sequence, header.timestamp_us
         if sender == self.sender_id:

@@ -50,6 +50,7 @@ from firmware_protocol.schema import (
     PROTOCOL_VERSION,
     TAG_BYTES,
 )
+from firmware_protocol.session import SESSION_FREE, SESSION_LABEL
 from firmware_protocol.wire import F32_MAX, MessageSpec
 
 CRC_RESIDUE = 0x2144DF1C  # CRC-32/ISO-HDLC of any data followed by its own CRC (little-endian)
@@ -88,12 +89,20 @@ class Signer:
         self.inner = _sha256(bytes(b ^ 0x36 for b in block))
         self.outer = _sha256(bytes(b ^ 0x5C for b in block))
 
-    def tag(self, data: bytes | memoryview) -> bytes:
+    def digest(self, data: bytes | memoryview) -> bytes:
+        """The whole HMAC-SHA256 of `data` (32 bytes)."""
         inner = self.inner.copy()
         inner.update(data)
         outer = self.outer.copy()
         outer.update(inner.digest())
-        return outer.digest()[:TAG_BYTES]
+        return outer.digest()
+
+    def tag(self, data: bytes | memoryview) -> bytes:
+        return self.digest(data)[:TAG_BYTES]
+
+    def session_key(self, boot_id: int) -> bytes:
+        """`session.session_key` of this signer's key, from its pads (the key is not kept)."""
+        return self.digest(SESSION_LABEL + boot_id.to_bytes(4, "little"))
 
 
 # The HMAC of `body` into `tag`, inlined in every generated function (a call costs a frame).
@@ -166,7 +175,9 @@ def _decoder_source(spec: MessageSpec, signed: bool, replay: bool = False) -> st
     state (see `_REPLAY`)."""
     size = HEADER_BYTES + spec.size + CRC_BYTES + (TAG_BYTES if signed else 0)
     signed_end = HEADER_BYTES + spec.size + CRC_BYTES
-    head = "(data, codec):\n    signer = codec._signer" if replay else "(data, signer):"
+    # The replay variant takes its signer from the codec: a bound message's is the session's.
+    which = "_signer" if spec.name in SESSION_FREE else "_session_signer"
+    head = f"(data, codec):\n    signer = codec.{which}" if replay else "(data, signer):"
     lines = [
         f"def decode_{spec.name}_{int(signed)}{'r' if replay else ''}{head}",
         f"    if len(data) != {size} or data[6] != {spec.size}:",

@@ -2,9 +2,11 @@
 
 `python -m firmware_protocol.gen_vectors` writes the file; `--check` exits 1 when the committed
 file differs from what the current definitions produce. Each vector is a short sequence of frames
-fed, in order, to a fresh decoder (with the test key when `receiver_has_key`; its own sender id
-is `receiver_id` and it keeps the replay state of at most `receiver_max_peers` senders), each
-with the expected outcome: "OK" with header and fields, or the Reject name. The key is for tests
+fed, in order, to a fresh decoder (with the test key when `receiver_has_key`, bound to the session
+of boot `receiver_boot_id` unless the vector says `"receiver_bound": false`; its own sender id is
+`receiver_id` and it keeps the replay state of at most `receiver_max_peers` senders), each with
+the expected outcome: "OK" with header and fields, or the Reject name. Signed frames of bound
+messages carry the session key of that boot (firmware_protocol/session.py). The key is for tests
 only.
 """
 
@@ -43,6 +45,7 @@ from firmware_protocol.messages import (
     pack_version,
     spec_of,
 )
+from firmware_protocol.session import session_key
 
 VECTORS_PATH = Path(__file__).resolve().parent / "golden_vectors.json"
 TEST_KEY = bytes(range(32))  # published in the file: never use it on a vehicle
@@ -51,6 +54,8 @@ STATION_ID = 1
 DEVICE_ID = 42
 RECEIVER_ID = 200  # the sender id of the decoder every vector is fed to
 RECEIVER_MAX_PEERS = DEVICE_MAX_PEERS  # the C codec's default RGB_MAX_PEERS
+TEST_BOOT_ID = 0x5EED1234  # the boot whose session the keyed receiver speaks (as in Identity)
+OTHER_BOOT_ID = 0x0BAD0B07  # a boot before a reboot: its frames must not verify
 
 SAMPLES: tuple[Any, ...] = (
     Hello(nonce=0xC0FFEE01),
@@ -158,15 +163,28 @@ def _bad(frame: bytes, reason: Reject) -> dict[str, Any]:
     return {"hex": frame.hex(), "expect": reason.name}
 
 
-def _vector(name: str, receiver_has_key: bool, frames: list[dict[str, Any]], why: str) -> dict:
-    return {"name": name, "why": why, "receiver_has_key": receiver_has_key, "frames": frames}
+def _vector(
+    name: str, receiver_has_key: bool, frames: list[dict[str, Any]], why: str, bound: bool = True
+) -> dict:
+    vector = {"name": name, "why": why, "receiver_has_key": receiver_has_key, "frames": frames}
+    if not bound:
+        vector["receiver_bound"] = False
+    return vector
 
 
-def _encode(message: Any, sequence: int, timestamp_us: int, key: bytes | None, sender: int = 0):
+def _encode(
+    message: Any,
+    sequence: int,
+    timestamp_us: int,
+    key: bytes | None,
+    sender: int = 0,
+    boot_id: int = TEST_BOOT_ID,
+):
     sender = sender or (DEVICE_ID if spec_of(message).name in DEVICE_MESSAGES else STATION_ID)
     return encode_frame(
-        message, sender_id=sender, sequence=sequence, timestamp_us=timestamp_us, key=key
-    )
+        message, sender_id=sender, sequence=sequence, timestamp_us=timestamp_us, key=key,
+        boot_id=boot_id,
+    )  # fmt: skip
 
 
 def valid_vectors() -> list[dict]:
@@ -201,6 +219,10 @@ def invalid_vectors() -> list[dict]:
     reflected = _encode(Arm(), 1, 10, k, sender=RECEIVER_ID)
     first_signed = _encode(Arm(), 2, 20, k, sender=STATION_ID)
     crowd = [_encode(Arm(), 1, 10, None, sender=10 + i) for i in range(RECEIVER_MAX_PEERS + 1)]
+    session = session_key(k, TEST_BOOT_ID)
+    hello = _encode(SAMPLES[0], 3, 30, k)
+    earlier_boot = _encode(Arm(), 4, 40, k, boot_id=OTHER_BOOT_ID)
+    vehicle_keyed_arm = raw_frame(0x10, b"", sequence=4, timestamp_us=40, key=k)
     return [
         _vector("too_short", False, [_bad(b"RG\x01\x00", Reject.TOO_SHORT)], "below 23 bytes"),
         _vector(
@@ -213,8 +235,8 @@ def invalid_vectors() -> list[dict]:
         _vector(
             "bad_version",
             False,
-            [_bad(raw_frame(0x10, b"", version=2), Reject.BAD_VERSION)],
-            "version 2",
+            [_bad(raw_frame(0x10, b"", version=1), Reject.BAD_VERSION)],
+            "version 1 (before boot-bound sessions)",
         ),  # fmt: skip
         _vector(
             "bad_flags",
@@ -266,7 +288,7 @@ def invalid_vectors() -> list[dict]:
         _vector(
             "nan_float",
             True,
-            [_bad(raw_frame(0x03, nan_payload, key=k), Reject.BAD_PAYLOAD)],
+            [_bad(raw_frame(0x03, nan_payload, key=session), Reject.BAD_PAYLOAD)],
             "signed Setpoint with thrust NaN",
         ),  # fmt: skip
         _vector(
@@ -313,6 +335,26 @@ def invalid_vectors() -> list[dict]:
             "back); refused, and another sender is still accepted",
         ),  # fmt: skip
         _vector(
+            "session_of_an_earlier_boot",
+            True,
+            [_bad(earlier_boot, Reject.BAD_TAG), _ok(first_signed, Arm())],
+            f"an Arm recorded during boot {OTHER_BOOT_ID:#010x}, replayed after a reboot into "
+            f"boot {TEST_BOOT_ID:#010x}: its session key is another, so its tag fails",
+        ),  # fmt: skip
+        _vector(
+            "bound_message_signed_with_the_vehicle_key",
+            True,
+            [_bad(vehicle_keyed_arm, Reject.BAD_TAG)],
+            "only Hello and Identity are signed with the vehicle key itself",
+        ),  # fmt: skip
+        _vector(
+            "no_session_yet",
+            True,
+            [_ok(hello, SAMPLES[0]), _bad(first_signed, Reject.BAD_TAG)],
+            "a receiver not bound to a boot yet accepts Hello (and Identity) and nothing else",
+            bound=False,
+        ),  # fmt: skip
+        _vector(
             "too_many_senders",
             False,
             [_ok(f, Arm()) for f in crowd[:-1]]
@@ -334,6 +376,7 @@ def build() -> dict[str, Any]:
         "test_key_hex": TEST_KEY.hex(),
         "receiver_id": RECEIVER_ID,
         "receiver_max_peers": RECEIVER_MAX_PEERS,
+        "receiver_boot_id": TEST_BOOT_ID,
         "messages": {
             spec.name: {"id": spec.msg_id, "size": spec.size} for spec in MESSAGES.values()
         },

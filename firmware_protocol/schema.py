@@ -15,7 +15,7 @@ import struct
 
 from firmware_protocol.messages import ENUMS, MESSAGES
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 MAGIC = b"RG"
 # magic, version, flags, msg_id, sender_id, payload_len, sequence, timestamp_us
 HEADER = struct.Struct("<2sBBBBBIQ")

@@ -14,7 +14,7 @@ TELEMETRY_PERIOD_MS = 20  # device -> station Telemetry, 50 Hz
 SETPOINT_TIMEOUT_MS = 250  # longest a Setpoint is applied: then thrust 0, mass neutral
 LINK_LOST_MS = 1000  # no station Heartbeat for this long: failsafe, disarm, refuse Arm
 COMMAND_RETRY_MS = 200  # station resends a command (as a new frame) without Ack/Nack by then
-COMMAND_ATTEMPTS = 3  # ... at most this many times
+COMMAND_ATTEMPTS = 10  # ... at most this many times (2 s), then reported unanswered
 
 TIMING: dict[str, int] = {
     "STATION_HEARTBEAT_PERIOD_MS": STATION_HEARTBEAT_PERIOD_MS,

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import random
+import secrets
 import threading
 from collections import deque
 from dataclasses import dataclass
@@ -57,14 +58,21 @@ class LinkGate:
     `Datagram` for the firmware to decode again; a refused one raises, so the link drops it and
     keeps its reply address, and its reason waits in `drain_refused()` for the firmware's
     counters. The replay check belongs here too: an authentic frame captured and re-sent from
-    another address must not redirect the telemetry to it. Thread-safe.
+    another address must not redirect the telemetry to it. Like the firmware's, its codec speaks
+    the current boot's session and forgets every sender at a reboot (`new_boot`), exactly as the
+    ESP32's memory does. Thread-safe.
     """
 
     def __init__(self, key: bytes | None, device_id: int) -> None:
+        self._key, self._device_id = key, device_id
         self._codec = Codec(device_id, key, max_peers=DEVICE_MAX_PEERS)
         self._refused: deque[Reject] = deque()
         self._lock = threading.Lock()
         self.refused_total = 0
+
+    def new_boot(self, boot_id: int) -> None:
+        """The device booted as `boot_id`: an empty replay table, that boot's session."""
+        self._codec = Codec(self._device_id, self._key, max_peers=DEVICE_MAX_PEERS, boot_id=boot_id)
 
     def decode(self, data: bytes) -> Datagram:
         try:
@@ -112,6 +120,7 @@ class Emulator:
         truth_link: Link | None = None,
         body_id: int = 1,
         control_period_us: int = CONTROL_PERIOD_US,
+        seeded_boot_ids: bool = False,
     ) -> None:
         self.world = world
         self.firmware_config = firmware_config
@@ -122,6 +131,7 @@ class Emulator:
         self.truth_link = truth_link
         self.body_id = body_id
         self.control_period_us = control_period_us
+        self._seeded_boot_ids = seeded_boot_ids
         self._rng = random.Random(seed)
         self.uplink = FaultyChannel(faults.uplink, random.Random(self._rng.getrandbits(64)))
         self.downlink = FaultyChannel(faults.downlink, random.Random(self._rng.getrandbits(64)))
@@ -143,12 +153,16 @@ class Emulator:
     def _boot(self) -> None:
         self.boot_us = self.t_us
         self.boots += 1
+        # Random at every boot, as the ESP32's hardware RNG gives it: a boot id anyone could
+        # predict would let frames be signed for a session in advance. Seeded only on request.
+        boot_id = self._rng.getrandbits(32) if self._seeded_boot_ids else secrets.randbits(32)
         self.firmware = Firmware(
-            self.firmware_config,
-            self.world.hardware,
-            key=self.key,
-            boot_id=self._rng.getrandbits(32) or 1,
+            self.firmware_config, self.world.hardware, key=self.key, boot_id=boot_id or 1
         )
+        if self.gate is not None:
+            self.gate.new_boot(self.firmware.boot_id)
+        if self.device_link is not None:  # the ESP32 forgets where it was answering
+            self.device_link.forget_peer()
         self._transmit(self.firmware.boot_frames(0))
 
     def reboot(self) -> None:

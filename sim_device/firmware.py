@@ -175,8 +175,10 @@ class Firmware:
         self.config = config
         self.hardware = hardware
         self.boot_id = boot_id & 0xFFFFFFFF
-        # The ESP32's replay table holds DEVICE_MAX_PEERS senders; refuse what it refuses.
-        self._codec = Codec(config.device_id, key, max_peers=DEVICE_MAX_PEERS)
+        # The ESP32's replay table holds DEVICE_MAX_PEERS senders; refuse what it refuses. A
+        # boot speaks its own session (firmware_protocol/session.py): frames signed for another
+        # boot's session fail their tag, however fresh their sequence looks to an empty table.
+        self._codec = Codec(config.device_id, key, max_peers=DEVICE_MAX_PEERS, boot_id=self.boot_id)
         self.capabilities = config.capabilities | (int(Capability.SIGNING) if key else 0)
         self.state = DeviceState.DISARMED
         self.watchdog = WatchdogState.LINK_LOST

@@ -550,17 +550,59 @@ void rgb_codec_init(rgb_codec_t *codec, uint8_t sender_id, const uint8_t *key)
     }
 }
 
+void rgb_codec_bind(rgb_codec_t *codec, uint32_t boot_id)
+{
+    static const uint8_t label[] = {'R', 'G', 'B', 'L', 'I', 'M', 'P', '-', 'B', 'O', 'O', 'T'};
+    uint8_t input[sizeof label + 4];
+    uint8_t session_key[32];
+    size_t i;
+    codec->boot_id = boot_id;
+    if (!codec->has_key)
+        return;
+    memcpy(input, label, sizeof label);
+    rgb_put_u32(input + sizeof label, boot_id);
+    rgb_hmac_finish(&codec->hmac_inner, &codec->hmac_outer, input, sizeof input, session_key);
+    rgb_hmac_pads(session_key, sizeof session_key, &codec->session_inner, &codec->session_outer);
+    for (i = 0; i < sizeof session_key; i++) /* no copy of the key left on the stack */
+        ((volatile uint8_t *)session_key)[i] = 0;
+    codec->has_session = 1;
+}
+
+int rgb_session_free(uint8_t msg_id)
+{
+    return msg_id == RGB_MSG_HELLO || msg_id == RGB_MSG_IDENTITY;
+}
+
+/* The pads that sign (and verify) msg_id: the vehicle key's, a session's, or NULL (none yet). */
+static void rgb_pads_for(const rgb_codec_t *codec, uint8_t msg_id, const rgb_sha256_t **inner,
+                         const rgb_sha256_t **outer)
+{
+    if (rgb_session_free(msg_id)) {
+        *inner = &codec->hmac_inner;
+        *outer = &codec->hmac_outer;
+    } else if (codec->has_session) {
+        *inner = &codec->session_inner;
+        *outer = &codec->session_outer;
+    } else {
+        *inner = *outer = NULL;
+    }
+}
+
 int rgb_encode_frame(const rgb_codec_t *codec, const rgb_message_t *m, uint32_t sequence,
                      uint64_t timestamp_us, uint8_t *out, size_t out_cap, size_t *out_len)
 {
     uint8_t frame[RGB_MAX_FRAME_BYTES];
     uint8_t mac[32];
+    const rgb_sha256_t *inner, *outer;
     int payload_len;
     size_t len;
     if (codec == NULL || m == NULL || out == NULL || out_len == NULL)
         return RGB_ERR_ARGUMENT;
     if (rgb_payload_size(m->msg_id) < 0)
         return RGB_ERR_ARGUMENT;
+    rgb_pads_for(codec, m->msg_id, &inner, &outer);
+    if (codec->has_key && inner == NULL)
+        return RGB_ERR_NO_SESSION;
     payload_len = rgb_pack_payload(m, frame + RGB_HEADER_BYTES);
     if (payload_len < 0)
         return RGB_ERR_VALUE;
@@ -577,7 +619,7 @@ int rgb_encode_frame(const rgb_codec_t *codec, const rgb_message_t *m, uint32_t 
     rgb_put_u32(frame + len, rgb_crc32(RGB_SCHEMA_CRC_SEED, frame, len));
     len += RGB_CRC_BYTES;
     if (codec->has_key) {
-        rgb_hmac_finish(&codec->hmac_inner, &codec->hmac_outer, frame, len, mac);
+        rgb_hmac_finish(inner, outer, frame, len, mac);
         memcpy(frame + len, mac, RGB_TAG_BYTES);
         len += RGB_TAG_BYTES;
     }
@@ -616,6 +658,7 @@ int rgb_decode_frame(const rgb_codec_t *codec, const uint8_t *data, size_t len,
     size_t expected, crc_end;
     int size, status;
     uint8_t mac[32];
+    const rgb_sha256_t *inner, *outer;
     if (codec == NULL || header == NULL || m == NULL || (data == NULL && len > 0))
         return RGB_ERR_ARGUMENT;
     if (len < RGB_MIN_FRAME_BYTES)
@@ -651,9 +694,12 @@ int rgb_decode_frame(const rgb_codec_t *codec, const uint8_t *data, size_t len,
     if (codec->has_key) {
         if (!(header->flags & RGB_FLAG_SIGNED))
             return RGB_REJECT_UNSIGNED;
-        rgb_hmac_finish(&codec->hmac_inner, &codec->hmac_outer, data, crc_end + RGB_CRC_BYTES, mac);
+        rgb_pads_for(codec, header->msg_id, &inner, &outer);
+        if (inner == NULL)
+            return RGB_REJECT_BAD_TAG; /* bound to a boot, and no session yet */
+        rgb_hmac_finish(inner, outer, data, crc_end + RGB_CRC_BYTES, mac);
         if (!rgb_equal(mac, data + crc_end + RGB_CRC_BYTES, RGB_TAG_BYTES))
-            return RGB_REJECT_BAD_TAG;
+            return RGB_REJECT_BAD_TAG; /* wrong key, another boot's session, or altered */
     } else if (header->flags & RGB_FLAG_SIGNED) {
         return RGB_REJECT_BAD_TAG; /* signed, but this side has no key to check it */
     }

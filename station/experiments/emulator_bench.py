@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import subprocess
 import sys
 import tempfile
@@ -38,6 +39,8 @@ from firmware_protocol.keys import generate_key, write_key
 from firmware_protocol.messages import (
     Arm,
     Heartbeat,
+    Hello,
+    Identity,
     Release,
     Setpoint,
     Telemetry,
@@ -135,6 +138,28 @@ def _drain(link) -> int:
     return count
 
 
+def _handshake(link: Any, codec: Codec, send: Any, timeout_s: float = 10.0) -> None:
+    """Hello until the Identity answering it arrives, then speak that boot's session (as the
+    station does: firmware_protocol/session.py)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        nonce = secrets.randbits(32) or 1
+        send(Hello(nonce=nonce))
+        until = time.monotonic() + 0.5
+        while (left := until - time.monotonic()) > 0:
+            data = link.recv(timeout=left)
+            if data is None:
+                break
+            try:
+                message = codec.decode(data).message
+            except DecodeError:
+                continue
+            if isinstance(message, Identity) and message.hello_nonce == nonce:
+                codec.bind(message.boot_id)
+                return
+    raise UserError(f"bench-emulator: no Identity answering our Hello within {timeout_s:g} s")
+
+
 def _drive(child, uri: str, key: bytes, duration_s, idle_s, mocap, truth) -> dict[str, Any]:
     codec = Codec(0, key, first_sequence=station_first_sequence(time.time()))
     with open_link(uri, queue_size=4096) as link:
@@ -144,6 +169,7 @@ def _drive(child, uri: str, key: bytes, duration_s, idle_s, mocap, truth) -> dic
         def send(message) -> None:
             link.send(codec.encode(message, timestamp_us=time.time_ns() // 1000))
 
+        _handshake(link, codec, send)
         cpu0, t0 = _cpu_s(child.pid), time.monotonic()
         time.sleep(idle_s)
         idle = (_cpu_s(child.pid) - cpu0) / (time.monotonic() - t0)

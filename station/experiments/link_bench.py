@@ -66,6 +66,7 @@ from station.common.percentiles import summary
 
 TRANSPORTS = ("raw_udp", "udp", "zenoh")
 BENCH_KEY = bytes(range(32))  # a fixed bench-only key: the figures need a signed frame, not secrecy
+BENCH_BOOT_ID = 0x0BE7C4ED  # both ends speak this boot's session, as a station and device do
 SETPOINT = Setpoint(thrust_gf=12.5, delta_x_mm=-3.25, delta_y_mm=4.5, valid_for_ms=250)
 STATION_ID, DEVICE_ID = 1, 2
 STAMP = struct.Struct("<QI")  # raw UDP: the send time in us and the frame number, then padding
@@ -93,11 +94,11 @@ def summarize(latencies_us: list[float], expected: int) -> dict[str, Any]:
 
 def codec_rates(iterations: int, native: bool) -> tuple[float, float, int]:
     """(encode_per_s, decode_per_s, frame_bytes) of signed Setpoints."""
-    encoder = Codec(STATION_ID, key=BENCH_KEY, native=native)
+    encoder = Codec(STATION_ID, key=BENCH_KEY, native=native, boot_id=BENCH_BOOT_ID)
     start = time.perf_counter()
     frames = [encoder.encode(SETPOINT, timestamp_us=i) for i in range(iterations)]
     encode_s = time.perf_counter() - start
-    decoder = Codec(DEVICE_ID, key=BENCH_KEY, native=native)
+    decoder = Codec(DEVICE_ID, key=BENCH_KEY, native=native, boot_id=BENCH_BOOT_ID)
     start = time.perf_counter()
     for frame in frames:
         decoder.decode(frame)
@@ -111,8 +112,8 @@ def codec_paced_us(samples: int, interval_us: int, native: bool) -> tuple[float,
     A call after a sleep runs with cold caches and costs several times the tight-loop figure;
     this is the share of the link latency the codec itself explains.
     """
-    encoder = Codec(STATION_ID, key=BENCH_KEY, native=native)
-    decoder = Codec(DEVICE_ID, key=BENCH_KEY, native=native)
+    encoder = Codec(STATION_ID, key=BENCH_KEY, native=native, boot_id=BENCH_BOOT_ID)
+    decoder = Codec(DEVICE_ID, key=BENCH_KEY, native=native, boot_id=BENCH_BOOT_ID)
     encode_ns, decode_ns = [], []
     frame = b""
     # Encode and decode in alternate slots, so each call comes right after a sleep.
@@ -204,7 +205,7 @@ class Senders(contextlib.ExitStack):
         }
         self._links = {}
         for transport, uri in uris.items():
-            codec = Codec(STATION_ID, key=BENCH_KEY, native=native)
+            codec = Codec(STATION_ID, key=BENCH_KEY, native=native, boot_id=BENCH_BOOT_ID)
             link = self.enter_context(open_link(uri, codec=codec))
             wait_matched = getattr(link, "wait_matched", None)
             if wait_matched is not None and not wait_matched(10.0):

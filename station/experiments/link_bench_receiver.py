@@ -34,7 +34,13 @@ from collections.abc import Callable
 from comms import LinkError, open_link
 from comms.udp import UdpLink
 from firmware_protocol.codec import Codec
-from station.experiments.link_bench import BENCH_KEY, DEVICE_ID, STAMP, TRANSPORTS
+from station.experiments.link_bench import (
+    BENCH_BOOT_ID,
+    BENCH_KEY,
+    DEVICE_ID,
+    STAMP,
+    TRANSPORTS,
+)
 
 IDLE_LIMIT_S = 2.0
 POLL_S = 0.2
@@ -100,7 +106,7 @@ class Ends(contextlib.ExitStack):
         udp = self.enter_context(
             open_link(
                 f"udp://127.0.0.1:0?receiver={udp_receiver}",
-                codec=Codec(DEVICE_ID, key=BENCH_KEY, native=native),
+                codec=Codec(DEVICE_ID, key=BENCH_KEY, native=native, boot_id=BENCH_BOOT_ID),
                 queue_size=1024,
             )
         )
@@ -113,7 +119,7 @@ class Ends(contextlib.ExitStack):
             port = _free_tcp_port()
             uri = f"zenoh://?key={key}&role=device&listen=tcp/127.0.0.1:{port}{zenoh_params}"
             try:
-                codec = Codec(DEVICE_ID, key=BENCH_KEY, native=native)
+                codec = Codec(DEVICE_ID, key=BENCH_KEY, native=native, boot_id=BENCH_BOOT_ID)
                 link = open_link(uri, codec=codec, queue_size=1024)
                 break
             except LinkError:

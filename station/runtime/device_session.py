@@ -1,14 +1,24 @@
 """The station's end of the device link: handshake, reboots, heartbeats, commands with retries.
 
 The link is opened raw (no codec on the receive thread, which then only enqueues bytes) and
-frames are decoded here, on the control loop's thread, because a rebooted device's frames look
-replayed: on a ReplayError the session sends `Hello(nonce)` and accepts the rebooted device's
-Identity answering it (`Codec.accept_reboot`), as FIRMWARE.md describes.
+frames are decoded here, on the control loop's thread.
+
+The session (firmware_protocol/session.py): on a signed link the station sends nothing but
+`Hello(nonce)` until an Identity answering that nonce arrives; it then binds its codec to the
+device's `boot_id`, and every other frame both ways is signed with that boot's session key. An
+Identity that does not answer the latest nonce (the device's announcement at boot, or a
+recording) binds nothing: it only prompts a Hello. A rebooted device's frames then stop
+verifying (another session: BAD_TAG) or look replayed (its sequence restarted), and it answers
+nothing we send (our frames are the old session's); either way, and whenever the device falls
+silent, the session sends Hello again and accepts the Identity answering it
+(`Codec.accept_reboot` when its sequence looks old), binding to the new boot.
 
 Discrete commands (Arm, Release, Abort, ResetAbort, Disarm) are resent every COMMAND_RETRY_MS
-up to COMMAND_ATTEMPTS times until an Ack or Nack for one of their frames arrives (the device
-acknowledges a repeated command for the state it is already in). Clock: `now_s` is the caller's
-monotonic clock, passed in; timestamps on the wire are station wall-clock microseconds.
+until an Ack or Nack for one of their frames arrives, up to COMMAND_ATTEMPTS times (2 s); the
+outcome (acknowledged, refused and why, or unanswered) is returned for the operator. The device
+acknowledges a repeated command for the state it is already in. Nothing but Hello is sent
+before the session exists: commands wait for it, their attempts unspent. Clock: `now_s` is the
+caller's monotonic clock, passed in; timestamps on the wire are station wall-clock microseconds.
 
 Threads: everything here runs on the caller's (control loop) thread. A UDP link is opened with
 ``receiver="caller"`` (see `comms.link`): `receive` reads the socket itself, so no receive thread
@@ -39,11 +49,13 @@ from firmware_protocol.codec import (
     ReplayError,
     station_first_sequence,
 )
-from firmware_protocol.messages import Ack, Heartbeat, Hello, Identity, Nack
+from firmware_protocol.messages import Ack, Heartbeat, Hello, Identity, Nack, Reject
 from firmware_protocol.timing import COMMAND_ATTEMPTS, COMMAND_RETRY_MS
 
 STATION_SENDER_ID = 0
 HELLO_RETRY_S = 0.5
+SILENCE_S = 0.5
+"""A bound session that hears nothing from the device this long sends Hello again (a reboot)."""
 _NOT_OURS = (errno.EADDRNOTAVAIL, errno.EADDRINUSE)
 """Bind failures that suggest the device's address was given as the station's."""
 
@@ -122,6 +134,12 @@ class DeviceSession:
             " is it powered, on this network, and is the key right?"
         )
 
+    @property
+    def bound(self) -> bool:
+        """Whether the session with the device's current boot exists (always on unsigned links,
+        which have no sessions); until then only Hello may be sent."""
+        return not self.codec.signed or self.codec.boot_id is not None
+
     # -- sending ---------------------------------------------------------------------------------
     def send(self, message: object) -> int | None:
         """Encode and send; returns the sequence, or None when the link refused the datagram."""
@@ -140,7 +158,10 @@ class DeviceSession:
         self.send(Hello(nonce=self._nonce))
 
     def heartbeat(self, now_s: float) -> None:
-        """Heartbeat echoing the device's last one (so the device can measure the RTT too)."""
+        """Heartbeat echoing the device's last one (so the device can measure the RTT too);
+        nothing before the session exists."""
+        if not self.bound:
+            return
         echo = self._last_peer_heartbeat
         if echo is None:
             self.send(Heartbeat())
@@ -165,10 +186,11 @@ class DeviceSession:
         return any(type(p.message) is message_type for p in self._pending)
 
     def retry(self, now_s: float) -> list[CommandOutcome]:
-        """(Re)send due commands; returns the ones that ran out of attempts."""
+        """(Re)send due commands; returns the ones that ran out of attempts. Hello as needed:
+        until the session exists, and when a bound device falls silent."""
         expired = []
         for pending in list(self._pending):
-            if now_s < pending.next_send_s:
+            if now_s < pending.next_send_s or not self.bound:
                 continue
             if pending.attempts >= COMMAND_ATTEMPTS:
                 self._pending.remove(pending)
@@ -182,11 +204,15 @@ class DeviceSession:
             pending.attempts += 1
             pending.next_send_s = now_s + COMMAND_RETRY_MS / 1000
 
-        if self.identity is None and now_s >= self._next_hello_s:
+        silent = self.last_rx_s is None or now_s - self.last_rx_s >= SILENCE_S
+        if (self.identity is None or silent) and now_s >= self._next_hello_s:
             self.hello(now_s)
         return expired
 
     def send_setpoint(self, setpoint: object) -> None:
+        if not self.bound:
+            self.refused["setpoint before the session"] += 1
+            return
         try:
             self.send(setpoint)
         except EncodeError as exc:  # the safety supervisor keeps values finite; say so if not
@@ -201,10 +227,11 @@ class DeviceSession:
             frame = self._decode(data, now_s)
             if frame is not None:
                 self.last_rx_s = now_s
-                frames.append(frame)
                 message = frame.message
                 if isinstance(message, Identity):
-                    self.identity = message
+                    if not self._identified(message, now_s):
+                        data = self.link.recv(timeout=0)
+                        continue
                 elif isinstance(message, Heartbeat):
                     h = frame.header
                     self._last_peer_heartbeat = (h.sequence, h.timestamp_us, now_s)
@@ -213,8 +240,24 @@ class DeviceSession:
                     outcome = self._answered(message)
                     if outcome is not None:
                         outcomes.append(outcome)
+                frames.append(frame)
             data = self.link.recv(timeout=0)
         return frames, outcomes
+
+    def _identified(self, identity: Identity, now_s: float) -> bool:
+        """Take an Identity answering our latest Hello: the session binds to its boot. Any other
+        (the boot announcement, a recording) binds nothing and is not passed on; a boot id other
+        than the session's prompts a Hello, which the device answers with its current one."""
+        if not self._nonce or identity.hello_nonce != self._nonce:
+            bound = self.identity.boot_id if self.identity is not None else None
+            if identity.boot_id != bound and now_s >= self._next_hello_s:
+                self.hello(now_s)
+            return False
+        self._nonce = 0  # one Identity per Hello: a replay of this one binds nothing more
+        if self.codec.boot_id != identity.boot_id:
+            self.codec.bind(identity.boot_id)
+        self.identity = identity
+        return True
 
     def _note_rtt(self, heartbeat: Heartbeat) -> None:
         try:
@@ -252,6 +295,9 @@ class DeviceSession:
             return None
         except DecodeError as exc:
             self._count(exc)
+            if exc.reason is Reject.BAD_TAG and self.bound and now_s >= self._next_hello_s:
+                # Authentic-looking but another session's: the device may have rebooted.
+                self.hello(now_s)
             return None
 
     def _count(self, exc: DecodeError) -> None:

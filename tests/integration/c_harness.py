@@ -14,10 +14,18 @@ from pathlib import Path
 
 from firmware_protocol import schema
 from firmware_protocol.gen_c import C_DIR, c_name
-from firmware_protocol.gen_vectors import OTHER_KEY, RECEIVER_ID, TEST_KEY, raw_frame
+from firmware_protocol.gen_vectors import (
+    OTHER_KEY,
+    RECEIVER_ID,
+    TEST_BOOT_ID,
+    TEST_KEY,
+    raw_frame,
+)
 from firmware_protocol.messages import MESSAGES
+from firmware_protocol.session import session_key
 from firmware_protocol.timing import TIMING
 
+SESSION_KEY = session_key(TEST_KEY, TEST_BOOT_ID)
 WARNINGS = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O1"]
 SANITIZE = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g"]
 
@@ -54,17 +62,24 @@ static void print_hex(const uint8_t *p, size_t n)
 
 PRINT_MESSAGE
 
-/* Lines: "V <0|1>" = a fresh decoder (with the key if 1); "F <hex>" = decode one frame;
-   "H <hex key> <hex data>" = HMAC-SHA256; "S <hex data>" = SHA-256. */
+/* Lines: "V <0|1> <boot id|->" = a fresh decoder (with the key if 1, bound to that boot's
+   session unless -); "F <hex>" = decode one frame; "H <hex key> <hex data>" = HMAC-SHA256;
+   "S <hex data>" = SHA-256. */
 static int run_text(const uint8_t *key, FILE *in)
 {
     static char line[70000];
     static uint8_t data[33000], data2[33000];
     rgb_codec_t codec;
+    int bound = 0;
+    unsigned long boot = 0;
     rgb_codec_init(&codec, RECEIVER_ID, NULL);
     while (fgets(line, sizeof line, in)) {
         if (line[0] == 'V') {
             rgb_codec_init(&codec, RECEIVER_ID, line[2] == '1' ? key : NULL);
+            bound = line[4] != '-';
+            boot = bound ? strtoul(line + 4, NULL, 10) : 0;
+            if (bound)
+                rgb_codec_bind(&codec, (uint32_t)boot);
         } else if (line[0] == 'F') {
             rgb_header_t h;
             rgb_message_t m;
@@ -85,6 +100,8 @@ static int run_text(const uint8_t *key, FILE *in)
                 rgb_codec_t enc;
                 size_t len2 = 0;
                 rgb_codec_init(&enc, h.sender_id, (h.flags & RGB_FLAG_SIGNED) ? key : NULL);
+                if (bound)
+                    rgb_codec_bind(&enc, (uint32_t)boot);
                 status = rgb_encode_frame(&enc, &m, h.sequence, h.timestamp_us, data2,
                                           sizeof data2, &len2);
                 printf(" | reencode=%s\n", status == RGB_OK && len2 == (size_t)n
@@ -123,6 +140,7 @@ static int run_corpus(const uint8_t *key, FILE *in, FILE *out)
     rgb_codec_t keyed, open;
     int lo, hi, pass;
     rgb_codec_init(&keyed, RECEIVER_ID, key);
+    rgb_codec_bind(&keyed, RECEIVER_BOOT_ID);
     rgb_codec_init(&open, RECEIVER_ID, NULL);
     while ((lo = fgetc(in)) != EOF && (hi = fgetc(in)) != EOF) {
         size_t n = (size_t)lo | ((size_t)hi << 8);
@@ -140,6 +158,7 @@ static int run_corpus(const uint8_t *key, FILE *in, FILE *out)
                 rgb_codec_t enc;
                 size_t len2 = 0;
                 rgb_codec_init(&enc, h.sender_id, (h.flags & RGB_FLAG_SIGNED) ? key : NULL);
+                rgb_codec_bind(&enc, RECEIVER_BOOT_ID);
                 if (rgb_encode_frame(&enc, &m, h.sequence, h.timestamp_us, again, sizeof again,
                                      &len2) != RGB_OK || len2 != n || memcmp(again, frame, n))
                     return 4;
@@ -241,32 +260,48 @@ def format_expected(frame: dict) -> str:
 
 
 @functools.cache
-def sanitizers_work() -> bool:
-    """Whether cc can build and run an ASan/UBSan program here (not in every container)."""
+def builds_and_runs(*flags: str) -> bool:
+    """Whether cc can build and run a program with these flags here (ASan/UBSan are not in
+    every container; -m32 needs Debian's gcc-multilib)."""
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp) / "t.c"
-        src.write_text("int main(void) { return 0; }\n")
+        src.write_text("#include <stdio.h>\nint main(void) { return 0; }\n")
         exe = Path(tmp) / "t"
         try:
-            subprocess.run(["cc", *SANITIZE, str(src), "-o", str(exe)], check=True,
+            subprocess.run(["cc", *flags, str(src), "-o", str(exe)], check=True,
                            capture_output=True, timeout=60)  # fmt: skip
             return subprocess.run([str(exe)], capture_output=True, timeout=30).returncode == 0
         except (subprocess.SubprocessError, OSError):
             return False
 
 
+def sanitizers_work(arch: tuple[str, ...] = ()) -> bool:
+    return builds_and_runs(*arch, *SANITIZE)
+
+
+M32 = ("-m32",)
+"""The ESP32 is a 32-bit target: the codec is also built and tested as 32-bit code."""
+
+
 def compile_program(
-    source: str, out_dir: Path, name: str, *, sanitize: bool, extra: tuple[Path, ...] = ()
+    source: str,
+    out_dir: Path,
+    name: str,
+    *,
+    sanitize: bool,
+    extra: tuple[Path, ...] = (),
+    arch: tuple[str, ...] = (),
 ) -> Path:
-    """Build `source` with the C codec (and `extra` sources) into out_dir/name."""
+    """Build `source` with the C codec (and `extra` sources) into out_dir/name; `arch` adds
+    target flags (M32)."""
     if shutil.which("cc") is None:
         raise RuntimeError("no system C compiler `cc` on PATH")
     src = out_dir / f"{name}.c"
     src.write_text(source)
     exe = out_dir / name
-    flags = WARNINGS + (SANITIZE if sanitize and sanitizers_work() else [])
+    flags = [*arch, *WARNINGS] + (SANITIZE if sanitize and sanitizers_work(arch) else [])
     sources = [str(src), *map(str, extra), str(C_DIR / "rgblimp_protocol.c")]
     cmd = ["cc", *flags, "-I", str(C_DIR), *sources, "-o"]
     result = subprocess.run([*cmd, str(exe)], capture_output=True, text=True, timeout=120)
@@ -277,6 +312,7 @@ def compile_program(
 def harness_source() -> str:
     """The harness; its decoders have the vectors' receiver id and the default RGB_MAX_PEERS."""
     source = HARNESS.replace("PRINT_MESSAGE", print_message_source())
+    source = source.replace("RECEIVER_BOOT_ID", f"{TEST_BOOT_ID}u")
     return source.replace("RECEIVER_ID", str(RECEIVER_ID))
 
 
@@ -292,7 +328,9 @@ def fuzz_corpus(count: int, seed: int) -> list[bytes]:
             corpus.append(rng.randbytes(rng.randrange(0, 2 * schema.MAX_FRAME_BYTES)))
             continue
         spec = rng.choice(specs)
-        key = rng.choice((None, TEST_KEY, TEST_KEY, OTHER_KEY))
+        # The vehicle key (right for Hello and Identity), the boot's session key (right for the
+        # rest), another vehicle's key, or none.
+        key = rng.choice((None, TEST_KEY, SESSION_KEY, SESSION_KEY, OTHER_KEY))
         monotone = rng.random() < 0.7
         fields = dict(
             # Mostly three senders; sometimes the decoder's own id (REFLECTED) or any id, so
@@ -352,8 +390,8 @@ void device_tick(void);
 static uint64_t clock_us = 5000;
 static uint8_t key[RGB_KEY_BYTES];
 static rgb_codec_t station, stranger;
-static uint8_t last_frame[RGB_MAX_FRAME_BYTES];
-static size_t last_len;
+static uint8_t last_frame[RGB_MAX_FRAME_BYTES], recorded[RGB_MAX_FRAME_BYTES];
+static size_t last_len, recorded_len;
 
 uint64_t board_time_us(void) { return clock_us; }
 void board_apply(float thrust_gf, float delta_x_mm, float delta_y_mm)
@@ -383,10 +421,12 @@ void board_send(const uint8_t *frame, size_t len)
         break;
     case RGB_MSG_TELEMETRY: {
         const rgb_telemetry_t *t = &m.body.telemetry;
-        printf("Telemetry state=%d watchdog=%d thrust=%g dx=%g dy=%g replay=%d unsigned=%d\n",
-               t->state, t->watchdog, (double)t->thrust_gf, (double)t->delta_x_mm,
-               (double)t->delta_y_mm, t->rejected_counts[RGB_REJECT_REPLAY - 1],
-               t->rejected_counts[RGB_REJECT_UNSIGNED - 1]);
+        printf("Telemetry state=%d watchdog=%d thrust=%g dx=%g dy=%g replay=%d unsigned=%d"
+               " bad_tag=%d\n", t->state, t->watchdog, (double)t->thrust_gf,
+               (double)t->delta_x_mm, (double)t->delta_y_mm,
+               t->rejected_counts[RGB_REJECT_REPLAY - 1],
+               t->rejected_counts[RGB_REJECT_UNSIGNED - 1],
+               t->rejected_counts[RGB_REJECT_BAD_TAG - 1]);
         break;
     }
     case RGB_MSG_HEARTBEAT:
@@ -432,6 +472,7 @@ int main(void)
     rgb_codec_init(&station, 1, key);
     rgb_codec_init(&stranger, 1, NULL);
     device_init(42, key, 0xB007u);
+    rgb_codec_bind(&station, 0xB007u);           /* as on the Identity answering a Hello */
     device_tick();                               /* never heard the station */
     command(RGB_MSG_ARM);                        /* refused: no heartbeat */
     command(RGB_MSG_HEARTBEAT);
@@ -464,28 +505,41 @@ int main(void)
     m.body.hello.nonce = 77;
     from_station(RGB_MSG_HELLO, &station, &m);
     device_tick();
+    /* A frame recorded in this boot, replayed after a reboot, moves nothing. */
+    command(RGB_MSG_HEARTBEAT);
+    memset(&m, 0, sizeof m);
+    m.msg_id = RGB_MSG_ARM;
+    if (rgb_encode(&station, &m, clock_us, recorded, sizeof recorded, &recorded_len) != RGB_OK)
+        printf("encode failed\n");
+    rgb_reset_peer(&station, 42);                /* the station learns of the reboot (Hello) */
+    rgb_codec_bind(&station, 0xB008u);
+    device_init(42, key, 0xB008u);               /* reboot: new boot id, empty sender table */
+    device_on_frame(recorded, recorded_len);     /* another boot's session: BAD_TAG */
+    device_tick();
     return 0;
 }
 """
 
 SCENARIO_EXPECTED = [
     "Identity boot_id=45063 nonce=0",
-    "Telemetry state=0 watchdog=2 thrust=0 dx=0 dy=0 replay=0 unsigned=0",
+    "Telemetry state=0 watchdog=2 thrust=0 dx=0 dy=0 replay=0 unsigned=0 bad_tag=0",
     "Nack Arm 2",
     "Nack Setpoint 1",
     "Ack Arm",
-    "Telemetry state=1 watchdog=0 thrust=15 dx=45 dy=-45 replay=0 unsigned=0",
-    "Telemetry state=1 watchdog=0 thrust=10 dx=5 dy=-5 replay=0 unsigned=0",
-    "Telemetry state=1 watchdog=1 thrust=0 dx=0 dy=0 replay=0 unsigned=0",
+    "Telemetry state=1 watchdog=0 thrust=15 dx=45 dy=-45 replay=0 unsigned=0 bad_tag=0",
+    "Telemetry state=1 watchdog=0 thrust=10 dx=5 dy=-5 replay=0 unsigned=0 bad_tag=0",
+    "Telemetry state=1 watchdog=1 thrust=0 dx=0 dy=0 replay=0 unsigned=0 bad_tag=0",
     "Nack Setpoint 5",
     "Ack Release",
-    "Telemetry state=2 watchdog=0 thrust=8 dx=0 dy=10 replay=0 unsigned=0",
-    "Telemetry state=2 watchdog=1 thrust=0 dx=0 dy=0 replay=0 unsigned=0",
-    "Telemetry state=0 watchdog=2 thrust=0 dx=0 dy=0 replay=0 unsigned=0",
+    "Telemetry state=2 watchdog=0 thrust=8 dx=0 dy=10 replay=0 unsigned=0 bad_tag=0",
+    "Telemetry state=2 watchdog=1 thrust=0 dx=0 dy=0 replay=0 unsigned=0 bad_tag=0",
+    "Telemetry state=0 watchdog=2 thrust=0 dx=0 dy=0 replay=0 unsigned=0 bad_tag=0",
     "Ack Abort",
     "Nack Arm 3",
     "Nack Disarm 3",
     "Ack ResetAbort",
     "Identity boot_id=45063 nonce=77",
-    "Telemetry state=0 watchdog=0 thrust=0 dx=0 dy=0 replay=1 unsigned=1",
+    "Telemetry state=0 watchdog=0 thrust=0 dx=0 dy=0 replay=1 unsigned=1 bad_tag=0",
+    "Identity boot_id=45064 nonce=0",
+    "Telemetry state=0 watchdog=0 thrust=0 dx=0 dy=0 replay=1 unsigned=1 bad_tag=1",
 ]

@@ -20,6 +20,7 @@ from firmware_protocol.messages import (
     DeviceState,
     Disarm,
     Heartbeat,
+    Identity,
     Nack,
     NackReason,
     Reject,
@@ -33,6 +34,21 @@ from tests.integration.device_client import DeviceClient, EmulatorProcess
 from tests.integration.emulator_fixtures import fly
 
 CRUISE = Setpoint(thrust_gf=10.0, delta_x_mm=20.0, delta_y_mm=-5.0, valid_for_ms=100)
+
+
+def connect(
+    emu: EmulatorProcess, client: DeviceClient, step_ms: float = 0, attempts: int = 20
+) -> Identity:
+    """The session handshake in lockstep: Hello, `step_ms` of device time (a link with latency
+    needs some), the Identity answering it (the client binds); Hello again if it was lost."""
+    for _ in range(attempts):
+        nonce = client.hello()
+        emu.step(client, step_ms)
+        try:
+            return client.identity(nonce, timeout=0.3)
+        except AssertionError:
+            continue
+    raise AssertionError(f"no Identity answering {attempts} Hellos")
 
 
 def command(emu: EmulatorProcess, client: DeviceClient, message) -> Ack | Nack:
@@ -102,7 +118,8 @@ def check_forged_replayed_and_corrupted_frames_are_counted(
     emu.step(client, 0)
     assert isinstance(command(emu, client, Disarm()), Ack)
     client.send_raw(arm)  # replayed: must not arm again
-    forged = Codec(0, generate_key()).encode(Arm(), timestamp_us=1)
+    # Another vehicle's key, the right boot: the tag cannot verify.
+    forged = Codec(0, generate_key(), boot_id=client.codec.boot_id).encode(Arm(), timestamp_us=1)
     client.send_raw(forged)
     client.send_raw(Codec(0).encode(Arm(), timestamp_us=2))  # unsigned
     corrupted = bytearray(client.encode(Heartbeat()))
@@ -129,8 +146,10 @@ def check_forged_replayed_and_corrupted_frames_are_counted(
 
 
 def check_reboot_is_visible(emu: EmulatorProcess, client: DeviceClient) -> tuple[int, int]:
-    """The emulator reboots 1.0 s in (`--reboot-at 1.0`) while flying: the client sees a new boot
-    id (after its Hello), the device's sequence restart and the state back to DISARMED.
+    """The emulator reboots 1.0 s in (`--reboot-at 1.0`) while flying: the rebooted device
+    ignores the client's frames of the old session (it counts them BAD_TAG) and talks to nobody
+    until a Hello; the client sees a new boot id (after its Hello), the device's sequence
+    restart and the state back to DISARMED.
 
     Returns (first boot id, new boot id).
     """
@@ -138,10 +157,10 @@ def check_reboot_is_visible(emu: EmulatorProcess, client: DeviceClient) -> tuple
     arm_and_release(emu, client)
     fly(emu, client, 1.2, CRUISE)
     client.poll(timeout=0.2)
-    assert client.refused["REPLAY"] > 0  # the rebooted device's frames look replayed
     assert emu.last["boot_id"] != first_boot
     before = client.telemetry()[-1]  # the last frame accepted from the first boot
     assert before.message.state is DeviceState.RELEASED
+    assert before.header.timestamp_us > 900_000  # flying until the reboot, nothing after it
     nonce = client.hello()
     emu.step(client, 0)
     identity = client.identity(nonce)

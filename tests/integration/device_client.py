@@ -2,7 +2,9 @@
 
 `DeviceClient` is a Codec plus a raw Link: it sends Hello/Heartbeat/Setpoint/commands, decodes
 what the device sends on the caller's thread (so it sees replay refusals and can accept a
-rebooted device's Identity answering its Hello), and keeps every decoded frame in order.
+rebooted device's Identity answering its Hello), and keeps every decoded frame in order. On a
+signed link it must `hello()` and take the `identity(nonce)` answering it before anything else:
+that binds it to the device boot's session.
 
 `EmulatorProcess` runs `python -m station.cli device-emulator ...` as a separate process, reads
 its ready line, drives the lockstep protocol (sim_device/runner.py) and always ends the process.
@@ -64,6 +66,17 @@ class DeviceClient:
         self.link.send(data)
         self.sent += 1
 
+    def connect(self, timeout: float = 5.0) -> Identity:
+        """The session handshake on the wall clock (a device running in real time): Hello,
+        again every 0.5 s until the Identity answering it arrives."""
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                return self.identity(self.hello(), timeout=0.5)
+            except AssertionError:
+                if time.monotonic() > deadline:
+                    raise
+
     def hello(self) -> int:
         self._nonce = secrets.randbits(32) or 1
         self.send(Hello(nonce=self._nonce))
@@ -115,11 +128,14 @@ class DeviceClient:
         return [f for f in self.frames if isinstance(f.message, Telemetry)]
 
     def identity(self, nonce: int, timeout: float = 5.0) -> Identity:
+        """The Identity answering Hello(nonce); the client then speaks that boot's session, as
+        the station does (firmware_protocol/session.py)."""
         frame = self.wait_for(
             lambda f: isinstance(f.message, Identity) and f.message.hello_nonce == nonce,
             timeout,
             "Identity",
         )
+        self.codec.bind(frame.message.boot_id)
         return frame.message
 
 

@@ -3,6 +3,7 @@
 Every golden vector is decoded by the C decoder and printed field by field; OK frames must also
 re-encode to the same bytes. A corpus of 100k random and mutated frames is decoded by C (built with
 ASan/UBSan where they run) and by Python, and both must give the same verdict for every frame.
+Each is built for this machine and again as 32-bit code (-m32), as the ESP32 will build it.
 """
 
 from __future__ import annotations
@@ -26,10 +27,22 @@ KEY_HEX = VECTORS["test_key_hex"]
 CORPUS_FRAMES = 100_000
 
 
-@pytest.fixture(scope="module")
-def harness(tmp_path_factory):
-    out = tmp_path_factory.mktemp("c_codec")
-    return c_harness.compile_program(c_harness.harness_source(), out, "harness", sanitize=True)
+def _arch(name: str) -> tuple[str, ...]:
+    """The target flags of a build: the machine's own, or 32-bit as the ESP32 is."""
+    if name == "native":
+        return ()
+    if not c_harness.builds_and_runs(*c_harness.M32):
+        pytest.skip("cc cannot build 32-bit programs here (apt-get install gcc-multilib)")
+    return c_harness.M32
+
+
+@pytest.fixture(scope="module", params=["native", "m32"])
+def harness(request, tmp_path_factory):
+    arch = _arch(request.param)
+    out = tmp_path_factory.mktemp(f"c_codec_{request.param}")
+    return c_harness.compile_program(
+        c_harness.harness_source(), out, "harness", sanitize=True, arch=arch
+    )
 
 
 def _run_text(harness, tmp_path, lines: list[str]) -> list[str]:
@@ -45,7 +58,9 @@ def _run_text(harness, tmp_path, lines: list[str]) -> list[str]:
 def test_c_decoder_matches_every_golden_vector(harness, tmp_path):
     lines, expected = [], []
     for vector in VECTORS["vectors"]:
-        lines.append(f"V {int(vector['receiver_has_key'])}")
+        bound = vector.get("receiver_bound", True)
+        boot = VECTORS["receiver_boot_id"] if bound else "-"
+        lines.append(f"V {int(vector['receiver_has_key'])} {boot}")
         for frame in vector["frames"]:
             lines.append(f"F {frame['hex']}")
             expected.append(f"{vector['name']}: {c_harness.format_expected(frame)}")
@@ -85,7 +100,9 @@ def test_c_header_constants_match_python(tmp_path):
 
 def _python_verdicts(corpus: list[bytes]) -> bytes:
     receiver, peers = VECTORS["receiver_id"], VECTORS["receiver_max_peers"]
-    keyed = Codec(receiver, bytes.fromhex(KEY_HEX), max_peers=peers)
+    keyed = Codec(
+        receiver, bytes.fromhex(KEY_HEX), max_peers=peers, boot_id=VECTORS["receiver_boot_id"]
+    )
     open_ = Codec(receiver, max_peers=peers)
     verdicts = bytearray()
     for frame in corpus:
@@ -122,12 +139,14 @@ def test_c_decoder_survives_and_agrees_with_python_on_a_fuzz_corpus(harness, tmp
     assert {Reject.REFLECTED.value, Reject.TOO_MANY_SENDERS.value} <= seen  # the sender checks
 
 
-def test_the_firmware_example_in_firmware_md_builds_and_follows_the_rules(tmp_path):
+@pytest.mark.parametrize("target", ["native", "m32"])
+def test_the_firmware_example_in_firmware_md_builds_and_follows_the_rules(tmp_path, target):
     example = tmp_path / "device_example.c"
     example.write_text(c_harness.firmware_example())
     exe = c_harness.compile_program(
-        c_harness.SCENARIO, tmp_path, "scenario", sanitize=True, extra=(example,)
-    )
+        c_harness.SCENARIO, tmp_path, "scenario", sanitize=True, extra=(example,),
+        arch=_arch(target),
+    )  # fmt: skip
     result = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr
     assert result.stdout.splitlines() == c_harness.SCENARIO_EXPECTED

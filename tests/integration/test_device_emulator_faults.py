@@ -6,6 +6,7 @@ from firmware_protocol.keys import load_key
 from firmware_protocol.messages import Ack, Arm, Heartbeat, Reject, Release, Setpoint, Telemetry
 from station.mocap.adapter import MocapInput
 from station.mocap.datagram import MocapStream
+from tests.integration.device_checks import connect
 from tests.integration.device_client import DeviceClient
 from tests.integration.emulator_fixtures import emulator, fly, key_file
 
@@ -31,6 +32,7 @@ def test_a_faults_file_delays_duplicates_and_drops(emulator, key_file, tmp_path)
         assert emu.ready["wind"] == "headwind-0.5"
         client = DeviceClient(f"udp://127.0.0.1:0?peer=127.0.0.1:{emu.port}", load_key(key_file))
         with client:
+            connect(emu, client, step_ms=45)  # 20 ms up, 20 ms down
             client.send(Heartbeat())
             sequence = client.send(Arm())
             emu.step(client, 35)  # 20 ms up + 20 ms down: not back yet
@@ -59,6 +61,7 @@ def test_bursty_loss_loses_frames_both_ways(emulator, key_file):
     )  # fmt: skip
     client = DeviceClient(f"udp://127.0.0.1:0?peer=127.0.0.1:{emu.port}", load_key(key_file))
     with client:
+        connect(emu, client, step_ms=5)
         fly(emu, client, 2.0, None)
         client.poll(0.2)
         received = len(client.telemetry())

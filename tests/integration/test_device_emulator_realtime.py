@@ -35,6 +35,7 @@ def test_realtime_flight_with_mocap_and_a_clean_sigterm(emulator, key_file):
         )  # fmt: skip
         client = DeviceClient(f"udp://127.0.0.1:0?peer=127.0.0.1:{emu.port}", load_key(key_file))
         with client:
+            client.connect()
             client.send(Heartbeat())
             client.answer_to(client.send(Arm()))
             client.answer_to(client.send(Release()))
@@ -80,6 +81,7 @@ def test_without_a_mode_flag_it_runs_on_the_wall_clock_with_stdin_closed(key_fil
         assert ready.get("mode") == "realtime", ready
         peer = f"udp://127.0.0.1:0?peer=127.0.0.1:{ready['udp_port']}"
         with DeviceClient(peer, load_key(key_file)) as client:
+            client.connect()
             client.send(Heartbeat())
             # Telemetry flows on the wall clock: nobody steps the time.
             client.wait_for(lambda f: isinstance(f.message, Telemetry), 5.0, "telemetry")

@@ -26,6 +26,7 @@ from tests.integration.device_checks import (
     check_forged_replayed_and_corrupted_frames_are_counted,
     check_reboot_is_visible,
     command,
+    connect,
     latest_telemetry,
 )
 from tests.integration.device_client import DeviceClient
@@ -34,14 +35,16 @@ from tests.integration.emulator_fixtures import emulator, fly, key_file, truth_l
 __all__ = ["emulator", "key_file", "truth_link"]  # fixtures used by name
 
 
-def _start(emulator, key_file, *extra: str):
+def _start(emulator, key_file, *extra: str, handshake: bool = True):
     emu = emulator("--listen", "udp://127.0.0.1:0", "--key", str(key_file), "--lockstep", *extra)
     client = DeviceClient(f"udp://127.0.0.1:0?peer=127.0.0.1:{emu.port}", load_key(key_file))
+    if handshake:
+        connect(emu, client)
     return emu, client
 
 
 def test_hello_identity_and_arming_refused_without_heartbeat(emulator, key_file):
-    emu, client = _start(emulator, key_file, "--device-id", "7")
+    emu, client = _start(emulator, key_file, "--device-id", "7", handshake=False)
     with client:
         nonce = client.hello()
         emu.step(client, 0)

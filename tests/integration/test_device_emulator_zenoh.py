@@ -67,6 +67,25 @@ def _station_uri(port: int, base: str) -> str:
     return f"zenoh://tcp/127.0.0.1:{port}?key={base}&role=station"
 
 
+def _handshake(emu, client: DeviceClient) -> None:
+    """Hello with no device time passing until the Identity answering it comes back (a Zenoh
+    publisher drops what it puts before the far end's subscriber is known); the client then
+    speaks that boot's session."""
+    deadline = time.monotonic() + 10.0
+    while True:
+        nonce = client.hello()
+        emu.step(client, 0)
+        answers = [
+            f.message
+            for f in client.poll(timeout=0.2)
+            if isinstance(f.message, Identity) and f.message.hello_nonce == nonce
+        ]
+        if answers:
+            client.codec.bind(answers[0].boot_id)
+            return
+        assert time.monotonic() < deadline, "no Identity over Zenoh"
+
+
 @contextmanager
 def _connected_device(emulator, key_file, *extra: str) -> Iterator[tuple[Any, DeviceClient, str]]:
     """The emulator (no mocap) and a client whose routes both ways are up; yields (emu, client,
@@ -77,16 +96,7 @@ def _connected_device(emulator, key_file, *extra: str) -> Iterator[tuple[Any, De
     uri = _station_uri(port, base)
     with DeviceClient(uri, load_key(key_file)) as client:
         assert client.link.wait_matched(10.0)
-        deadline = time.monotonic() + 10.0
-        while True:
-            nonce = client.hello()
-            emu.step(client, 0)
-            if any(
-                isinstance(f.message, Identity) and f.message.hello_nonce == nonce
-                for f in client.poll(timeout=0.2)
-            ):
-                break
-            assert time.monotonic() < deadline, "no Identity over Zenoh"
+        _handshake(emu, client)
         assert emu.last["uptime_us"] == 0  # the handshake took no device time
         yield emu, client, uri
 
@@ -107,6 +117,7 @@ def test_the_firmware_over_zenoh_arms_flies_and_times_out(emulator, key_file):
             assert time.monotonic() < deadline, "no mocap frame over Zenoh"
             emu.step(client, 20)
         mocap.poll()
+        _handshake(emu, client)
         sequence = client.send(Arm())
         emu.step(client, 0)
         assert client.answer_to(sequence).reason is NackReason.NO_HEARTBEAT

@@ -14,6 +14,7 @@ from firmware_protocol.messages import Abort, Arm, Setpoint
 from tests.integration.conftest import free_tcp_port
 
 KEY = bytes(range(32))
+BOOT = 7  # the device boot whose session both ends speak
 SETPOINT = Setpoint(thrust_gf=12.5, delta_x_mm=-3.0, delta_y_mm=4.0, valid_for_ms=250)
 
 
@@ -41,10 +42,10 @@ def test_a_child_process_echoes_setpoints_as_frames(echo_child):
 
 
 def test_bad_datagrams_are_counted_by_reason_and_never_delivered():
-    device_codec = Codec(9, key=KEY)
+    device_codec = Codec(9, key=KEY, boot_id=BOOT)
     with open_link("udp://127.0.0.1:0", codec=device_codec) as device:
         port = device.local_address[1]
-        signed, unsigned = Codec(1, key=KEY), Codec(1)
+        signed, unsigned = Codec(1, key=KEY, boot_id=BOOT), Codec(1)
         good = signed.encode(SETPOINT, timestamp_us=10)
         corrupt = bytearray(signed.encode(SETPOINT, timestamp_us=20))
         corrupt[-20] ^= 0xFF
@@ -98,7 +99,7 @@ def test_reordered_frames_are_refused_as_replays_and_seen_as_reordered():
 def test_signed_frames_over_zenoh_between_two_sessions():
     key = f"codec{uuid.uuid4().hex[:8]}/1"
     port = free_tcp_port()
-    station_codec, device_codec = Codec(1, key=KEY), Codec(7, key=KEY)
+    station_codec, device_codec = Codec(1, key=KEY, boot_id=BOOT), Codec(7, key=KEY, boot_id=BOOT)
     with (
         open_link(
             f"zenoh://?key={key}&listen=tcp/127.0.0.1:{port}", codec=station_codec
@@ -123,9 +124,9 @@ def test_an_oversized_datagram_is_refused_as_too_long_not_truncated_into_a_frame
     begins with a valid frame must still be refused (TOO_LONG), never accepted as that frame."""
     from firmware_protocol.codec import MAX_FRAME_BYTES
 
-    with open_link("udp://127.0.0.1:0", codec=Codec(9, key=KEY)) as device:
+    with open_link("udp://127.0.0.1:0", codec=Codec(9, key=KEY, boot_id=BOOT)) as device:
         port = device.local_address[1]
-        sender = Codec(1, key=KEY)
+        sender = Codec(1, key=KEY, boot_id=BOOT)
         good = sender.encode(SETPOINT, timestamp_us=10)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
             for size in (MAX_FRAME_BYTES + 1, 4000):

@@ -20,6 +20,7 @@ from firmware_protocol.messages import Abort, Arm, Setpoint
 from tests.integration.conftest import echo_and_quit, free_tcp_port
 
 KEY = bytes(range(32))
+BOOT = 7  # the device boot whose session both ends speak
 SETPOINT = Setpoint(thrust_gf=12.5, delta_x_mm=-3.0, delta_y_mm=4.0, valid_for_ms=250)
 
 
@@ -79,9 +80,11 @@ def test_two_processes_echo_signed_setpoints_as_frames(echo_child):
 
 
 def test_rejections_are_counted_by_reason_and_the_reply_goes_to_the_last_valid_sender():
-    with open_link("udp://127.0.0.1:0?receiver=caller", codec=Codec(9, key=KEY)) as device:
+    with open_link(
+        "udp://127.0.0.1:0?receiver=caller", codec=Codec(9, key=KEY, boot_id=BOOT)
+    ) as device:
         port = device.local_address[1]
-        signed, unsigned = Codec(1, key=KEY), Codec(1)
+        signed, unsigned = Codec(1, key=KEY, boot_id=BOOT), Codec(1)
         good = signed.encode(SETPOINT, timestamp_us=10)
         corrupt = bytearray(signed.encode(SETPOINT, timestamp_us=20))
         corrupt[-20] ^= 0xFF

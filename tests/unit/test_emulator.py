@@ -35,8 +35,14 @@ def _emulator(seed: int, faults: FaultConfig | None = None) -> Emulator:
     )
 
 
+def _station(emulator: Emulator) -> Codec:
+    """A station codec in the session of the emulator's boot (the handshake is tested with
+    sockets in tests/integration)."""
+    return Codec(0, KEY, boot_id=emulator.firmware.boot_id)
+
+
 def _fly(emulator: Emulator, seconds: float) -> np.ndarray:
-    station = Codec(0, KEY)
+    station = _station(emulator)
     t_us = 0
 
     def send(message) -> None:
@@ -80,7 +86,7 @@ def test_a_scheduled_reboot_restarts_the_firmware_mid_flight():
 
 def test_uplink_latency_runs_on_emulator_time():
     emulator = _emulator(5, FaultConfig(uplink=LinkFaults(latency_ms=40.0)))
-    station = Codec(0, KEY)
+    station = _station(emulator)
     emulator.receive(station.encode(Heartbeat(), timestamp_us=1), 0)
     emulator.receive(station.encode(Arm(), timestamp_us=2), 0)
     emulator.advance_to(39_000)

@@ -30,6 +30,7 @@ from firmware_protocol.timing import TELEMETRY_PERIOD_MS
 from sim_device.firmware import Firmware, FirmwareConfig
 
 KEY = bytes(range(32))
+BOOT = 0x5EED1234  # the device boot whose session these codecs speak
 MS = 1000
 
 
@@ -58,8 +59,9 @@ class Station:
 
     def __init__(self, firmware: Firmware, key: bytes | None = KEY) -> None:
         self.firmware = firmware
-        self.codec = Codec(0, key)
-        self.device = Codec(99, key)  # decodes what the firmware sends
+        # In the session of the firmware's boot (the handshake is tested over sockets).
+        self.codec = Codec(0, key, boot_id=firmware.boot_id)
+        self.device = Codec(99, key, boot_id=firmware.boot_id)  # decodes what the firmware sends
         self.t_us = 1_000_000
 
     def send(self, message, now_us: int) -> list:
@@ -217,7 +219,8 @@ def test_refused_frames_are_counted_by_reason_in_telemetry(rig):
     good = station.codec.encode(Heartbeat(), timestamp_us=5)
     assert firmware.receive(good, 0) == []
     firmware.receive(good, 0)  # replayed
-    firmware.receive(Codec(0, bytes(32)).encode(Arm(), timestamp_us=6), 0)  # wrong key
+    wrong_key = Codec(0, bytes(32), boot_id=firmware.boot_id)
+    firmware.receive(wrong_key.encode(Arm(), timestamp_us=6), 0)  # another vehicle's key
     firmware.receive(Codec(0).encode(Arm(), timestamp_us=7), 0)  # unsigned
     corrupted = bytearray(station.codec.encode(Arm(), timestamp_us=8))
     corrupted[20] ^= 0xFF
@@ -274,7 +277,7 @@ def test_periodic_output_heartbeat_10hz_telemetry_50hz(rig):
 
 def test_unsigned_firmware_refuses_signed_frames():
     firmware = Firmware(FirmwareConfig(), FakeHardware(), key=None, boot_id=1)
-    signed = encode_frame(Arm(), sender_id=0, sequence=1, timestamp_us=1, key=KEY)
+    signed = encode_frame(Arm(), sender_id=0, sequence=1, timestamp_us=1, key=KEY, boot_id=BOOT)
     firmware.receive(signed, 0)
     assert firmware.telemetry(0).rejected(Reject.BAD_TAG) == 1
 
@@ -289,6 +292,26 @@ def test_ages_saturate_at_unknown_after_65_535_s(rig):
 def test_a_full_sender_table_refuses_new_senders_as_the_esp32_does(rig):
     firmware, _, _ = rig
     for sender_id in range(10, 10 + DEVICE_MAX_PEERS + 1):
-        codec = Codec(sender_id, KEY)
+        codec = Codec(sender_id, KEY, boot_id=firmware.boot_id)
         firmware.receive(codec.encode(Heartbeat(), timestamp_us=1_000), 0)
     assert firmware.telemetry(0).rejected(Reject.TOO_MANY_SENDERS) == 1
+
+
+def test_a_session_recorded_before_a_reboot_moves_nothing_after_it():
+    """A firmware built on the C API starts each boot with an empty sender table; what binds a
+    command to the boot is the session key (firmware_protocol/session.py), not the table."""
+    before = Firmware(FirmwareConfig(), FakeHardware(), key=KEY, boot_id=1111)
+    station = Station(before)
+    recorded = []
+    for message in (Heartbeat(), Arm(), Release()):
+        station.t_us += 1
+        recorded.append(station.codec.encode(message, timestamp_us=station.t_us))
+        before.receive(recorded[-1], 0)
+    assert before.state is DeviceState.RELEASED
+    hardware = FakeHardware()
+    after = Firmware(FirmwareConfig(), hardware, key=KEY, boot_id=2222)  # rebooted
+    for frame in recorded:
+        assert after.receive(frame, 0) == []
+    assert after.state is DeviceState.DISARMED and not hardware.released
+    assert after.telemetry(0).rejected(Reject.BAD_TAG) == 3
+    assert set(hardware.commands) == {(0.0, 0.0, 0.0)}  # the propeller never turned

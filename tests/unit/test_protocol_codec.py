@@ -18,6 +18,7 @@ from firmware_protocol.codec import (
     encode_frame,
     station_first_sequence,
 )
+from firmware_protocol.fastpath import Signer
 from firmware_protocol.messages import (
     Arm,
     DeviceState,
@@ -29,8 +30,10 @@ from firmware_protocol.messages import (
     Setpoint,
     Telemetry,
 )
+from firmware_protocol.session import session_key
 
 KEY = bytes(range(32))
+BOOT = 0x5EED1234  # the device boot whose session these codecs speak
 OTHER_KEY = bytes(range(1, 33))
 SETPOINT = Setpoint(thrust_gf=10.0, delta_x_mm=1.5, delta_y_mm=-2.0, valid_for_ms=250)
 
@@ -51,7 +54,7 @@ def _reseal(frame: bytes, *, seed: int = schema.CRC_SEED) -> bytes:
 
 def test_round_trip_unsigned_and_signed():
     for key in (None, KEY):
-        tx, rx = Codec(1, key), Codec(2, key)
+        tx, rx = Codec(1, key, boot_id=BOOT), Codec(2, key, boot_id=BOOT)
         frame = rx.decode(tx.encode(SETPOINT, timestamp_us=123))
         assert frame.message == SETPOINT
         assert frame.header.sender_id == 1
@@ -61,7 +64,7 @@ def test_round_trip_unsigned_and_signed():
 
 def test_sizes_are_stated_and_enforced():
     assert len(encode_frame(Arm(), sender_id=1, sequence=0, timestamp_us=0)) == 23
-    signed = encode_frame(SETPOINT, sender_id=1, sequence=0, timestamp_us=0, key=KEY)
+    signed = encode_frame(SETPOINT, sender_id=1, sequence=0, timestamp_us=0, key=KEY, boot_id=BOOT)
     assert len(signed) == 19 + 14 + 4 + 16
     assert MAX_FRAME_BYTES == 19 + 128 + 4 + 16
     assert _reason(b"RG\x01") is Reject.TOO_SHORT
@@ -71,7 +74,7 @@ def test_sizes_are_stated_and_enforced():
 def test_header_checks():
     frame = encode_frame(Arm(), sender_id=1, sequence=0, timestamp_us=0)
     assert _reason(b"XX" + frame[2:]) is Reject.BAD_MAGIC
-    assert _reason(frame[:2] + b"\x02" + frame[3:]) is Reject.BAD_VERSION
+    assert _reason(frame[:2] + b"\x01" + frame[3:]) is Reject.BAD_VERSION  # before sessions
     assert _reason(frame[:3] + b"\x80" + frame[4:]) is Reject.BAD_FLAGS
     assert _reason(frame + b"\x00") is Reject.LENGTH_MISMATCH
     assert _reason(frame[:-1] + bytes([frame[-1] ^ 1])) is Reject.CRC_MISMATCH
@@ -92,18 +95,21 @@ def test_peer_with_other_definitions_fails_the_crc():
 
 
 def test_signing():
-    signed = Codec(1, KEY).encode(SETPOINT, timestamp_us=1)
+    signed = Codec(1, KEY, boot_id=BOOT).encode(SETPOINT, timestamp_us=1)
     unsigned = Codec(1).encode(SETPOINT, timestamp_us=1)
-    assert _reason(unsigned, Codec(2, KEY)) is Reject.UNSIGNED
-    assert _reason(signed, Codec(2, OTHER_KEY)) is Reject.BAD_TAG
-    assert _reason(signed[:-1] + bytes([signed[-1] ^ 1]), Codec(2, KEY)) is Reject.BAD_TAG
+    assert _reason(unsigned, Codec(2, KEY, boot_id=BOOT)) is Reject.UNSIGNED
+    assert _reason(signed, Codec(2, OTHER_KEY, boot_id=BOOT)) is Reject.BAD_TAG
+    assert (
+        _reason(signed[:-1] + bytes([signed[-1] ^ 1]), Codec(2, KEY, boot_id=BOOT))
+        is Reject.BAD_TAG
+    )
     assert _reason(signed, Codec(2)) is Reject.BAD_TAG  # signed, but nothing to check it with
     # a forged payload with a correct CRC still fails the tag
     forged = bytearray(signed)
     forged[19] ^= 0x40
     body = bytes(forged[: 19 + 14])
     forged[33:37] = struct.pack("<I", zlib.crc32(body, schema.CRC_SEED))
-    assert _reason(bytes(forged), Codec(2, KEY)) is Reject.BAD_TAG
+    assert _reason(bytes(forged), Codec(2, KEY, boot_id=BOOT)) is Reject.BAD_TAG
 
 
 def test_bad_payload_values_are_refused():
@@ -136,11 +142,11 @@ def test_replay_window():
 
 
 def test_a_frame_with_our_own_sender_id_is_refused_as_reflected():
-    station = Codec(1, KEY)
+    station = Codec(1, KEY, boot_id=BOOT)
     echoed = station.encode(Arm(), timestamp_us=10)  # authentic: signed with the link's key
     assert _reason(echoed, station) is Reject.REFLECTED
     assert station.last_accepted(1) is None  # no replay state was taken from it
-    assert Codec(2, KEY).decode(echoed).header.sender_id == 1  # the peer accepts it
+    assert Codec(2, KEY, boot_id=BOOT).decode(echoed).header.sender_id == 1  # the peer accepts it
 
 
 def test_a_full_sender_table_refuses_new_senders_and_forgets_none():
@@ -168,10 +174,12 @@ def test_sequence_wraps_at_32_bits():
 
 
 def test_rebooted_device_is_accepted_when_its_identity_answers_our_hello():
-    station, device = Codec(1, KEY), Codec(20, KEY)
-    for t in range(3):
-        station.decode(device.encode(Telemetry(**_telemetry()), timestamp_us=1000 + t))
-    rebooted = Codec(20, KEY)
+    station, device = Codec(1, KEY, boot_id=BOOT), Codec(20, KEY, boot_id=BOOT)
+    old_telemetry = [device.encode(Telemetry(**_telemetry()), timestamp_us=1000 + t)
+                     for t in range(3)]  # fmt: skip
+    for frame in old_telemetry[:2]:
+        station.decode(frame)
+    rebooted = Codec(20, KEY, boot_id=77)  # sequence from 0, a new boot id: a new session
 
     def identity(nonce: int) -> bytes:
         message = Identity(device_id=5, firmware_version=1, protocol_version=1, capabilities=0,
@@ -185,7 +193,12 @@ def test_rebooted_device_is_accepted_when_its_identity_answers_our_hello():
         station.decode(identity(0xABCD))
     assert station.accept_reboot(fresh.value, hello_nonce=0xABCD).message.boot_id == 77
     after = rebooted.encode(Telemetry(**_telemetry()), timestamp_us=4)
+    assert _reason(after, station) is Reject.BAD_TAG  # the new boot's session: not bound yet
+    station.bind(77)
     assert station.decode(after).header.sequence == 2  # the window restarted from the Identity
+    # What the device sent during its previous boot no longer verifies, fresh sequence or not.
+    station.reset_peer(20)
+    assert _reason(old_telemetry[2], station) is Reject.BAD_TAG
     station.reset_peer(20)
     assert station.last_accepted(20) is None
 
@@ -225,3 +238,32 @@ def _telemetry(**changes):
     )  # fmt: skip
     values.update(changes)
     return values
+
+
+def test_a_session_key_is_the_same_from_the_key_and_from_its_pads():
+    assert session_key(KEY, BOOT) == Signer(KEY).session_key(BOOT)
+    assert session_key(KEY, BOOT) != session_key(KEY, BOOT + 1) != session_key(OTHER_KEY, BOOT)
+
+
+def test_without_a_session_only_hello_and_identity_go_either_way():
+    station, device = Codec(1, KEY), Codec(20, KEY, boot_id=BOOT)
+    before = station.next_sequence
+    with pytest.raises(EncodeError, match="no session yet"):
+        station.encode(Arm(), timestamp_us=1)
+    assert station.next_sequence == before  # the refused frame used up no sequence number
+    assert device.decode(station.encode(Hello(nonce=3), timestamp_us=2)).message == Hello(3)
+    telemetry = device.encode(Telemetry(**_telemetry()), timestamp_us=3)
+    with pytest.raises(DecodeError, match="no session yet") as refused:
+        station.decode(telemetry)
+    assert refused.value.reason is Reject.BAD_TAG
+    station.bind(BOOT)
+    assert isinstance(station.decode(telemetry).message, Telemetry)
+    assert device.decode(station.encode(Arm(), timestamp_us=4)).message == Arm()
+
+
+def test_a_frame_recorded_before_a_reboot_fails_after_it_whatever_its_sequence():
+    station = Codec(1, KEY, boot_id=BOOT)
+    recorded = station.encode(Arm(), timestamp_us=10)
+    rebooted = Codec(20, KEY, boot_id=BOOT + 1)  # an empty replay table, a new boot id
+    assert _reason(recorded, rebooted) is Reject.BAD_TAG
+    assert Codec(20, KEY, boot_id=BOOT).decode(recorded).message == Arm()  # its own boot: fine

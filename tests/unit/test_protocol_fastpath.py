@@ -17,13 +17,26 @@ from pathlib import Path
 import pytest
 
 from firmware_protocol import codec as codec_module
+from firmware_protocol import schema
 from firmware_protocol.codec import DecodeError, EncodeError, Frame
 from firmware_protocol.messages import MESSAGES, Setpoint
+from firmware_protocol.session import session_key
 from firmware_protocol.wire import F32_MAX
 
 VECTORS = json.loads((Path(codec_module.__file__).with_name("golden_vectors.json")).read_text())
 KEY = bytes.fromhex(VECTORS["test_key_hex"])
+BOOT = 0x5EED1234  # the device boot whose session these codecs speak
 SIGNER = codec_module._Signer(KEY)
+SESSION_SIGNER = codec_module._Signer(session_key(KEY, BOOT))
+
+
+def signer_for(data: bytes) -> codec_module._Signer:
+    """The signer that verifies this frame in the session of BOOT: the vehicle key's for Hello
+    and Identity, the session key's for the rest (firmware_protocol/session.py)."""
+    free = len(data) > 4 and data[4] in codec_module._SESSION_FREE_IDS
+    return SIGNER if free else SESSION_SIGNER
+
+
 # Rounds to F32_MAX as a float32, so struct packs it, yet it is out of range: refused.
 ABOVE_F32_MAX = math.nextafter(F32_MAX, math.inf)
 
@@ -43,15 +56,17 @@ def _golden_frames() -> list[bytes]:
 def test_every_message_has_a_decoder_and_every_message_without_arrays_an_encoder():
     for spec in MESSAGES.values():
         for flags in (0, 1):
-            assert bytes([0x52, 0x47, 1, flags, spec.msg_id]) in codec_module._FAST_DECODE
+            prefix = bytes([0x52, 0x47, schema.PROTOCOL_VERSION, flags, spec.msg_id])
+            assert prefix in codec_module._FAST_DECODE
             has_arrays = any(f.count != 1 for f in spec.fields)
             assert ((spec.cls, bool(flags)) in codec_module._FAST_ENCODE) is not has_arrays
 
 
-@pytest.mark.parametrize("signer", [SIGNER, None], ids=["key", "no-key"])
-def test_golden_frames_decode_the_same_on_both_paths_and_valid_ones_take_the_fast_one(signer):
+@pytest.mark.parametrize("keyed", [True, False], ids=["key", "no-key"])
+def test_golden_frames_decode_the_same_on_both_paths_and_valid_ones_take_the_fast_one(keyed):
     taken = 0
     for data in _golden_frames():
+        signer = signer_for(data) if keyed else None
         general = _outcome(codec_module._decode_checked, data, signer)
         assert _outcome(codec_module._decode, data, signer) == general
         fast = codec_module._FAST_DECODE.get(data[:5])
@@ -138,18 +153,21 @@ def _mutated_frames(rng: random.Random, count: int):
 
 def test_mutated_frames_get_the_same_verdict_on_both_paths():
     for data in _mutated_frames(random.Random(11), 20000):
-        for signer in (SIGNER, None):
+        for signer in (signer_for(data), None):
             general = _outcome(codec_module._decode_checked, data, signer)
             assert _outcome(codec_module._decode, data, signer) == general
 
 
 def test_a_codec_encodes_and_decodes_a_signed_setpoint_through_the_fast_path():
-    station, device = codec_module.Codec(1, key=KEY), codec_module.Codec(2, key=KEY)
+    station, device = (
+        codec_module.Codec(1, key=KEY, boot_id=BOOT),
+        codec_module.Codec(2, key=KEY, boot_id=BOOT),
+    )
     setpoint = Setpoint(thrust_gf=12.5, delta_x_mm=-3.25, delta_y_mm=4.5, valid_for_ms=250)
     data = station.encode(setpoint, timestamp_us=99)
-    assert data == codec_module._encode_any(setpoint, 1, 0, 99, SIGNER)
+    assert data == codec_module._encode_any(setpoint, 1, 0, 99, SESSION_SIGNER)
     frame = device.decode(data)
-    assert frame == codec_module._decode_checked(data, SIGNER)
+    assert frame == codec_module._decode_checked(data, SESSION_SIGNER)
     assert frame.message == setpoint and frame.header.sequence == 0
 
 
@@ -157,7 +175,7 @@ def _replay_stream(rng: random.Random) -> list[bytes]:
     """Signed frames from four senders (one of them the decoder's own id) in a shuffled order,
     with repeats, and timestamps that now and then go backwards."""
     encoders = [
-        codec_module.Codec(sender, key=KEY, first_sequence=rng.choice([0, 2**32 - 5]))
+        codec_module.Codec(sender, key=KEY, first_sequence=rng.choice([0, 2**32 - 5]), boot_id=BOOT)
         for sender in (1, 2, 3, 9)
     ]
     order = []
@@ -175,7 +193,9 @@ def _replay_stream(rng: random.Random) -> list[bytes]:
 @pytest.mark.parametrize("max_peers", [None, 2])
 def test_the_replay_checking_fast_decoder_gives_the_general_paths_verdicts_and_state(max_peers):
     rng = random.Random(max_peers or 5)
-    fast, general = (codec_module.Codec(9, key=KEY, max_peers=max_peers) for _ in range(2))
+    fast, general = (
+        codec_module.Codec(9, key=KEY, max_peers=max_peers, boot_id=BOOT) for _ in range(2)
+    )
     accepted = taken = 0
     for data in _replay_stream(rng):
         expected = _outcome(general._decode_any, data)
@@ -194,7 +214,7 @@ def test_the_replay_checking_fast_decoder_gives_the_general_paths_verdicts_and_s
 
 
 def test_encoders_on_several_threads_never_share_a_sequence_and_the_counter_wraps():
-    codec = codec_module.Codec(1, key=KEY, first_sequence=2**32 - 3000)
+    codec = codec_module.Codec(1, key=KEY, first_sequence=2**32 - 3000, boot_id=BOOT)
     setpoint = Setpoint(thrust_gf=1.0, delta_x_mm=0.0, delta_y_mm=0.0, valid_for_ms=5)
     frames: list[list[bytes]] = [[] for _ in range(4)]
 
@@ -207,7 +227,11 @@ def test_encoders_on_several_threads_never_share_a_sequence_and_the_counter_wrap
         thread.start()
     for thread in threads:
         thread.join()
-    sequences = [codec_module.decode_frame(f, key=KEY).header.sequence for o in frames for f in o]
+    sequences = [
+        codec_module.decode_frame(f, key=KEY, boot_id=BOOT).header.sequence
+        for o in frames
+        for f in o
+    ]
     expected = {(2**32 - 3000 + i) % 2**32 for i in range(6000)}
     assert len(sequences) == 6000 and set(sequences) == expected
     assert codec.next_sequence == 3000

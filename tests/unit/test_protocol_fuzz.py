@@ -23,6 +23,7 @@ from firmware_protocol.messages import MESSAGES
 from firmware_protocol.wire import MessageSpec, WireField, check_fields
 
 KEY = bytes(range(100, 132))
+BOOT = 0x5EED1234  # the device boot whose session these codecs speak
 FAST = settings(max_examples=150, deadline=None)
 
 
@@ -57,7 +58,9 @@ headers = st.fixed_dictionaries(
 @given(message=messages, header=headers, signed=st.booleans())
 def test_every_message_round_trips(message, header, signed):
     key = KEY if signed else None
-    frame = decode_frame(encode_frame(message, key=key, **header), key=key)
+    frame = decode_frame(
+        encode_frame(message, key=key, boot_id=BOOT, **header), key=key, boot_id=BOOT
+    )
     assert frame.message == message
     assert (frame.header.sender_id, frame.header.sequence, frame.header.timestamp_us) == (
         header["sender_id"],
@@ -79,7 +82,7 @@ def _decode_only_raises_decode_error(codec: Codec, data: bytes) -> None:
 @FAST
 @given(data=st.binary(max_size=300), signed=st.booleans())
 def test_random_bytes_only_raise_decode_error(data, signed):
-    _decode_only_raises_decode_error(Codec(9, KEY if signed else None), data)
+    _decode_only_raises_decode_error(Codec(9, KEY if signed else None, boot_id=BOOT), data)
 
 
 @FAST
@@ -93,11 +96,11 @@ def test_random_bytes_only_raise_decode_error(data, signed):
 )
 def test_mutated_frames_only_raise_decode_error(message, header, signed, edits, cut, tail):
     key = KEY if signed else None
-    frame = bytearray(encode_frame(message, key=key, **header))
+    frame = bytearray(encode_frame(message, key=key, boot_id=BOOT, **header))
     for position, value in edits:
         frame[position % len(frame)] = value
     mutated = bytes(frame[: max(cut, len(frame) // 2)]) + tail
-    for codec in (Codec(9, KEY), Codec(9)):
+    for codec in (Codec(9, KEY, boot_id=BOOT), Codec(9)):
         _decode_only_raises_decode_error(codec, mutated)
 
 
@@ -135,7 +138,7 @@ def _outcome(decode, data: bytes, signer) -> object:
 def test_fast_decode_path_agrees_with_the_full_check(message, header, signed, edits):
     """The decoder's shortcut for well-formed headers gives the same frame or the same refusal
     (type, reason, text) as the check of every field in the documented order."""
-    frame = bytearray(encode_frame(message, key=KEY if signed else None, **header))
+    frame = bytearray(encode_frame(message, key=KEY if signed else None, boot_id=BOOT, **header))
     for position, value in edits:
         frame[position % len(frame)] = value
     data = bytes(frame)

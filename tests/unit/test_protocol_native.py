@@ -23,14 +23,18 @@ from firmware_protocol import codec as codec_module
 from firmware_protocol import native
 from firmware_protocol.codec import Codec, Frame
 from firmware_protocol.messages import Setpoint
+from firmware_protocol.session import session_key
 from tests.unit.test_protocol_fastpath import (
+    BOOT,
     KEY,
+    SESSION_SIGNER,
     SIGNER,
     _awkward_message,
     _golden_frames,
     _mutated_frames,
     _outcome,
     _replay_stream,
+    signer_for,
 )
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -46,7 +50,7 @@ def test_the_c_fast_path_is_built_and_used_wherever_it_can_be():
     if CAN_BUILD:
         assert backend == "c", detail
         assert codec_module._NATIVE is not None
-        assert Codec(1, key=KEY)._native is not None
+        assert Codec(1, key=KEY, boot_id=BOOT)._native is not None
     else:
         assert backend == "python" and codec_module._NATIVE is None
         assert any(word in detail for word in ("compiler", "headers", "turned off")), detail
@@ -68,14 +72,19 @@ def _same_types(a: Frame, b: Frame) -> bool:
     )
 
 
-@pytest.mark.parametrize("key", [KEY, None], ids=["key", "no-key"])
-def test_golden_frames_get_the_general_paths_frame_or_none(c_module, key):
-    signer = SIGNER if key is not None else None
-    c_key = c_module.Key(key)
+def _c_keys(c_module) -> dict:
+    """The C key of each signer (the vehicle's and the session's)."""
+    return {SIGNER: c_module.Key(KEY), SESSION_SIGNER: c_module.Key(session_key(KEY, BOOT))}
+
+
+@pytest.mark.parametrize("keyed", [True, False], ids=["key", "no-key"])
+def test_golden_frames_get_the_general_paths_frame_or_none(c_module, keyed):
+    c_keys, unsigned = _c_keys(c_module), c_module.Key(None)
     taken = 0
     for data in _golden_frames():
+        signer = signer_for(data) if keyed else None
         general = _outcome(codec_module._decode_checked, data, signer)
-        result = c_key.decode(data)
+        result = (c_keys[signer] if signer is not None else unsigned).decode(data)
         if result is not None:
             assert isinstance(general, Frame) and _same_types(result, general)
             taken += 1
@@ -99,13 +108,14 @@ def test_random_and_awkward_messages_encode_to_the_general_paths_bytes_or_none(c
 
 
 def test_mutated_frames_are_never_accepted_where_the_general_path_refuses(c_module):
-    keys = [(c_module.Key(KEY), SIGNER), (c_module.Key(None), None)]
+    c_keys = _c_keys(c_module)
     accepted = 0
     for data in _mutated_frames(random.Random(23), 20000):
-        for c_key, signer in keys:
+        signer = signer_for(data)
+        for c_key, check in ((c_keys[signer], signer), (c_module.Key(None), None)):
             result = c_key.decode(data)
             if result is not None:
-                general = _outcome(codec_module._decode_checked, data, signer)
+                general = _outcome(codec_module._decode_checked, data, check)
                 assert isinstance(general, Frame) and _same_types(result, general)
                 accepted += 1
     assert accepted > 20  # the mutations that left a frame intact (cut nothing, say)
@@ -116,9 +126,9 @@ def test_codec_decode_through_c_gives_the_general_paths_verdicts_and_replay_stat
     c_module, max_peers
 ):
     rng = random.Random(max_peers or 3)
-    fast, general = (Codec(9, key=KEY, max_peers=max_peers) for _ in range(2))
+    fast, general = (Codec(9, key=KEY, max_peers=max_peers, boot_id=BOOT) for _ in range(2))
     assert fast._native is not None
-    c_key = c_module.Key(KEY)
+    c_key = c_module.Key(session_key(KEY, BOOT))  # the stream is Setpoints: bound frames
     accepted = checked_in_c = 0
     for data in _replay_stream(rng):
         expected = _outcome(general._decode_any, data)
@@ -134,13 +144,13 @@ def test_codec_decode_through_c_gives_the_general_paths_verdicts_and_replay_stat
 
 
 def test_a_codec_round_trip_goes_through_c_and_matches_the_general_path(c_module):
-    station, device = Codec(1, key=KEY), Codec(2, key=KEY)
+    station, device = Codec(1, key=KEY, boot_id=BOOT), Codec(2, key=KEY, boot_id=BOOT)
     setpoint = Setpoint(thrust_gf=12.5, delta_x_mm=-3.25, delta_y_mm=4.5, valid_for_ms=250)
     data = station.encode(setpoint, timestamp_us=99)
-    assert data == codec_module._encode_any(setpoint, 1, 0, 99, SIGNER)
-    assert data == c_module.Key(KEY).encode(setpoint, 1, 0, 99)
+    assert data == codec_module._encode_any(setpoint, 1, 0, 99, SESSION_SIGNER)
+    assert data == c_module.Key(session_key(KEY, BOOT)).encode(setpoint, 1, 0, 99)
     frame = device.decode(data)
-    assert _same_types(frame, codec_module._decode_checked(data, SIGNER))
+    assert _same_types(frame, codec_module._decode_checked(data, SESSION_SIGNER))
 
 
 def test_the_firmwares_hmac_matches_pythons(c_module):
@@ -176,7 +186,7 @@ CHILD = """
 from firmware_protocol import native
 from firmware_protocol.codec import Codec
 from firmware_protocol.messages import Setpoint
-a, b = Codec(1, key=bytes(32)), Codec(2, key=bytes(32))
+a, b = Codec(1, key=bytes(32), boot_id=7), Codec(2, key=bytes(32), boot_id=7)
 sp = Setpoint(thrust_gf=1.0, delta_x_mm=2.0, delta_y_mm=3.0, valid_for_ms=4)
 assert b.decode(a.encode(sp, timestamp_us=5)).message == sp
 print(native.status()[0])

@@ -24,6 +24,7 @@ def _outcomes(vector: dict) -> list[dict]:
         VECTORS["receiver_id"],
         KEY if vector["receiver_has_key"] else None,
         max_peers=VECTORS["receiver_max_peers"],
+        boot_id=VECTORS["receiver_boot_id"] if vector.get("receiver_bound", True) else None,
     )
     results = []
     for frame in vector["frames"]:
