@@ -75,7 +75,8 @@ RECENT_EVENTS = 12
 class StationConfig:
     device_uri: str
     mocap_uri: str
-    key: bytes | None
+    key: bytes | None = field(repr=False)
+    """The protocol key (kept out of the repr: a config in a message or log never shows it)."""
     truth_uri: str | None = None
     controller: str = "pid"
     log_path: str | None = None

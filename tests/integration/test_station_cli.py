@@ -172,9 +172,11 @@ def test_a_device_uri_on_a_busy_local_port_names_the_peer_form(key_path):
 def test_station_errors_are_worded(tmp_path):
     bad_key = tmp_path / "bad.key"
     bad_key.write_text("not hex\n")
+    bad_key.chmod(0o600)  # private, so what is refused is its content
     common = ["--device", "udp://127.0.0.1:0?peer=127.0.0.1:9", "--mocap", "udp://127.0.0.1:0"]
     result = _rgblimp("station", *common, "--key", str(bad_key), "--no-dashboard")
     assert result.returncode == 2 and "--key" in result.stderr and "Traceback" not in result.stderr
+    assert "non-hex" in result.stderr, result.stderr
 
     good_key = tmp_path / "good.key"
     assert _rgblimp("keygen", str(good_key)).returncode == 0
