@@ -2,7 +2,9 @@
 
 Real time (`run_realtime`): emulator time is the monotonic clock since start. The loop waits on the
 device link until the next event is due, hands each datagram to the emulator at the moment it
-was collected and runs the events on time. `stop()` is polled at least every 50 ms.
+was collected and runs the events on time. `stop()` is polled at least every 50 ms; `InputEnd`
+makes one that notices the end of stdin, so an emulator started with a pipe for its stdin stops
+when the process holding the pipe's other end ends, however it ends (`--exit-with-parent`).
 
 Lockstep (`run_lockstep`): emulator time moves only when the controlling test says so, through a
 line protocol on the process's stdin/stdout (test-only; the firmware protocol is untouched):
@@ -24,6 +26,7 @@ before asking for a step is always processed at the start of that step, never a 
 from __future__ import annotations
 
 import json
+import math
 import os
 import select
 import time
@@ -58,6 +61,34 @@ class DeviceInbox:
         self.collected += 1
         self.emulator.receive(item.data, t_us())
         return True
+
+
+class InputEnd:
+    """Whether the file `fd` (stdin) has reached its end, looked at no more often than every
+    `every_s` seconds (a zero-timeout select, then a read). The kernel closes every descriptor
+    of a process that ends, SIGKILL included, so a parent holding the write end of a child's
+    stdin pipe is gone exactly when the child reads the end; a pipe that ended before the child
+    looked reads as ended too (no race at start, unlike comparing `os.getppid()` with its first
+    value). Whatever else arrives is read and dropped."""
+
+    def __init__(
+        self, fd: int, every_s: float = POLL_S, clock: Callable[[], float] = time.monotonic
+    ):
+        self.fd = fd
+        self.every_s = every_s
+        self._clock = clock
+        self._next_s = -math.inf
+        self.ended = False
+
+    def __call__(self) -> bool:
+        now = self._clock()
+        if self.ended or now < self._next_s:
+            return self.ended
+        self._next_s = now + self.every_s
+        readable, _, _ = select.select([self.fd], [], [], 0)
+        if readable and not os.read(self.fd, 4096):
+            self.ended = True
+        return self.ended
 
 
 def run_realtime(

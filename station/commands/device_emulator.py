@@ -14,6 +14,13 @@ with counters. It runs on the wall clock unless ``--lockstep``; with it the line
 answer the lockstep protocol of sim_device/runner.py, read from stdin.
 SIGINT and SIGTERM stop it cleanly, closing every link. This module is the composition root: it
 may import sim_device and station.params.vehicle.
+
+In real time stdin is otherwise unused, so a parent can hand it the key and its own lifetime:
+``--key -`` reads the key file's text from stdin (firmware_protocol/keys.py: up to the line that
+completes the key, so no key file ever touches the disk) and ``--exit-with-parent`` stops the
+emulator, as SIGTERM would, once stdin reaches its end, which happens when the process holding
+the pipe's other end ends, SIGKILL included (station/simulation/emulated_vehicle.py does both).
+An emulator started by hand, without the flag, runs on whatever its stdin does.
 """
 
 from __future__ import annotations
@@ -21,19 +28,20 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
 import signal
 import sys
 from dataclasses import replace
 from typing import Any
 
 from comms import Link, LinkError, open_link
-from firmware_protocol.keys import KeyFileError, load_key
+from firmware_protocol.keys import KeyFileError, load_key, read_key
 from firmware_protocol.timing import TELEMETRY_PERIOD_MS
 from sim_device.emulator import Emulator, LinkGate
 from sim_device.faults import FaultConfig, LinkFaults, MocapFaults
 from sim_device.firmware import FirmwareConfig
 from sim_device.mocap import MocapEmulatorConfig
-from sim_device.runner import run_lockstep, run_realtime
+from sim_device.runner import InputEnd, run_lockstep, run_realtime
 from sim_device.wind import WindScenarioError
 from sim_device.world import World
 from station.common.errors import UserError
@@ -59,7 +67,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--listen", required=True, metavar="URI", help="device link, e.g. udp://0.0.0.0:47000"
     )
-    p.add_argument("--key", required=True, metavar="FILE", help="the vehicle's protocol key file")
+    p.add_argument(
+        "--key", required=True, metavar="FILE",
+        help="the vehicle's protocol key file; - reads it from stdin (real time only)",
+    )  # fmt: skip
+    p.add_argument(
+        "--exit-with-parent", action="store_true",
+        help="stop when stdin ends: for a parent that holds the other end of a pipe, so the"
+        " emulator never outlives it (real time only)",
+    )  # fmt: skip
     p.add_argument(
         "--vehicle", default="rgblimp-q", help="vehicle name or TOML (default rgblimp-q)"
     )
@@ -159,11 +175,23 @@ def _open(uri: str, what: str, **options: Any) -> Link:
         raise UserError(f"{what}: {exc}") from None
 
 
-def run(args: argparse.Namespace) -> int:
+def _key(args: argparse.Namespace) -> bytes:
+    """The key from --key FILE, or from stdin for --key - (real time only: lockstep's stdin
+    carries its protocol)."""
+    if args.lockstep and args.key == "-":
+        raise UserError(
+            "--key - needs the real-time emulator (--lockstep reads stdin); give a file"
+        )
+    if args.lockstep and args.exit_with_parent:
+        raise UserError("--exit-with-parent: a --lockstep emulator already stops when stdin ends")
     try:
-        key = load_key(args.key)
+        return read_key(sys.stdin) if args.key == "-" else load_key(args.key)
     except KeyFileError as exc:
         raise UserError(f"--key: {exc}") from None
+
+
+def run(args: argparse.Namespace) -> int:
+    key = _key(args)
     params = load_vehicle(args.vehicle)
     arena = load_arena(args.arena)
     faults = fault_config(args)
@@ -225,7 +253,8 @@ def run(args: argparse.Namespace) -> int:
             "vehicle": params.name,
             "wind": faults.wind,
         })  # fmt: skip
-        stop = lambda: bool(stopping)  # noqa: E731
+        parent_gone = InputEnd(sys.stdin.fileno()) if args.exit_with_parent else lambda: False
+        stop = lambda: bool(stopping) or parent_gone()  # noqa: E731
         try:
             if args.lockstep:
                 figures = run_lockstep(emulator, device, stop, sys.stdin, sys.stdout)
@@ -255,4 +284,9 @@ def _bound_uri(link: Link) -> str:
 
 
 def _print(record: dict[str, Any]) -> None:
-    print(json.dumps(record), flush=True)
+    try:
+        print(json.dumps(record), flush=True)
+    except BrokenPipeError:
+        # Nobody reads stdout any more (a parent that died): the record has no reader, and
+        # stdout must not raise again when the interpreter flushes it at exit.
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - stdout for the rest of the process

@@ -1,8 +1,9 @@
 """`rgblimp fly`: fly the emulated blimp through the paper's experiment and say where it went.
 
-By default the flight is REAL-TIME, the product's main job end to end: a temporary key, the device
-emulator (`rgblimp device-emulator --realtime`, a child process on free loopback ports, with its
-mocap and ground-truth streams), the real-time station (station/runtime/loop.py) against it over UDP
+By default the flight is REAL-TIME, the product's main job end to end: a fresh key (in memory,
+handed to the emulator on its stdin), the device emulator (`rgblimp device-emulator --realtime`, a
+child process on free loopback ports, with its mocap and ground-truth streams, that ends when this
+process does, even killed), the real-time station (station/runtime/loop.py) against it over UDP
 and the live dashboard (ui/dashboard.py; its URL is printed). Once the vehicle is READY the
 station arms and releases it (`--manual`: wait for the operator's buttons), flies until |y| ≥ 2 m
 (a safety abort), x ≥ 6 m, the floor or `--duration`, prints the track, keeps the dashboard up for

@@ -1,11 +1,16 @@
 """The emulated blimp as a child process, for `rgblimp fly` and tests: key, ports, start, stop.
 
-`EmulatedVehicle` writes a temporary protocol key, picks free loopback ports for the station's
-mocap and ground-truth receivers, starts `rgblimp device-emulator --realtime` (the same
-executable's `python -m station.cli`, so it works wherever the package is installed) and reads its
-ready line. `stop()` ends it with SIGTERM (then SIGKILL after a deadline) and removes the key.
-The station talks to it only over the link (UDP, or Zenoh with `transport="zenoh"`), exactly as
-to the vehicle; it does not import sim_device.
+`EmulatedVehicle` makes a fresh protocol key, picks free loopback ports for the station's mocap
+and ground-truth receivers, starts `rgblimp device-emulator --realtime` (the same executable's
+`python -m station.cli`, so it works wherever the package is installed) and reads its ready line.
+`stop()` ends it with SIGTERM (then SIGKILL after a deadline). The station talks to it only over
+the link (UDP, or Zenoh with `transport="zenoh"`), exactly as to the vehicle; it does not import
+sim_device.
+
+The child gets the key on its stdin (`--key -`), so no key file is ever written, and keeps that
+pipe open: with `--exit-with-parent` it stops when the pipe ends, which is when this process
+ends, however it ends. A `rgblimp fly` killed with SIGKILL takes its emulator with it (within
+the emulator's 50 ms poll) and leaves nothing on disk.
 """
 
 from __future__ import annotations
@@ -14,16 +19,13 @@ import contextlib
 import json
 import os
 import select
-import shutil
 import signal
 import socket
 import subprocess
 import sys
-import tempfile
-from pathlib import Path
 from typing import Any
 
-from firmware_protocol.keys import generate_key, write_key
+from firmware_protocol.keys import generate_key, key_file_text
 from station.common.errors import UserError
 
 START_TIMEOUT_S = 30.0
@@ -52,10 +54,7 @@ class EmulatedVehicle:
         if transport not in ("udp", "zenoh"):
             raise ValueError(f"transport {transport!r}; expected udp or zenoh")
         self.transport = transport
-        self._dir = Path(tempfile.mkdtemp(prefix="rgblimp-fly-"))
         self.key = generate_key()
-        self.key_path = self._dir / "emulator.key"
-        write_key(self.key_path, self.key)
         self.mocap_port = free_udp_port()
         self.truth_port = free_udp_port()
         # Zenoh: the emulator's session listens on a free loopback TCP port, the station's
@@ -69,17 +68,28 @@ class EmulatedVehicle:
         )
         args = [
             sys.executable, "-m", "station.cli", "device-emulator",
-            "--listen", listen, "--key", str(self.key_path), "--realtime",
+            "--listen", listen, "--key", "-", "--exit-with-parent", "--realtime",
             "--vehicle", vehicle, "--arena", arena, "--wind", wind, "--seed", str(seed),
             "--mocap", f"udp://127.0.0.1:0?peer=127.0.0.1:{self.mocap_port}",
             "--truth", f"udp://127.0.0.1:0?peer=127.0.0.1:{self.truth_port}",
             *extra_args,
         ]  # fmt: skip
         self.proc = subprocess.Popen(
-            args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+            args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
             text=True,
         )  # fmt: skip
+        self._hand_key()
         self.ready = self._ready_line()
+
+    def _hand_key(self) -> None:
+        """Write the key file's text to the child's stdin and keep the pipe open (its end is
+        the child's signal that this process is gone)."""
+        stdin = self.proc.stdin
+        if stdin is None:
+            raise RuntimeError("the device emulator was started without its stdin pipe")
+        with contextlib.suppress(BrokenPipeError):  # it ended already: its stderr says why
+            stdin.write(key_file_text(self.key))
+            stdin.flush()
 
     def _ready_line(self) -> dict[str, Any]:
         stdout = self.proc.stdout
@@ -133,7 +143,6 @@ class EmulatedVehicle:
         except ValueError:  # already collected by an earlier stop
             out, err = "", ""
         self.stderr_text = self.stderr_text or err or ""
-        shutil.rmtree(self._dir, ignore_errors=True)
         summary: dict[str, Any] = {}
         for line in (out or "").splitlines():
             with contextlib.suppress(ValueError):

@@ -12,6 +12,7 @@ import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -28,6 +29,14 @@ def _rgblimp(*args: str, timeout: float = 120, env=None) -> subprocess.Completed
         [sys.executable, "-m", "station.cli", *args],
         capture_output=True, text=True, timeout=timeout, cwd=ROOT, env=env,
     )  # fmt: skip
+
+
+def _key_file(tmp_path, vehicle: EmulatedVehicle):
+    """The emulated vehicle's key in a file for a station process (the emulator itself gets it
+    on its stdin, no file)."""
+    path = tmp_path / "vehicle.key"
+    write_key(path, vehicle.key)
+    return str(path)
 
 
 def test_fly_in_real_time_with_mhe_mpc_and_the_dashboard(tmp_path):
@@ -79,7 +88,7 @@ def test_station_flies_nothing_until_told_and_stops_cleanly(tmp_path):
     with EmulatedVehicle() as vehicle:
         result = _rgblimp(
             "station", "--device", vehicle.device_uri, "--mocap", vehicle.mocap_uri,
-            "--key", str(vehicle.key_path), "--controller", "pid", "--no-dashboard",
+            "--key", _key_file(tmp_path, vehicle), "--controller", "pid", "--no-dashboard",
             "--duration", "2", "--json",
         )  # fmt: skip
         emulator = vehicle.stop()
@@ -206,8 +215,8 @@ def test_a_killed_station_leaves_a_readable_log_of_what_it_received(tmp_path):
     with EmulatedVehicle() as vehicle:
         proc = subprocess.Popen(
             [sys.executable, "-m", "station.cli", "station", "--device", vehicle.device_uri,
-             "--mocap", vehicle.mocap_uri, "--key", str(vehicle.key_path), "--controller", "pid",
-             "--no-dashboard", "--log", str(log)],
+             "--mocap", vehicle.mocap_uri, "--key", _key_file(tmp_path, vehicle),
+             "--controller", "pid", "--no-dashboard", "--log", str(log)],
             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
         try:
@@ -255,7 +264,7 @@ def test_ctrl_c_on_the_station_leaves_the_device_safe_and_exits_130(tmp_path, si
     with EmulatedVehicle() as vehicle:
         proc = _start_job(
             "station", "--device", vehicle.device_uri, "--mocap", vehicle.mocap_uri,
-            "--key", str(vehicle.key_path), "--controller", "pid", "--no-dashboard",
+            "--key", _key_file(tmp_path, vehicle), "--controller", "pid", "--no-dashboard",
             "--log", str(log), "--json",
         )  # fmt: skip
         try:
@@ -293,6 +302,63 @@ def test_ctrl_c_on_a_real_time_flight_prints_the_report_and_exits_130():
     assert proc.returncode == 130, err
     assert "rgblimp-q, pid, wind calm (real time)" in out, out
     assert "(interrupted)" in out or "not flown" in out, out
+
+
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is `pid`, from /proc/*/stat."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        with contextlib.suppress(OSError, IndexError, ValueError):
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                found.append(int(stat.parent.name))
+    return found
+
+
+def _running(pid: int, marker: str) -> bool:
+    """Whether `pid` is a live (not zombie) process whose command line holds `marker`."""
+    try:
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return marker in cmdline and state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="finds the child in /proc")
+def test_a_fly_killed_with_sigkill_takes_its_emulator_along_and_leaves_no_key(tmp_path):
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "station.cli", "fly", "--controller", "pid", "--no-dashboard",
+         "--linger", "0", "--duration", "30"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "TMPDIR": str(tmp)},
+    )  # fmt: skip
+    emulators: list[int] = []
+    try:
+        readable, _, _ = select.select([proc.stdout], [], [], 60)
+        line = proc.stdout.readline() if readable else ""
+        assert line.startswith("waiting for READY"), line  # the emulator and station are up
+        emulators = [p for p in _children(proc.pid) if _running(p, "device-emulator")]
+        assert len(emulators) == 1, _children(proc.pid)
+        time.sleep(1.5)  # armed, released and flying: the emulator is busy
+        proc.kill()
+        proc.wait(timeout=10)
+        killed = time.monotonic()
+        while _running(emulators[0], "device-emulator") and time.monotonic() - killed < 5:
+            time.sleep(0.01)
+        gone_after_s = time.monotonic() - killed
+    finally:
+        for pid in emulators:
+            if _running(pid, "device-emulator"):
+                os.kill(pid, signal.SIGKILL)
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate(timeout=10)
+    print(f"the orphaned emulator ended {gone_after_s * 1000:.0f} ms after its parent's SIGKILL")
+    assert gone_after_s < 1.0
+    left = [p for p in tmp.rglob("*") if "rgblimp-fly" in str(p) or p.suffix == ".key"]
+    assert not left, left
 
 
 def test_an_emulator_that_dies_says_so_instead_of_an_empty_summary():

@@ -30,3 +30,41 @@ def test_the_telemetry_rate_help_prints_the_default_it_uses():
     assert printed, _help()
     default = build_parser().parse_args(REQUIRED).telemetry_hz
     assert float(printed.group(1)) == default == 1000 / TELEMETRY_PERIOD_MS
+
+
+@pytest.mark.parametrize(
+    ("extra", "said"),
+    [
+        (["--key", "-"], "--key - needs the real-time emulator"),
+        (["--key", "vehicle.key", "--exit-with-parent"], "already stops when stdin ends"),
+    ],
+)
+def test_stdin_options_are_refused_in_lockstep_whose_protocol_is_on_stdin(extra, said, capsys):
+    from station.cli import main
+
+    argv = ["device-emulator", "--listen", "udp://127.0.0.1:0", "--lockstep", *extra]
+    assert main(argv) == 2
+    assert said in capsys.readouterr().err
+
+
+def test_the_end_of_stdin_is_noticed_only_once_its_writer_is_gone():
+    import os
+    import time
+
+    from sim_device.runner import InputEnd
+
+    read_end, write_end = os.pipe()
+    try:
+        ended = InputEnd(read_end, every_s=0.0)
+        assert not ended()
+        os.write(write_end, b"anything else is read and dropped\n")
+        assert not ended() and not ended()
+        os.close(write_end)
+        write_end = -1
+        assert ended() and ended()
+        polled = InputEnd(read_end, every_s=10.0, clock=time.monotonic)
+        assert polled()  # a pipe that ended before anyone looked reads as ended at once
+    finally:
+        os.close(read_end)
+        if write_end >= 0:
+            os.close(write_end)
