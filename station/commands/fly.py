@@ -27,6 +27,7 @@ from dataclasses import replace
 import numpy as np
 
 from firmware_protocol.state import DOWN, EAST, NORTH, V_BODY, YAW
+from sim_device.faults import FaultConfig
 from station.commands.station import (
     add_live_arguments,
     announce_builds,
@@ -38,6 +39,7 @@ from station.commands.station import (
 from station.commands.winds import HELP as WIND_HELP
 from station.commands.winds import check_wind
 from station.common.errors import UserError
+from station.common.settings import SettingsError, load_toml
 from station.flight import catalogue
 from station.flight.metrics import FlightMetrics, flight_metrics
 from station.flight.safety import SafetyLimits
@@ -65,7 +67,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="mhe-mpc (the default, in real time and lockstep; the PID when no C compiler is"
         " installed), pid, open-loop, or a back end by name (mhe-mpc-dompc, ...)",
     )
-    p.add_argument("--wind", default="calm", help=WIND_HELP)
+    p.add_argument(
+        "--wind", default=None, help=WIND_HELP + " (default: the --faults file's, else calm)"
+    )
     p.add_argument(
         "--transport",
         choices=("udp", "zenoh"),
@@ -73,6 +77,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="the station's link to the emulated device: udp (default) or a Zenoh session on a "
         "free loopback port (real time only)",
     )
+    p.add_argument(
+        "--faults", metavar="FILE",
+        help="the emulator's fault injection (TOML, sim_device/faults.py: link loss, latency,"
+        " mocap dropouts, reboots, wind; --wind overrides its wind; real time only)",
+    )  # fmt: skip
     p.add_argument("--duration", type=float, default=12.0, help="time limit, s (12)")
     p.add_argument("--seed", type=int, default=0, help="seeds turbulence and mocap noise")
     p.add_argument("--json", action="store_true", help="print one JSON document")
@@ -117,11 +126,17 @@ def run(args: argparse.Namespace) -> int:
     params = load_vehicle(args.vehicle)
     if params.arm is None:
         raise UserError(f"vehicle {params.name!r} has no continuum arm; fly needs one (rgblimp-q)")
-    check_wind("--wind", args.wind)  # before a child process starts or a solver is built
     if args.lockstep:
-        for option, given in (("--manual", args.manual), ("--transport", args.transport != "udp")):
+        for option, given in (
+            ("--manual", args.manual),
+            ("--transport", args.transport != "udp"),
+            ("--faults", args.faults is not None),
+        ):
             if given:
                 raise UserError(f"{option} needs the real-time flight (without --lockstep)")
+    if args.wind is None:
+        args.wind = _faults(args.faults).wind if args.faults else "calm"
+    check_wind("--wind", args.wind)  # before a child process starts or a solver is built
     if args.controller is None:
         args.controller, why = catalogue.default_name()
         if why:
@@ -136,6 +151,16 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_report(report, load_arena(args.arena).release.altitude_m)
     return exit_code(how, failed=False)
+
+
+def _faults(path: str) -> FaultConfig:
+    """The --faults file, checked before the emulator starts (it reads the same file)."""
+    try:
+        return load_toml(FaultConfig, path)
+    except SettingsError as exc:  # names the file
+        raise UserError(f"--faults: {exc}") from None
+    except (ValueError, TypeError) as exc:
+        raise UserError(f"--faults {path}: {exc}") from None
 
 
 def _fly_lockstep(args: argparse.Namespace, params: VehicleParams) -> dict:
@@ -188,7 +213,7 @@ def _fly_realtime(args: argparse.Namespace) -> tuple[dict, str]:
     arena = load_arena(args.arena)
     with EmulatedVehicle(
         wind=args.wind, seed=args.seed, vehicle=args.vehicle, transport=args.transport,
-        arena=args.arena,
+        arena=args.arena, extra_args=("--faults", args.faults) if args.faults else (),
     ) as vehicle:  # fmt: skip
         config = StationConfig(
             device_uri=vehicle.device_uri, mocap_uri=vehicle.mocap_uri, key=vehicle.key,

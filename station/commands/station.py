@@ -2,14 +2,18 @@
 
     rgblimp station --device udp://0.0.0.0:0?peer=192.168.4.1:47000 --mocap udp://0.0.0.0:47100 \\
         --key blimp.key [--controller mhe-mpc|pid|open-loop] [--truth URI] [--log flight.mcap] \\
-        [--dashboard-port 8080] [--dashboard-host 127.0.0.1] [--no-dashboard] [--duration S]
+        [--dashboard-port 8080] [--dashboard-host 127.0.0.1] [--no-dashboard] [--duration S] \\
+        [--auto]
 
 It runs station/runtime/loop.py (40 Hz control, 10 Hz heartbeat, readiness, safety supervisor,
 flight log) and, unless --no-dashboard, the viser dashboard (ui/dashboard.py) on 127.0.0.1:8080; the
-operator arms, releases, aborts and changes the controller there. It runs until Ctrl-C, SIGTERM or
---duration, then leaves the device safe (Abort in flight, Disarm when armed), closes every link
-and flushes the log. It exits 130 after Ctrl-C, else 1 when the control loop failed or the device
-never answered (why on stderr, and as "problem" in --json), else 0. This module is part of the
+operator arms, releases, aborts and changes the controller there. With --auto the station arms and
+releases by itself once READY, flies once and stops when that flight has ended or been aborted:
+a scripted trial without a browser (`rgblimp fly` flies the emulator the same way). It runs until
+Ctrl-C, SIGTERM or --duration (with --auto, also the flight's end), then leaves the device safe
+(Abort in flight, Disarm when armed), closes every link and flushes the log. It exits 130 after
+Ctrl-C, else 1 when the control loop failed or the device never answered (why on stderr, and as
+"problem" in --json), else 0. This module is part of the
 composition root: it wires the dashboard in.
 """
 
@@ -81,6 +85,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", choices=catalogue.NAMES, default=catalogue.DEFAULT)
     p.add_argument("--duration", type=float, default=None, help="stop after S seconds")
     p.add_argument("--json", action="store_true", help="print one JSON summary on exit")
+    p.add_argument(
+        "--auto", action="store_true",
+        help="arm and release once READY (no operator), fly once, stop when the flight is over",
+    )  # fmt: skip
     add_live_arguments(p)
     p.set_defaults(run=run)
 
@@ -203,6 +211,7 @@ def run(args: argparse.Namespace) -> int:
         device_uri=args.device, mocap_uri=args.mocap, key=key, truth_uri=args.truth,
         controller=args.controller, log_path=args.log, limits=SafetyLimits.of(arena),
         takeoff_s=arena.release.takeoff_s, takeoff_thrust_gf=arena.release.takeoff_thrust_gf,
+        auto_fly=args.auto,
     )  # fmt: skip
     runtime, dashboard = start_live(config, args)
     try:
@@ -210,7 +219,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"device link: {runtime.session.notice}", flush=True, file=_human(args))
         if dashboard is not None:
             print(f"dashboard: {dashboard.url}", flush=True, file=_human(args))
-        how = wait_live(lambda: not runtime.running, args.duration)
+        if args.auto:
+            print("waiting for READY, then arming and releasing", flush=True, file=_human(args))
+        how = wait_live(
+            lambda: not runtime.running or (args.auto and runtime.finished.is_set()), args.duration
+        )
     finally:
         if dashboard is not None:
             dashboard.stop()

@@ -62,9 +62,23 @@ def test_a_lockstep_flight_writes_the_same_flight_log_as_the_station(tmp_path):
     assert all("proposal" in r and "thrust_gf" in r for r in control)
 
 
-def test_real_time_only_options_are_refused_in_lockstep():
+def test_real_time_only_options_are_refused_in_lockstep(tmp_path):
     result = _rgblimp("fly", "--lockstep", "--manual")
     assert result.returncode == 2 and "--manual needs the real-time flight" in result.stderr
+    faults = tmp_path / "faults.toml"
+    faults.write_text("reboot_at_s = [1.0]\n")
+    result = _rgblimp("fly", "--lockstep", "--faults", str(faults))
+    assert result.returncode == 2 and "--faults needs the real-time flight" in result.stderr
+
+
+def test_a_bad_faults_file_is_refused_before_the_emulator_starts(tmp_path):
+    faults = tmp_path / "faults.toml"
+    faults.write_text("[uplink]\nloss_percent = 200\n")
+    result = _rgblimp("fly", "--no-dashboard", "--faults", str(faults))
+    assert result.returncode == 2 and f"--faults {faults}" in result.stderr, result.stderr
+    assert "loss_percent" in result.stderr and "Traceback" not in result.stderr
+    result = _rgblimp("fly", "--no-dashboard", "--faults", str(tmp_path / "absent.toml"))
+    assert result.returncode == 2 and "no such file" in result.stderr, result.stderr
 
 
 def test_fly_says_it_compiles_the_solvers_only_while_the_cache_is_cold(tmp_path):

@@ -99,6 +99,48 @@ def test_station_flies_nothing_until_told_and_stops_cleanly(tmp_path):
     assert emulator.get("state") == "DISARMED", (emulator, vehicle.stderr_text[-3000:])
 
 
+def _short_arena(tmp_path):
+    """The paper's arena, 2 m long: a real-time flight over in about 2 s."""
+    paper = (ROOT / "station" / "params" / "arenas" / "paper.toml").read_text()
+    path = tmp_path / "short.toml"
+    path.write_text(paper.replace("length_m = 6.0", "length_m = 2.0", 1))
+    return str(path)
+
+
+def test_station_auto_arms_releases_flies_once_and_stops(tmp_path):
+    arena = _short_arena(tmp_path)
+    with EmulatedVehicle(arena=arena) as vehicle:
+        start = time.monotonic()
+        result = _rgblimp(
+            "station", "--device", vehicle.device_uri, "--mocap", vehicle.mocap_uri,
+            "--key", _key_file(tmp_path, vehicle), "--controller", "pid", "--no-dashboard",
+            "--arena", arena, "--auto", "--duration", "60", "--json",
+        )  # fmt: skip
+        took_s = time.monotonic() - start
+        emulator = vehicle.stop()
+    assert result.returncode == 0, result.stderr
+    assert "waiting for READY, then arming and releasing" in result.stderr
+    summary = json.loads(result.stdout)
+    assert summary["state"] == "ENDED" and summary["end_reason"] == "arena-end", summary
+    assert summary["counters"]["setpoints sent"] > 40
+    assert emulator["setpoints_accepted"] > 40 and emulator["state"] == "DISARMED", emulator
+    assert took_s < 40, "the station stops at the flight's end, not at --duration"
+
+
+def test_fly_passes_its_faults_file_to_the_emulator(tmp_path):
+    faults = tmp_path / "faults.toml"
+    faults.write_text('wind = "crosswind-0.5"\nreboot_at_s = [2.5]\n')
+    result = _rgblimp(
+        "fly", "--controller", "pid", "--no-dashboard", "--linger", "0", "--faults", str(faults),
+        "--json",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["wind"] == "crosswind-0.5", "the file's wind, --wind not given"
+    assert report["station"]["abort_reason"] == "the device rebooted during the flight", report
+    assert report["exit_reason"] == "aborted"
+
+
 @pytest.fixture
 def silent_device():
     """A UDP socket on 127.0.0.1 that takes the station's datagrams and never answers."""
