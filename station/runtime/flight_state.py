@@ -2,6 +2,8 @@
 
     DISCONNECTED --Identity--> CONNECTED --rates in band--> READY --arm (device ARMED)--> ARMED
     ARMED --release (device RELEASED)--> FLYING --flight over--> ENDED
+    (the arm and the release this station's own: a vehicle armed under another session is not
+    flown, see below)
     every state --abort (operator, safety, device)--> ABORTED, latched until the reset-abort intent
     while the device is disarmed (DISARMED or ABORTED); the same intent readies an ENDED station
     for another flight
@@ -10,6 +12,19 @@ CONNECTED is "connected but not ready": `readiness_reasons` says in words why (h
 telemetry or mocap rate outside its band, link silent). Arming is refused unless READY, with
 the reason. The device's own state (from Telemetry) confirms ARMED and FLYING, and a device that
 reports ABORTED, disarms itself in flight or reboots in flight latches ABORTED here too.
+
+A station flies only the vehicle it armed and released itself. The device's ARMED confirms ARMED
+here only after this station's own Arm was accepted (and not refused or left unanswered since:
+`arm_failed`), and its RELEASED confirms FLYING only after this station's own Release. A device
+that reports ARMED or RELEASED otherwise is armed under another session (a station killed
+mid-flight, within its 1 s failsafe; another station flying it): `foreign` is set, the station
+stays CONNECTED with that reason first, never goes ARMED or FLYING, and `vouches` is False so
+the runtime withholds its Heartbeat too: a heartbeat tells the device a station in charge of it
+is alive, and would keep the dead station's vehicle armed (thrust cut by the setpoint watchdog,
+yet ready to obey the next setpoint from anyone) instead of letting its link-loss watchdog
+disarm it within 1 s. Abort still works. Once the device reports DISARMED (or ABORTED) the flag
+clears and readiness takes its course. (Taking over such a vehicle is not offered: disarm it,
+or abort it, and arm it from here.)
 
 Operator intents (`Intent`) are plain values the dashboard or a script enqueues; the runtime
 applies them on its loop thread with `apply_intent`, which returns a `Decision` (accepted, and the
@@ -119,6 +134,20 @@ def readiness_reasons(rates_hz: dict[str, float], bands: tuple[RateBand, ...]) -
 
 
 _DISARMED_ON_DEVICE = (DeviceState.DISARMED, DeviceState.ABORTED)
+_ARMED_ON_DEVICE = (DeviceState.ARMED, DeviceState.RELEASED)
+_BEFORE_FLIGHT = (FlightState.DISCONNECTED, FlightState.CONNECTED, FlightState.READY)
+"""The states in which the station has not armed the vehicle (ENDED and ABORTED follow a flight
+of its own, or an abort the station keeps sending: a device still armed then is winding down)."""
+
+
+def foreign_reason(device_state: DeviceState) -> str:
+    """Why a vehicle armed under another session is not flown from here, in words."""
+    what = "RELEASED (flying)" if device_state is DeviceState.RELEASED else "ARMED"
+    return (
+        f"the vehicle is {what} under another session, not armed by this station: nothing"
+        " commands it from here until the device reports DISARMED (its watchdog disarms it 1 s"
+        " after that station's last heartbeat); Abort stops it now"
+    )
 
 
 class FlightStateMachine:
@@ -135,6 +164,11 @@ class FlightStateMachine:
         self.mode = ""
         self.reset_pending = False
         """A reset was accepted; the latch clears once the device reports DISARMED."""
+        self.foreign = False
+        """The device reports ARMED or RELEASED, and not by this station's arming (module
+        docstring)."""
+        self._arm_pending = False
+        self._release_pending = False
         self.events: list[tuple[float, str]] = []
         """(t_s, what happened) in order; the runtime logs and shows them."""
 
@@ -142,6 +176,7 @@ class FlightStateMachine:
     def on_identity(self, boot_id: int, t_s: float) -> None:
         if self.boot_id is not None and boot_id != self.boot_id:
             self._event(t_s, f"device rebooted (boot id {self.boot_id} -> {boot_id})")
+            self._arm_pending = self._release_pending = False  # a fresh boot is DISARMED
             if self.state in (FlightState.ARMED, FlightState.FLYING):
                 self._abort(t_s, "the device rebooted during the flight")
             elif self.state is not FlightState.ABORTED:
@@ -153,22 +188,44 @@ class FlightStateMachine:
     def on_device_state(self, device_state: DeviceState, t_s: float) -> None:
         """The state a Telemetry frame reports."""
         self.device_state = device_state
+        self._note_foreign(device_state, t_s)
         s = self.state
         if s is FlightState.ABORTED and self.reset_pending:
             if device_state is DeviceState.DISARMED:
                 self._clear(t_s)
         elif device_state is DeviceState.ABORTED and s is not FlightState.ABORTED:
             self._abort(t_s, "the device reports ABORTED")
-        elif s is FlightState.READY and device_state is DeviceState.ARMED:
+        elif s is FlightState.READY and device_state is DeviceState.ARMED and self._arm_pending:
+            self._arm_pending = False
             self._go(t_s, FlightState.ARMED)
-        elif s in (FlightState.READY, FlightState.ARMED) and device_state is DeviceState.RELEASED:
-            self._go(t_s, FlightState.FLYING)
+        elif s is FlightState.ARMED and device_state is DeviceState.RELEASED:
+            if self._release_pending:
+                self._release_pending = False
+                self._go(t_s, FlightState.FLYING)
+            else:
+                self._abort(t_s, "the device reports RELEASED, but this station did not release it")
         elif s in (FlightState.ARMED, FlightState.FLYING) and device_state in _DISARMED_ON_DEVICE:
             self._abort(t_s, "the device disarmed itself (watchdog: link or heartbeat lost)")
+
+    def arm_failed(self, t_s: float) -> None:
+        """This station's Arm was refused by the device or went unanswered: a later ARMED is
+        not its doing."""
+        if self._arm_pending:
+            self._arm_pending = False
+            self._event(t_s, "arm not confirmed by the device: arm again to fly")
+
+    @property
+    def vouches(self) -> bool:
+        """Whether the station's Heartbeat may tell the device that a station in charge of it
+        is alive: once the device's state is known, and not while it is armed under another
+        session (module docstring)."""
+        return self.device_state is not None and not self.foreign
 
     def on_rates(self, rates_hz: dict[str, float], link_age_s: float, t_s: float) -> None:
         """Stream rates over the last second and the age of the newest device frame."""
         reasons = readiness_reasons(rates_hz, self.bands)
+        if self.foreign and self.device_state is not None:
+            reasons.insert(0, foreign_reason(self.device_state))
         if link_age_s * 1000 >= LINK_LOST_MS:
             if math.isfinite(link_age_s):
                 reasons.insert(0, f"device link lost: nothing received for {link_age_s:.1f} s")
@@ -209,10 +266,12 @@ class FlightStateMachine:
                 if s is FlightState.ABORTED:
                     why = f"abort latched ({self.abort_reason}); reset it first"
                 return self._refuse(t_s, f"arm refused: not READY ({why})")
+            self._arm_pending = True
             return Decision(True)
         if kind is IntentKind.RELEASE:
             if s is not FlightState.ARMED:
                 return self._refuse(t_s, f"release refused: state is {s.value}, not ARMED")
+            self._release_pending = True
             return Decision(True)
         if kind is IntentKind.RESET_ABORT:
             if s not in (FlightState.ABORTED, FlightState.ENDED):
@@ -236,6 +295,24 @@ class FlightStateMachine:
         return self._refuse(t_s, f"unknown intent {intent}")
 
     # -- internals -------------------------------------------------------------------------------
+    def _note_foreign(self, device_state: DeviceState, t_s: float) -> None:
+        """Set `foreign` when the device reports ARMED or RELEASED before this station armed it;
+        clear it when the device reports a disarmed state (module docstring)."""
+        if device_state not in _ARMED_ON_DEVICE:
+            if self.foreign:
+                self.foreign = False
+                self._event(t_s, f"the vehicle armed under another session is {device_state.name}")
+            return
+        ours = device_state is DeviceState.ARMED and self._arm_pending
+        if self.foreign or ours or self.state not in _BEFORE_FLIGHT:
+            return
+        self.foreign = True
+        reason = foreign_reason(device_state)
+        self._event(t_s, f"{reason}; this station sends it no heartbeat and no setpoint")
+        self.reasons = [reason, *self.reasons]
+        if self.state is FlightState.READY:
+            self._go(t_s, FlightState.CONNECTED, "the vehicle is armed under another session")
+
     def _abort(self, t_s: float, reason: str) -> None:
         self.abort_reason = reason
         self.reset_pending = False
@@ -243,7 +320,7 @@ class FlightStateMachine:
 
     def _clear(self, t_s: float) -> None:
         self.abort_reason = self.end_reason = ""
-        self.reset_pending = False
+        self.reset_pending = self._arm_pending = self._release_pending = False
         connected = self.boot_id is not None
         self._go(t_s, FlightState.CONNECTED if connected else FlightState.DISCONNECTED, "reset")
 

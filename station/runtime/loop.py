@@ -10,9 +10,10 @@ Threads (every one named):
       (station/runtime/pose_sources.py),
       applies queued operator intents, updates readiness and the flight state machine
       (station/runtime/flight_state.py), runs the flight core (estimator -> controller -> safety
-      supervisor) -> Setpoint while ARMED or FLYING, sends the 10 Hz heartbeat, writes every
-      sample to the flight log (station/runtime/flight_log.py) and publishes a new snapshot
-      (station/runtime/snapshot.py).
+      supervisor) -> Setpoint while ARMED or FLYING, sends the 10 Hz heartbeat (once the device's
+      state is known, and never for a vehicle armed under another session: the state machine
+      says when it `vouches`), writes every sample to the flight log
+      (station/runtime/flight_log.py) and publishes a new snapshot (station/runtime/snapshot.py).
     * the links' receive threads: only enqueue datagrams (comms).
     * "station-build": sets up a newly chosen controller pair (solver build) off the loop.
     * callers (dashboard, CLI, tests): `submit(intent)` and `snapshot()` only.
@@ -239,6 +240,7 @@ class StationRuntime:
         self._link_dict: dict[str, Any] = {}
         self._events_seen = 0
         self._auto_armed = False
+        self._vouched = False
         self._last_abort_send = -math.inf
         next_tick = next_heartbeat = time.monotonic()
         while not self._stop.is_set():
@@ -252,11 +254,12 @@ class StationRuntime:
                 self.counters["tick overruns"] += 1
                 next_tick = now + c.control_period_s
             if now >= next_heartbeat:
-                self._session.heartbeat(now)
+                self._heartbeat(now, due=True)
                 next_heartbeat += c.heartbeat_period_s
                 if now > next_heartbeat:
                     next_heartbeat = now + c.heartbeat_period_s
             self._tick(now)
+            self._heartbeat(now, due=False)
             self.loop_cpu_s = time.thread_time() - cpu0
             self.process_cpu_s = time.process_time() - process0
             self.loop_wall_s = time.monotonic() - self._t0
@@ -282,9 +285,19 @@ class StationRuntime:
         for outcome in self._session.retry(now):
             self._notice = outcome.detail
             self._event(outcome.detail)
+            self._note_outcome(outcome.name, outcome.accepted, t)
         self._publish(now, t, rates)
         if self.log is not None:
             self.log.flush()
+
+    def _heartbeat(self, now: float, due: bool) -> None:
+        """The 10 Hz Heartbeat (`due`), only while the state machine `vouches` for the vehicle
+        (flight_state.py: never for one armed under another session); sent at once when it
+        starts to, so the device has heard one before this station's first Arm."""
+        vouches = self.machine.vouches
+        if vouches and (due or not self._vouched):
+            self._session.heartbeat(now)
+        self._vouched = vouches
 
     # -- inputs ----------------------------------------------------------------------------------
     def _receive_device(self, now: float, t: float) -> None:
@@ -305,6 +318,11 @@ class StationRuntime:
             if not outcome.accepted:
                 self._notice = outcome.detail
             self._event(outcome.detail)
+            self._note_outcome(outcome.name, outcome.accepted, t)
+
+    def _note_outcome(self, name: str, accepted: bool, t: float) -> None:
+        if name == "Arm" and not accepted:
+            self.machine.arm_failed(t)
 
     # -- intents and the flight ------------------------------------------------------------------
     def _apply(self, intent: Intent, now: float, t: float) -> None:

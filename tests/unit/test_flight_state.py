@@ -132,3 +132,69 @@ def test_rate_window_counts_the_last_second():
     assert w.rate_hz(2.0) == pytest.approx(60, abs=1)
     assert w.rate_hz(5.0) == 0.0
     assert readiness_reasons({}, FlightStateMachine().bands)[0].startswith("no device heartbeat")
+
+
+@pytest.mark.parametrize("device", [DeviceState.ARMED, DeviceState.RELEASED])
+def test_a_vehicle_armed_under_another_session_is_never_adopted(device):
+    m = _ready()
+    assert m.vouches
+    m.on_device_state(device, 1.1)  # e.g. a station killed in flight, within the 1 s failsafe
+    assert m.state is FlightState.CONNECTED and m.foreign and not m.vouches
+    assert "under another session" in m.reasons[0] and "Abort stops it now" in m.reasons[0]
+    assert any("no heartbeat and no setpoint" in text for _, text in m.events)
+    m.on_device_state(device, 1.15)
+    m.on_rates(GOOD, 0.01, 1.2)
+    assert m.state is FlightState.CONNECTED and "under another session" in m.reasons[0]
+    decision = m.apply_intent(Intent(IntentKind.ARM), 1.25)
+    assert not decision.accepted and "under another session" in decision.reason
+    for later in (DeviceState.ARMED, DeviceState.RELEASED):
+        m.on_device_state(later, 1.3)
+        assert m.state is FlightState.CONNECTED
+    assert m.apply_intent(Intent(IntentKind.RELEASE), 1.35).reason.startswith("release refused")
+    m.on_device_state(DeviceState.DISARMED, 1.4)  # its watchdog disarmed it
+    assert not m.foreign and m.vouches
+    m.on_rates(GOOD, 0.01, 1.5)
+    assert m.state is FlightState.READY and m.reasons == []
+    assert m.apply_intent(Intent(IntentKind.ARM), 1.6).accepted
+    m.on_device_state(DeviceState.ARMED, 1.7)
+    assert m.state is FlightState.ARMED and not m.foreign, "armed by this station: its own"
+
+
+def test_abort_still_works_on_a_vehicle_armed_elsewhere():
+    m = _ready()
+    m.on_device_state(DeviceState.RELEASED, 1.1)
+    assert m.apply_intent(Intent(IntentKind.ABORT), 1.2).accepted
+    assert m.state is FlightState.ABORTED and m.foreign
+    m.on_device_state(DeviceState.ABORTED, 1.3)
+    assert not m.foreign and m.state is FlightState.ABORTED
+
+
+def test_a_vehicle_armed_before_the_station_connected_is_foreign_from_the_start():
+    m = FlightStateMachine()
+    assert not m.vouches, "no heartbeat before the device's state is known"
+    m.on_identity(boot_id=7, t_s=0.0)
+    m.on_device_state(DeviceState.RELEASED, 0.1)
+    m.on_rates(GOOD, 0.01, 1.0)
+    assert m.state is FlightState.CONNECTED and m.foreign
+
+
+def test_only_this_stations_own_arm_and_release_confirm_armed_and_flying():
+    m = _ready()
+    assert m.apply_intent(Intent(IntentKind.ARM), 1.1).accepted
+    m.arm_failed(1.15)  # Nack or unanswered: a later ARMED is someone else's
+    m.on_device_state(DeviceState.ARMED, 1.2)
+    assert m.state is FlightState.CONNECTED and m.foreign
+    m = _ready()
+    assert m.apply_intent(Intent(IntentKind.ARM), 1.1).accepted
+    m.on_device_state(DeviceState.DISARMED, 1.15)  # telemetry sent before the Arm arrived
+    m.on_device_state(DeviceState.ARMED, 1.2)
+    assert m.state is FlightState.ARMED
+    m.on_device_state(DeviceState.RELEASED, 1.3)  # nobody here released it
+    assert m.state is FlightState.ABORTED and "did not release it" in m.abort_reason
+
+
+def test_the_device_winding_down_after_its_flight_is_not_called_foreign():
+    m = _flying()
+    m.end_flight("arena-end", 5.0)
+    m.on_device_state(DeviceState.RELEASED, 5.05)  # before the Disarm lands
+    assert m.state is FlightState.ENDED and not m.foreign
