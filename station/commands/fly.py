@@ -32,6 +32,7 @@ from station.commands.station import (
     add_live_arguments,
     announce_builds,
     exit_code,
+    say_log_failure,
     start_live,
     summary,
     wait_live,
@@ -45,6 +46,7 @@ from station.flight.metrics import FlightMetrics, flight_metrics
 from station.flight.safety import SafetyLimits
 from station.params.arena import load_arena
 from station.params.vehicle import VehicleParams, load_vehicle
+from station.runtime.flight_log import FlightLogError
 from station.runtime.loop import StationConfig
 from station.simulation.emulated_vehicle import EmulatedVehicle
 from station.simulation.lockstep import FlightResult, FlightSettings, run_flight
@@ -150,6 +152,7 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(report, indent=2))
     else:
         _print_report(report, load_arena(args.arena).release.altitude_m)
+    say_log_failure("fly", report["station"])
     return exit_code(how, failed=False)
 
 
@@ -174,8 +177,8 @@ def _fly_lockstep(args: argparse.Namespace, params: VehicleParams) -> dict:
         result = run_flight(params, estimator, controller, settings, log_path=args.log)
     except ValueError as exc:  # a bad wind scenario or setting, worded by its module
         raise UserError(str(exc)) from None
-    except OSError as exc:
-        raise UserError(f"--log {args.log}: {exc}") from None
+    except FlightLogError as exc:
+        raise UserError(f"--log: {exc}; the flight is not flown without it") from None
     return {
         "vehicle": params.name,
         "controller": args.controller,
@@ -199,6 +202,7 @@ def _lockstep_summary(args: argparse.Namespace, result: FlightResult) -> dict:
         "counters": result.counters,
         "link": {},
         "log": args.log,
+        "log_failure": result.log_failure,
         "error": None,
         "problem": None,
     }

@@ -37,6 +37,7 @@ from station.model import codegen
 from station.model.codegen import CodegenError
 from station.params.arena import load_arena
 from station.params.vehicle import load_vehicle
+from station.runtime.flight_log import FlightLogError
 from station.runtime.loop import StationConfig, StationRuntime
 
 
@@ -115,6 +116,11 @@ def start_live(
         ) from None
     except LinkError as exc:
         raise UserError(f"link: {exc}") from None
+    except FlightLogError as exc:
+        # Refused at the start, where the operator asked for the log: nothing was armed, and a
+        # scripted --auto trial fails at once instead of waiting on a station that cannot arm.
+        runtime.stop()
+        raise UserError(f"--log: {exc}; the station does not fly without it") from None
     except OSError as exc:
         runtime.stop()
         raise UserError(f"--log {config.log_path}: {exc}") from None
@@ -183,7 +189,7 @@ def exit_code(how: str, failed: bool) -> int:
 
 def summary(runtime: StationRuntime, stats: bool) -> dict[str, Any]:
     """The station's end, for people and scripts; keys are only ever added ("problem": why the
-    device was never heard, else None)."""
+    device was never heard, else None; "log_failure": why the flight log was cut, else None)."""
     snap = runtime.snapshot()
     out: dict[str, Any] = {
         "state": snap.state,
@@ -193,6 +199,7 @@ def summary(runtime: StationRuntime, stats: bool) -> dict[str, Any]:
         "counters": snap.counters,
         "link": snap.link,
         "log": runtime.config.log_path,
+        "log_failure": None if runtime.log is None else runtime.log.failure,
         "error": None if runtime.error is None else repr(runtime.error),
         "problem": None if runtime.session is None else runtime.session.silence(snap.t_s),
     }
@@ -237,7 +244,19 @@ def run(args: argparse.Namespace) -> int:
             print(f"control loop: {result['loop']}")
     if result["problem"] is not None:
         print(f"rgblimp station: {result['problem']}", file=sys.stderr)
+    say_log_failure("station", result)
     return exit_code(how, failed=runtime.error is not None or result["problem"] is not None)
+
+
+def say_log_failure(command: str, result: dict[str, Any]) -> None:
+    """On stderr, when the flight log was cut: the operator must not take it for complete."""
+    if result.get("log_failure"):
+        lost = result["counters"].get("log write failures", 0)
+        print(
+            f"rgblimp {command}: the flight log {result['log']} was cut: {result['log_failure']}"
+            f" ({lost} writes lost)",
+            file=sys.stderr,
+        )
 
 
 def _human(args: argparse.Namespace):

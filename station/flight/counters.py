@@ -11,6 +11,8 @@ wall clock to overrun), so a script reads a simulated and a real flight alike.
     rejected {reason: n}, nacks {reason: n}      the device link (frames refused, Nacks)
     mocap frames, mocap missed, mocap malformed, the mocap source (frames received, gaps in the
     mocap untracked, truth malformed             frame numbers, bad datagrams, body not tracked)
+    log write failures                           flight log writes that failed or were dropped
+                                                 once it was cut (a full disk): the flight goes on
     log records {topic: n}                       the flight log, when one is written
 """
 
@@ -30,6 +32,7 @@ SHELL_COUNTS = (
     "mocap malformed",
     "mocap untracked",
     "truth malformed",
+    "log write failures",
 )
 CORE_COUNTS = ("estimator failures", "controller failures", "estimator resets", "aborts")
 BY_REASON = ("vetoes", "rejected", "nacks", "log records")

@@ -13,11 +13,21 @@ which indexed readers want, is written by `close`, which the runtime calls on ev
 Log times are station wall-clock nanoseconds (time.time_ns) so a log lines up with other
 recordings of the same day; a lockstep flight passes its simulated clock instead.
 
+A log that cannot be written is found before anything flies: opening it writes and flushes the
+header, so a missing or read-only directory or a full disk (`/dev/full` is one) raises
+`FlightLogError` there, and the commands refuse to start with its reason. A disk that fills
+during the flight must not stop the control loop: the first failed write or flush (ENOSPC or
+any OSError) cuts the log there, `failure` says why, and every record after it is dropped and
+counted in `failures` (the station's "log write failures" counter); the runtime says so once in
+its events and refuses to arm again, since a flight is never flown without the log asked for.
+The records before the cut read back as from a killed station's log.
+
 Threads: one writer (the control loop's thread).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import time
@@ -48,52 +58,95 @@ def _clean(value: Any) -> Any:
     return value
 
 
+class FlightLogError(OSError):
+    """The flight log cannot be written at all (its message says where and why)."""
+
+
 class FlightLog:
-    """An open MCAP file with the channels of TOPICS; `write(topic, record)` appends one record."""
+    """An open MCAP file with the channels of TOPICS; `write(topic, record)` appends one record.
+    Writing never raises once it is open (the module docstring: `failure`, `failures`)."""
 
     def __init__(self, path: str | Path, clock_ns: Callable[[], int] = time.time_ns) -> None:
         self.path = Path(path)
         self._clock_ns = clock_ns
-        self._file = open(self.path, "wb")  # noqa: SIM115 - closed by close(), on every exit path
-        self._writer = Writer(self._file, use_chunking=False)
-        self._writer.start(profile="", library="rgblimp-station")
-        schema = self._writer.register_schema(name="json", encoding="jsonschema", data=b"{}")
-        self._channels = {
-            topic: self._writer.register_channel(
-                topic=topic, message_encoding="json", schema_id=schema
-            )
-            for topic in TOPICS
-        }
         self.counts: Counter[str] = Counter()
+        self.failure: str | None = None
+        """Why the log was cut (the first failed write or flush), else None."""
+        self.failures = 0
+        """Writes and flushes that failed or were dropped once the log was cut."""
         self.closed = False
+        try:
+            self._file = open(self.path, "wb")  # noqa: SIM115 - closed by close(), on every exit
+        except OSError as exc:
+            raise FlightLogError(f"the flight log {path} cannot be opened: {_why(exc)}") from None
+        try:
+            self._writer = Writer(self._file, use_chunking=False)
+            self._writer.start(profile="", library="rgblimp-station")
+            schema = self._writer.register_schema(name="json", encoding="jsonschema", data=b"{}")
+            self._channels = {
+                topic: self._writer.register_channel(
+                    topic=topic, message_encoding="json", schema_id=schema
+                )
+                for topic in TOPICS
+            }
+            self._file.flush()  # a full disk refuses the header: found before any flight
+        except OSError as exc:
+            self.closed = True
+            with contextlib.suppress(OSError):
+                self._file.close()
+            raise FlightLogError(f"the flight log {path} cannot be written: {_why(exc)}") from None
 
     def write(self, topic: str, record: dict[str, Any]) -> None:
         if self.closed:
             return
+        if self.failure is not None:
+            self.failures += 1
+            return
         now_ns = self._clock_ns()
         data = json.dumps(_clean(record), separators=(",", ":")).encode()
-        self._writer.add_message(
-            self._channels[topic],
-            log_time=now_ns,
-            data=data,
-            publish_time=now_ns,
-            sequence=self.counts[topic],
-        )
+        try:
+            self._writer.add_message(
+                self._channels[topic],
+                log_time=now_ns,
+                data=data,
+                publish_time=now_ns,
+                sequence=self.counts[topic],
+            )
+        except OSError as exc:
+            self._cut(exc)
+            return
         self.counts[topic] += 1
 
     def flush(self) -> None:
-        if not self.closed:
+        if self.closed or self.failure is not None:
+            return
+        try:
             self._file.flush()
+        except OSError as exc:
+            self._cut(exc)
 
     def close(self) -> None:
-        """Write the summary and close the file (idempotent)."""
+        """Write the summary (unless the log was cut) and close the file (idempotent)."""
         if self.closed:
             return
         self.closed = True
         try:
-            self._writer.finish()
-        finally:
+            if self.failure is None:
+                self._writer.finish()
             self._file.close()
+        except OSError as exc:
+            self._cut(exc)
+            with contextlib.suppress(OSError):
+                self._file.close()  # the buffered tail is lost; what was flushed stays readable
+
+    def _cut(self, exc: OSError) -> None:
+        self.failures += 1
+        if self.failure is None:
+            self.failure = _why(exc)
+
+
+def _why(exc: OSError) -> str:
+    return exc.strerror or str(exc)
 
 
 def tick_records(

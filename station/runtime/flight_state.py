@@ -36,6 +36,7 @@ from __future__ import annotations
 import enum
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from firmware_protocol.messages import DeviceState
@@ -221,9 +222,16 @@ class FlightStateMachine:
         session (module docstring)."""
         return self.device_state is not None and not self.foreign
 
-    def on_rates(self, rates_hz: dict[str, float], link_age_s: float, t_s: float) -> None:
-        """Stream rates over the last second and the age of the newest device frame."""
-        reasons = readiness_reasons(rates_hz, self.bands)
+    def on_rates(
+        self,
+        rates_hz: dict[str, float],
+        link_age_s: float,
+        t_s: float,
+        holds: Sequence[str] = (),
+    ) -> None:
+        """Stream rates over the last second and the age of the newest device frame; `holds`
+        are the shell's own reasons not to be READY (e.g. a flight log that cannot be written)."""
+        reasons = [*holds, *readiness_reasons(rates_hz, self.bands)]
         if self.foreign and self.device_state is not None:
             reasons.insert(0, foreign_reason(self.device_state))
         if link_age_s * 1000 >= LINK_LOST_MS:

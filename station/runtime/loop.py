@@ -241,6 +241,7 @@ class StationRuntime:
         self._events_seen = 0
         self._auto_armed = False
         self._vouched = False
+        self._log_cut_said = False
         self._last_abort_send = -math.inf
         next_tick = next_heartbeat = time.monotonic()
         while not self._stop.is_set():
@@ -278,7 +279,7 @@ class StationRuntime:
             self._apply(intent, now, t)
         link_age = math.inf if self._session.last_rx_s is None else now - self._session.last_rx_s
         rates = {name: w.rate_hz(now) for name, w in self._rates.items()}
-        self.machine.on_rates(rates, link_age, t)
+        self.machine.on_rates(rates, link_age, t, holds=self._holds())
         self._fly(now, t, pose is not None, link_age)
         if self.machine.state is FlightState.ABORTED:
             self._keep_device_aborted(now)
@@ -289,6 +290,22 @@ class StationRuntime:
         self._publish(now, t, rates)
         if self.log is not None:
             self.log.flush()
+            if self.log.failure is not None and not self._log_cut_said:
+                self._log_cut_said = True
+                self._refuse(
+                    f"the flight log {self.log.path} cannot be written ({self.log.failure}):"
+                    " the flight goes on without it, its records counted as log write failures"
+                )
+
+    def _holds(self) -> tuple[str, ...]:
+        """What keeps the station from READY besides the rates: a flight log that was cut."""
+        log = self.log
+        if log is None or log.failure is None:
+            return ()
+        return (
+            f"the flight log {log.path} cannot be written ({log.failure}): no flight without"
+            " the log asked for; restart the station with a log it can write",
+        )
 
     def _heartbeat(self, now: float, due: bool) -> None:
         """The 10 Hz Heartbeat (`due`), only while the state machine `vouches` for the vehicle
@@ -509,7 +526,11 @@ class StationRuntime:
         pose, truth = self._input.pose_ned, self._sources.truth_state
         counters = station_counters(
             self.core,
-            {**self.counters, **self._sources.counters()},
+            {
+                **self.counters,
+                **self._sources.counters(),
+                "log write failures": self.log.failures if self.log else 0,
+            },
             rejected=self._session.refused,
             nacks=self._session.nacks,
             log_records=self.log.counts if self.log else None,

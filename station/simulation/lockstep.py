@@ -171,6 +171,8 @@ class FlightResult:
     """The station's counters (station/flight/counters.py)."""
     ticks: list[TickOutput] = field(default_factory=list, repr=False)
     """The core's output at each tick from the release (for logs and scripts)."""
+    log_failure: str | None = None
+    """Why the flight log was cut during the flight (which went on without it), else None."""
 
 
 def _sample(frame: MocapFrame) -> MocapSample:
@@ -304,6 +306,8 @@ def run_flight(
             log.close()
     if log is not None:
         result.counters["log records"] = dict(log.counts)
+        result.counters["log write failures"] = log.failures
+        result.log_failure = log.failure
     return result
 
 

@@ -62,6 +62,13 @@ def test_a_lockstep_flight_writes_the_same_flight_log_as_the_station(tmp_path):
     assert all("proposal" in r and "thrust_gf" in r for r in control)
 
 
+def test_a_lockstep_flight_on_a_full_disk_is_refused_before_it_flies():
+    result = _rgblimp("fly", "--lockstep", "--controller", "pid", "--log", "/dev/full")
+    assert result.returncode == 2, result.stderr
+    assert "the flight log /dev/full cannot be written: No space left on device" in result.stderr
+    assert "x = " not in result.stdout
+
+
 def test_real_time_only_options_are_refused_in_lockstep(tmp_path):
     result = _rgblimp("fly", "--lockstep", "--manual")
     assert result.returncode == 2 and "--manual needs the real-time flight" in result.stderr

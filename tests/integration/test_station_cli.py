@@ -410,3 +410,20 @@ def test_an_emulator_that_dies_says_so_instead_of_an_empty_summary():
     summary = vehicle.stop()
     assert summary["exit_code"] == -9 and summary["error"], summary
     assert "setpoints_accepted" not in summary
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full, a full disk")
+@pytest.mark.parametrize("log", ["/dev/full", "{tmp}/absent/flight.mcap"])
+def test_a_log_that_cannot_be_written_refuses_the_start(key_path, tmp_path, log):
+    log = log.format(tmp=tmp_path)
+    with EmulatedVehicle() as vehicle:
+        result = _rgblimp(
+            "station", "--device", vehicle.device_uri, "--mocap", vehicle.mocap_uri,
+            "--key", str(key_path), "--controller", "pid", "--no-dashboard", "--auto",
+            "--duration", "5", "--log", log,
+        )  # fmt: skip
+        emulator = vehicle.stop()
+    assert result.returncode == 2, result.stderr
+    assert f"--log: the flight log {log} cannot be" in result.stderr, result.stderr
+    assert "the station does not fly without it" in result.stderr
+    assert emulator["setpoints_accepted"] == 0 and emulator["state"] == "DISARMED", emulator

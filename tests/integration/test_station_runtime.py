@@ -108,3 +108,38 @@ def test_a_device_reboot_in_flight_aborts_and_reconnects():
         )
         assert snap.boot_id != first.boot_id
         assert any("device rebooted" in e for e in snap.events)
+
+
+def test_a_disk_that_fills_mid_flight_keeps_the_flight_going_then_arming_is_refused(tmp_path):
+    from tests.unit.test_flight_log import _fill_disk_under
+
+    log = tmp_path / "flight.mcap"
+    with live_station(log_path=str(log), auto_fly=True, max_flight_s=3.0) as (runtime, _v):
+        wait_for(runtime, lambda s: s.state == "FLYING", what="FLYING")
+        _fill_disk_under(runtime.log)  # /dev/full under the log's descriptor: ENOSPC from now
+        snap = wait_for(
+            runtime, lambda s: s.counters["log write failures"] > 0, what="a failed log write"
+        )
+        sent = snap.counters["setpoints sent"]
+        snap = wait_for(
+            runtime,
+            lambda s: s.counters["setpoints sent"] > sent + 20 or s.state != "FLYING",
+            what="setpoints after the failure",
+        )
+        assert snap.state == "FLYING" and snap.counters["setpoints sent"] > sent + 20
+        said = [e for e in snap.events if "cannot be written (No space left on device)" in e]
+        assert len(said) == 1 and "the flight goes on" in said[0], snap.events
+        snap = wait_for(runtime, lambda s: s.state == "ENDED", what="the flight's end")
+        assert snap.end_reason == "time-limit"
+        assert snap.counters["log write failures"] > 100
+        runtime.submit(Intent(IntentKind.RESET_ABORT))
+        wait_for(runtime, lambda s: s.state == "CONNECTED", what="reset")
+        time.sleep(0.3)
+        snap = runtime.snapshot()
+        assert snap.state == "CONNECTED", "never READY again without the log asked for"
+        assert "no flight without the log asked for" in snap.readiness_reasons[0]
+        runtime.submit(Intent(IntentKind.ARM))
+        snap = wait_for(runtime, lambda s: "arm refused" in s.notice, what="arm refusal")
+        assert "cannot be written" in snap.notice
+        assert runtime.log.failure == "No space left on device"
+    assert read_log(log)["/command"], "what came before the cut reads back"

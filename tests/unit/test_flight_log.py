@@ -1,0 +1,113 @@
+"""The flight log when the disk says no: refused at the start, cut but never raising mid-flight.
+
+`/dev/full` is a real full disk (every write fails with ENOSPC): opening it as the log, or
+putting it under an open log's file descriptor, is the kernel's own disk-full, not a mock. A
+lockstep flight whose log fills after a few writes flies the same flight as without a log.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+
+import numpy as np
+import pytest
+
+import station.runtime.flight_log as flight_log
+from station.flight.catalogue import make_pair
+from station.flight.counters import NAMES
+from station.params.vehicle import load_vehicle
+from station.runtime.flight_log import FlightLog, FlightLogError, read_log
+from station.simulation.lockstep import FlightSettings, run_flight
+
+needs_dev_full = pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+
+
+def test_a_log_in_a_missing_directory_is_refused_when_opened(tmp_path):
+    with pytest.raises(FlightLogError, match="cannot be opened: No such file or directory"):
+        FlightLog(tmp_path / "absent" / "flight.mcap")
+
+
+@needs_dev_full
+def test_a_log_on_a_full_disk_is_refused_when_opened():
+    with pytest.raises(FlightLogError, match="/dev/full cannot be written: No space left"):
+        FlightLog("/dev/full")
+
+
+def _fill_disk_under(log: FlightLog) -> None:
+    """From now on every write to the log's file descriptor fails with ENOSPC."""
+    full = os.open("/dev/full", os.O_WRONLY)
+    try:
+        os.dup2(full, log._file.fileno())
+    finally:
+        os.close(full)
+
+
+@needs_dev_full
+def test_a_disk_that_fills_mid_flight_cuts_the_log_and_nothing_raises(tmp_path):
+    path = tmp_path / "flight.mcap"
+    log = FlightLog(path)
+    for k in range(50):
+        log.write("/events", {"t_s": k * 0.025, "text": f"tick {k}"})
+    log.flush()
+    _fill_disk_under(log)
+    for k in range(50, 2000):  # several buffers' worth: the writes themselves must not raise
+        log.write("/events", {"t_s": k * 0.025, "text": f"tick {k}" + "x" * 40})
+        log.flush()
+    log.close()
+    assert log.failure == "No space left on device"
+    assert log.counts["/events"] < 100, "nothing reached the full disk"
+    # Every record dropped is counted, as are the flush and the close that found the disk full.
+    assert 2000 <= log.counts["/events"] + log.failures <= 2002
+    texts = [r["text"] for r in read_log(path)["/events"]]
+    assert texts[:50] == [f"tick {k}" for k in range(50)], "what came before the cut reads back"
+
+
+class _FullAfter:
+    """A file that takes `writes` writes, then fails every later one with ENOSPC."""
+
+    def __init__(self, handle, writes: int) -> None:
+        self._handle, self._left = handle, writes
+
+    def write(self, data: bytes) -> int:
+        if self._left <= 0:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        self._left -= 1
+        return self._handle.write(data)
+
+    def flush(self) -> None:
+        self._handle.flush()
+
+    def close(self) -> None:
+        self._handle.close()
+
+
+def test_a_lockstep_flight_whose_log_fills_flies_on_and_counts_the_lost_writes(
+    tmp_path, monkeypatch
+):
+    params = load_vehicle("rgblimp-q")
+    settings = FlightSettings(time_limit_s=3.0)
+
+    def fly(log_path=None):
+        estimator, controller = make_pair("pid", params)
+        estimator.setup()
+        controller.setup()
+        return run_flight(params, estimator, controller, settings, log_path=log_path)
+
+    unlogged, whole = fly(), fly(tmp_path / "whole.mcap")
+    real_open = open
+    monkeypatch.setattr(
+        flight_log, "open", lambda path, mode: _FullAfter(real_open(path, mode), 200), raising=False
+    )
+    cut = fly(tmp_path / "cut.mcap")
+    monkeypatch.undo()
+    assert cut.exit_reason == unlogged.exit_reason == "time-limit"
+    np.testing.assert_array_equal(cut.x_true, unlogged.x_true)  # the loop never stopped
+    assert cut.log_failure == "No space left on device"
+    written = sum(cut.counters["log records"].values())
+    assert 100 < written < 200, "the cut fell at the 200th write, headers included"
+    every = sum(whole.counters["log records"].values())
+    assert written + cut.counters["log write failures"] == every, "each lost record counted"
+    assert list(cut.counters) == list(NAMES)
+    assert whole.counters["log write failures"] == 0 and whole.log_failure is None
+    assert 0 < len(read_log(tmp_path / "cut.mcap")["/mocap"]) < cut.counters["mocap frames"]
