@@ -23,8 +23,8 @@ the runtime withholds its Heartbeat too: a heartbeat tells the device a station 
 is alive, and would keep the dead station's vehicle armed (thrust cut by the setpoint watchdog,
 yet ready to obey the next setpoint from anyone) instead of letting its link-loss watchdog
 disarm it within 1 s. Abort still works. Once the device reports DISARMED (or ABORTED) the flag
-clears and readiness takes its course. (Taking over such a vehicle is not offered: disarm it,
-or abort it, and arm it from here.)
+clears and readiness takes its course (docs/experiments.md, Station restarts and orphans).
+Taking over such a vehicle is not offered: abort it, or let it disarm, and arm it from here.
 
 Operator intents (`Intent`) are plain values the dashboard or a script enqueues; the runtime
 applies them on its loop thread with `apply_intent`, which returns a `Decision` (accepted, and the

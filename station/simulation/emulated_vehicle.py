@@ -10,7 +10,8 @@ sim_device.
 The child gets the key on its stdin (`--key -`), so no key file is ever written, and keeps that
 pipe open: with `--exit-with-parent` it stops when the pipe ends, which is when this process
 ends, however it ends. A `rgblimp fly` killed with SIGKILL takes its emulator with it (within
-the emulator's 50 ms poll) and leaves nothing on disk.
+the emulator's 50 ms poll: docs/experiments.md, Station restarts and orphans) and leaves nothing
+on disk.
 """
 
 from __future__ import annotations
