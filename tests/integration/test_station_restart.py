@@ -123,3 +123,30 @@ def test_a_restarted_station_never_adopts_the_vehicle_a_killed_one_released(tmp_
     worst = max(t.ready_after_s for t in trials)
     print(f"{adopted} of {len(trials)} restarted stations adopted the vehicle; READY again at"
           f" most {worst:.2f} s after the kill")  # fmt: skip
+
+
+def test_abort_still_stops_a_vehicle_flying_under_another_session(tmp_path):
+    from station.runtime.flight_state import Intent, IntentKind
+    from tests.integration.station_fixtures import wait_for
+
+    with EmulatedVehicle() as vehicle:
+        key_path = tmp_path / "vehicle.key"
+        write_key(key_path, vehicle.key)
+        killed_at = _fly_and_kill(vehicle, str(key_path), str(tmp_path / "first.mcap"))
+        runtime = StationRuntime(
+            StationConfig(device_uri=vehicle.device_uri, mocap_uri=vehicle.mocap_uri,
+                          key=vehicle.key, controller="pid"),
+            load_vehicle("rgblimp-q"),
+        )  # fmt: skip
+        runtime.start()
+        try:
+            wait_for(runtime, lambda s: s.device_state == "RELEASED", what="the foreign vehicle")
+            runtime.submit(Intent(IntentKind.ABORT))
+            snap = wait_for(runtime, lambda s: s.device_state == "ABORTED", what="device ABORTED")
+            aborted_after_s = time.monotonic() - killed_at
+            assert snap.state == "ABORTED" and snap.counters["setpoints sent"] == 0
+        finally:
+            runtime.stop()
+        emulator = vehicle.stop()
+    assert aborted_after_s < 0.9, "aborted by the station, before the device's own watchdog"
+    assert emulator["state"] == "ABORTED", emulator
