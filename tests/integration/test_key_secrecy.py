@@ -10,6 +10,7 @@ import sys
 import station.simulation.emulated_vehicle as emulated_vehicle
 from firmware_protocol.keys import generate_key, write_key
 from station.cli import main
+from station.model import codegen
 from station.simulation.emulated_vehicle import EmulatedVehicle
 from tests.integration.device_client import ROOT
 
@@ -48,6 +49,9 @@ def test_the_station_shows_the_key_nowhere(tmp_path):
 def test_a_flight_shows_its_temporary_key_nowhere(tmp_path, monkeypatch, capsys):
     key = generate_key()
     monkeypatch.setattr(emulated_vehicle, "generate_key", lambda: key)
+    # The command hooks its build notice into codegen (printing to this test's captured
+    # stdout): put the hook back afterwards for the tests that follow in this process.
+    monkeypatch.setattr(codegen, "on_build", codegen.on_build)
     log = tmp_path / "fly.mcap"
     code = main(["fly", "--controller", "pid", "--no-dashboard", "--duration", "2",
                  "--linger", "0", "--log", str(log), "--json", "--stats"])  # fmt: skip
