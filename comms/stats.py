@@ -220,6 +220,11 @@ class LinkStats:
             with self._lock:
                 self._fold()
 
+    def note_sequence(self, sender: Hashable, sequence: int) -> None:
+        """The sequence of a frame the caller decoded from a raw link (which counted it as
+        received already, without one): feeds the loss/reorder/duplicate counts."""
+        self.note_late(sender, sequence)
+
     def note_late(self, sender: Hashable, sequence: int) -> None:
         """An authentic frame arrived but was refused as a replay: it still says whether the
         network reordered or duplicated (it was not lost), without counting as received."""

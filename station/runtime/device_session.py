@@ -41,6 +41,7 @@ from collections import Counter
 from dataclasses import dataclass
 
 from comms import Link, LinkError, LinkOpenError, UdpSpec, open_link, parse_uri
+from comms.link import note_refused
 from firmware_protocol.codec import (
     Codec,
     DecodeError,
@@ -99,6 +100,8 @@ class CommandOutcome:
     name: str
     accepted: bool
     detail: str
+    answered: bool = True
+    """False when every attempt went unanswered (the command may still have arrived)."""
 
 
 class DeviceSession:
@@ -196,7 +199,7 @@ class DeviceSession:
                 self._pending.remove(pending)
                 name = type(pending.message).__name__
                 detail = f"{name} unanswered after {COMMAND_ATTEMPTS} attempts"
-                expired.append(CommandOutcome(name, False, detail))
+                expired.append(CommandOutcome(name, False, detail, answered=False))
                 continue
             sequence = self.send(pending.message)
             if sequence is not None:
@@ -283,23 +286,26 @@ class DeviceSession:
 
     def _decode(self, data: bytes, now_s: float) -> Frame | None:
         try:
-            return self.codec.decode(data)
+            frame = self.codec.decode(data)
         except ReplayError as exc:
-            frame = self.codec.accept_reboot(exc, self._nonce)
-            if frame is not None:
-                return frame
-            self._count(exc)
-            # Replayed-looking authentic frames: the device may have rebooted. Ask who it is.
-            if now_s >= self._next_hello_s:
-                self.hello(now_s)
-            return None
+            rebooted = self.codec.accept_reboot(exc, self._nonce)
+            if rebooted is None:
+                self._count(exc)
+                # Replayed-looking authentic frames: the device may have rebooted. Ask who it is.
+                if now_s >= self._next_hello_s:
+                    self.hello(now_s)
+                return None
+            frame = rebooted
         except DecodeError as exc:
             self._count(exc)
             if exc.reason is Reject.BAD_TAG and self.bound and now_s >= self._next_hello_s:
                 # Authentic-looking but another session's: the device may have rebooted.
                 self.hello(now_s)
             return None
+        h = frame.header
+        self.link.stats.note_sequence(h.sender_id, h.sequence)  # the raw link saw no header
+        return frame
 
     def _count(self, exc: DecodeError) -> None:
         self.refused[exc.reason.name] += 1
-        self.link.stats.note_rejected(exc.reason.name)
+        note_refused(self.link, exc)  # a replay's sequence still tells reorder from loss

@@ -159,3 +159,17 @@ def test_a_command_never_answered_is_reported_after_every_attempt(rig):
     assert len(releases) == COMMAND_ATTEMPTS
     assert [(o.name, o.accepted) for o in outcomes] == [("Release", False)]
     assert outcomes[0].detail == f"Release unanswered after {COMMAND_ATTEMPTS} attempts"
+
+
+def test_frames_lost_on_the_way_show_in_the_link_stats(rig):
+    session, device = rig
+    _handshake(session, device)
+    before = session.link.stats.snapshot().lost
+    for n in range(10):
+        frame = device.codec.encode(Heartbeat(), timestamp_us=time.time_ns() // 1000)
+        if n % 2 == 0 or n == 9:  # frames 1, 3, 5, 7 lost on the radio
+            device.sock.sendto(frame, device.station)
+    time.sleep(0.05)
+    session.receive(time.monotonic())
+    stats = session.link.stats.snapshot()
+    assert stats.lost - before == 4, stats
