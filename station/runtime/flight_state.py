@@ -26,6 +26,14 @@ disarm it within 1 s. Abort still works. Once the device reports DISARMED (or AB
 clears and readiness takes its course (docs/experiments.md, Station restarts and orphans).
 Taking over such a vehicle is not offered: abort it, or let it disarm, and arm it from here.
 
+An Arm or a Release that goes unanswered (every retry lost, station/runtime/device_session.py)
+may still have reached the device. `command_unanswered` then returns True: the runtime sends
+Disarm, the station leaves ARMED for CONNECTED (the vehicle never released, so nothing flies),
+`vouches` is False until the device reports DISARMED (its link-loss watchdog disarms it even if
+the Disarm is lost too), and an ARMED meanwhile is this station's own doing, not another
+session's. A RELEASED meanwhile (the Release arrived, every answer to it lost) aborts: the
+vehicle left the releaser with nobody flying it.
+
 Operator intents (`Intent`) are plain values the dashboard or a script enqueues; the runtime
 applies them on its loop thread with `apply_intent`, which returns a `Decision` (accepted, and the
 reason when refused) and never touches a socket: the runtime sends what the decision asks for.
@@ -170,6 +178,8 @@ class FlightStateMachine:
         docstring)."""
         self._arm_pending = False
         self._release_pending = False
+        self._disarming = False
+        """An unanswered Arm or Release was given up and Disarm sent (module docstring)."""
         self.events: list[tuple[float, str]] = []
         """(t_s, what happened) in order; the runtime logs and shows them."""
 
@@ -177,7 +187,7 @@ class FlightStateMachine:
     def on_identity(self, boot_id: int, t_s: float) -> None:
         if self.boot_id is not None and boot_id != self.boot_id:
             self._event(t_s, f"device rebooted (boot id {self.boot_id} -> {boot_id})")
-            self._arm_pending = self._release_pending = False  # a fresh boot is DISARMED
+            self._arm_pending = self._release_pending = self._disarming = False  # DISARMED
             if self.state in (FlightState.ARMED, FlightState.FLYING):
                 self._abort(t_s, "the device rebooted during the flight")
             elif self.state is not FlightState.ABORTED:
@@ -189,6 +199,8 @@ class FlightStateMachine:
     def on_device_state(self, device_state: DeviceState, t_s: float) -> None:
         """The state a Telemetry frame reports."""
         self.device_state = device_state
+        if self._disarming:
+            self._note_disarming(device_state, t_s)
         self._note_foreign(device_state, t_s)
         s = self.state
         if s is FlightState.ABORTED and self.reset_pending:
@@ -215,12 +227,35 @@ class FlightStateMachine:
             self._arm_pending = False
             self._event(t_s, "arm not confirmed by the device: arm again to fly")
 
+    def command_unanswered(self, name: str, t_s: float) -> bool:
+        """This station's `name` ("Arm", "Release", ...) went unanswered after every retry.
+        True when the runtime must send Disarm: an Arm or a Release that may have reached the
+        device (module docstring)."""
+        if name == "Arm" and self._arm_pending:
+            self._arm_pending = False
+            self._disarming = True
+            self._event(t_s, "arm unanswered by the device: Disarm sent; arm again to fly")
+            if self.state is FlightState.READY:
+                self._go(t_s, FlightState.CONNECTED, "waiting for the device to disarm")
+            return True
+        if name == "Release" and self.state is FlightState.ARMED and self._release_pending:
+            self._release_pending = False
+            self._disarming = True
+            self._go(
+                t_s,
+                FlightState.CONNECTED,
+                "release unanswered by the device: Disarm sent, the vehicle stays in the"
+                " releaser; arm and release again to fly",
+            )
+            return True
+        return False
+
     @property
     def vouches(self) -> bool:
         """Whether the station's Heartbeat may tell the device that a station in charge of it
         is alive: once the device's state is known, and not while it is armed under another
-        session (module docstring)."""
-        return self.device_state is not None and not self.foreign
+        session or being disarmed after an unanswered command (module docstring)."""
+        return self.device_state is not None and not self.foreign and not self._disarming
 
     def on_rates(
         self,
@@ -234,6 +269,8 @@ class FlightStateMachine:
         reasons = [*holds, *readiness_reasons(rates_hz, self.bands)]
         if self.foreign and self.device_state is not None:
             reasons.insert(0, foreign_reason(self.device_state))
+        if self._disarming:
+            reasons.insert(0, "waiting for the device to report DISARMED (Disarm sent)")
         if link_age_s * 1000 >= LINK_LOST_MS:
             if math.isfinite(link_age_s):
                 reasons.insert(0, f"device link lost: nothing received for {link_age_s:.1f} s")
@@ -303,6 +340,16 @@ class FlightStateMachine:
         return self._refuse(t_s, f"unknown intent {intent}")
 
     # -- internals -------------------------------------------------------------------------------
+    def _note_disarming(self, device_state: DeviceState, t_s: float) -> None:
+        """While disarming after an unanswered command: done once the device is disarmed; a
+        RELEASED means the Release arrived with nobody flying the vehicle (module docstring)."""
+        if device_state in _DISARMED_ON_DEVICE:
+            self._disarming = False
+            self._event(t_s, f"the device reports {device_state.name}")
+        elif device_state is DeviceState.RELEASED and self.state is not FlightState.ABORTED:
+            self._disarming = False
+            self._abort(t_s, "the device reports RELEASED after this station gave the release up")
+
     def _note_foreign(self, device_state: DeviceState, t_s: float) -> None:
         """Set `foreign` when the device reports ARMED or RELEASED before this station armed it;
         clear it when the device reports a disarmed state (module docstring)."""
@@ -311,7 +358,7 @@ class FlightStateMachine:
                 self.foreign = False
                 self._event(t_s, f"the vehicle armed under another session is {device_state.name}")
             return
-        ours = device_state is DeviceState.ARMED and self._arm_pending
+        ours = device_state is DeviceState.ARMED and (self._arm_pending or self._disarming)
         if self.foreign or ours or self.state not in _BEFORE_FLIGHT:
             return
         self.foreign = True
@@ -329,6 +376,7 @@ class FlightStateMachine:
     def _clear(self, t_s: float) -> None:
         self.abort_reason = self.end_reason = ""
         self.reset_pending = self._arm_pending = self._release_pending = False
+        self._disarming = False
         connected = self.boot_id is not None
         self._go(t_s, FlightState.CONNECTED if connected else FlightState.DISCONNECTED, "reset")
 

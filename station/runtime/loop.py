@@ -57,7 +57,7 @@ from station.flight.counters import station_counters
 from station.flight.safety import SafetyLimits
 from station.params.arena import paper_arena
 from station.params.vehicle import VehicleParams, arm_command_si, arm_command_wire
-from station.runtime.device_session import DeviceSession
+from station.runtime.device_session import SILENCE_S, CommandOutcome, DeviceSession
 from station.runtime.flight_log import FlightLog, tick_records
 from station.runtime.flight_state import (
     FlightState,
@@ -70,6 +70,10 @@ from station.runtime.pose_sources import PoseSources, with_mocap_band
 from station.runtime.snapshot import SnapshotBox, StationSnapshot
 
 RECENT_EVENTS = 12
+AUTO_TRIES = 3
+"""`auto_fly` arms (and releases) at most this often when an Arm or Release fails."""
+LEAVE_S = 1.0
+"""How long a stopping station waits for the answer to its last Abort or Disarm."""
 
 
 @dataclass(frozen=True)
@@ -240,6 +244,7 @@ class StationRuntime:
         self._link_dict: dict[str, Any] = {}
         self._events_seen = 0
         self._auto_armed = False
+        self._auto_tries = 0
         self._vouched = False
         self._log_cut_said = False
         self._last_abort_send = -math.inf
@@ -286,7 +291,7 @@ class StationRuntime:
         for outcome in self._session.retry(now):
             self._notice = outcome.detail
             self._event(outcome.detail)
-            self._note_outcome(outcome.name, outcome.accepted, t)
+            self._note_outcome(outcome, now, t)
         self._publish(now, t, rates)
         if self.log is not None:
             self.log.flush()
@@ -335,11 +340,28 @@ class StationRuntime:
             if not outcome.accepted:
                 self._notice = outcome.detail
             self._event(outcome.detail)
-            self._note_outcome(outcome.name, outcome.accepted, t)
+            self._note_outcome(outcome, now, t)
 
-    def _note_outcome(self, name: str, accepted: bool, t: float) -> None:
-        if name == "Arm" and not accepted:
-            self.machine.arm_failed(t)
+    def _note_outcome(self, outcome: CommandOutcome, now: float, t: float) -> None:
+        """A command's end: an Arm or Release left unanswered is followed by Disarm (it may have
+        arrived: flight_state.py); a refused Arm is forgotten. Either way --auto tries the
+        arming again, up to AUTO_TRIES times."""
+        if outcome.accepted or outcome.name not in ("Arm", "Release"):
+            return
+        m = self.machine
+        if not outcome.answered:
+            if m.command_unanswered(outcome.name, t):
+                self._session.command(Disarm(), now)
+        elif outcome.name == "Arm":
+            m.arm_failed(t)
+        if self.config.auto_fly and self._auto_armed and m.state is not FlightState.FLYING:
+            self._auto_tries += 1
+            if self._auto_tries < AUTO_TRIES:
+                self._auto_armed, self._released_at = False, None  # arm again once READY
+            else:
+                self._refuse(f"--auto: gave up after {AUTO_TRIES} tries to arm and release")
+                self.exit_reason = "not-released"
+                self.finished.set()
 
     # -- intents and the flight ------------------------------------------------------------------
     def _apply(self, intent: Intent, now: float, t: float) -> None:
@@ -566,22 +588,40 @@ class StationRuntime:
 
     # -- shutdown --------------------------------------------------------------------------------
     def _leave(self) -> None:
-        """Leave the device safe: abort a flight in progress, disarm an armed device."""
+        """Leave the device safe: abort a flight in progress, disarm an armed device, and wait
+        (at most LEAVE_S, while the device is heard) for the answer to that or to a Disarm or
+        Abort still being retried (a lossy link: the flight's end just sent one)."""
         session = self.session
         if session is None:
             return
-        state = self.machine.state
+        state, now = self.machine.state, time.monotonic()
         try:
             if state is FlightState.FLYING:
-                session.send(Abort())
+                session.command(Abort(), now)
                 self._event("station stopping during the flight: Abort sent")
             elif state is FlightState.ARMED:
-                session.send(Disarm())
+                session.command(Disarm(), now)
                 self._event("station stopping while armed: Disarm sent")
+            self._settle(session, now + LEAVE_S)
         except Exception as exc:  # the link may be gone; the device's watchdog disarms it
             self._event(f"could not tell the device on stopping: {exc}")
         snap = self._box.get()
         self._box.set(StationSnapshot(**{**snap.__dict__, "running": False}))
+
+    def _settle(self, session: DeviceSession, deadline: float) -> None:
+        """Retry a pending Abort or Disarm until answered, the device falls silent or the
+        deadline passes; outcomes go to the events."""
+        while session.has_pending(Abort) or session.has_pending(Disarm):
+            now = time.monotonic()
+            heard = session.last_rx_s is not None and now - session.last_rx_s < SILENCE_S
+            if now >= deadline or not heard:
+                self._event("stopping without the device's answer to the last Abort or Disarm")
+                return
+            _, outcomes = session.receive(now)
+            outcomes += session.retry(now)
+            for outcome in outcomes:
+                self._event(f"on stopping: {outcome.detail}")
+            time.sleep(0.01)
 
     def _close_all(self) -> None:
         for part in (self.session, self.sources):

@@ -181,7 +181,7 @@ def test_a_vehicle_armed_before_the_station_connected_is_foreign_from_the_start(
 def test_only_this_stations_own_arm_and_release_confirm_armed_and_flying():
     m = _ready()
     assert m.apply_intent(Intent(IntentKind.ARM), 1.1).accepted
-    m.arm_failed(1.15)  # Nack or unanswered: a later ARMED is someone else's
+    m.arm_failed(1.15)  # refused by the device: a later ARMED is someone else's
     m.on_device_state(DeviceState.ARMED, 1.2)
     assert m.state is FlightState.CONNECTED and m.foreign
     m = _ready()
@@ -198,3 +198,44 @@ def test_the_device_winding_down_after_its_flight_is_not_called_foreign():
     m.end_flight("arena-end", 5.0)
     m.on_device_state(DeviceState.RELEASED, 5.05)  # before the Disarm lands
     assert m.state is FlightState.ENDED and not m.foreign
+
+
+def test_an_unanswered_release_disarms_and_never_flies():
+    m = _ready()
+    assert m.apply_intent(Intent(IntentKind.ARM), 1.1).accepted
+    m.on_device_state(DeviceState.ARMED, 1.2)
+    assert m.apply_intent(Intent(IntentKind.RELEASE), 1.3).accepted
+    assert m.command_unanswered("Release", 3.3), "the runtime must send Disarm"
+    assert m.state is FlightState.CONNECTED and not m.vouches
+    assert any("release unanswered" in text and "Disarm sent" in text for _, text in m.events)
+    m.on_device_state(DeviceState.ARMED, 3.35)  # before the Disarm lands: ours, not foreign
+    m.on_rates(GOOD, 0.01, 3.4)
+    assert m.state is FlightState.CONNECTED and not m.foreign
+    assert m.reasons[0].startswith("waiting for the device to report DISARMED")
+    assert not m.apply_intent(Intent(IntentKind.RELEASE), 3.45).accepted
+    m.on_device_state(DeviceState.DISARMED, 3.5)
+    m.on_rates(GOOD, 0.01, 3.6)
+    assert m.state is FlightState.READY and m.vouches
+    assert not m.command_unanswered("Release", 3.7), "nothing pending: nothing to disarm"
+
+
+def test_a_release_that_arrived_with_every_answer_lost_aborts():
+    m = _ready()
+    assert m.apply_intent(Intent(IntentKind.ARM), 1.1).accepted
+    m.on_device_state(DeviceState.ARMED, 1.2)
+    assert m.apply_intent(Intent(IntentKind.RELEASE), 1.3).accepted
+    assert m.command_unanswered("Release", 3.3)
+    m.on_device_state(DeviceState.RELEASED, 3.35)
+    assert m.state is FlightState.ABORTED and "gave the release up" in m.abort_reason
+
+
+def test_an_unanswered_arm_disarms_and_its_late_armed_is_not_foreign():
+    m = _ready()
+    assert m.apply_intent(Intent(IntentKind.ARM), 1.1).accepted
+    assert m.command_unanswered("Arm", 3.1)
+    m.on_device_state(DeviceState.ARMED, 3.2)  # the Arm did arrive; its Acks were lost
+    assert m.state is FlightState.CONNECTED and not m.foreign and not m.vouches
+    m.on_device_state(DeviceState.DISARMED, 3.3)
+    m.on_rates(GOOD, 0.01, 3.4)
+    assert m.state is FlightState.READY
+    assert not m.command_unanswered("Abort", 3.5)
