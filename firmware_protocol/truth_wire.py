@@ -10,7 +10,12 @@ frame, body FRD, as in MODEL.md):
      "wind_ned_mps": [3] (true wind at the vehicle),
      "thrust_gf": actuator output, "delta_x_mm", "delta_y_mm" (after the actuator lag),
      "held": bool (still in the releaser, or landed), "state": DeviceState name,
-     "watchdog": WatchdogState name}
+     "watchdog": WatchdogState name,
+     "output": [thrust_gf, delta_x_mm, delta_y_mm] the firmware drives (before the lag),
+     "setpoint_rx_us", "heartbeat_rx_us": device uptime when the last accepted Setpoint and
+     station Heartbeat arrived (null: none this boot)}
+
+The last three time the device's failsafes on its own clock (docs/experiments.md, Fault matrix).
 """
 
 from __future__ import annotations
@@ -33,6 +38,9 @@ KEYS = (
     "held",
     "state",
     "watchdog",
+    "output",
+    "setpoint_rx_us",
+    "heartbeat_rx_us",
 )
 
 

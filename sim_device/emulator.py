@@ -136,6 +136,8 @@ class Emulator:
         self.uplink = FaultyChannel(faults.uplink, random.Random(self._rng.getrandbits(64)))
         self.downlink = FaultyChannel(faults.downlink, random.Random(self._rng.getrandbits(64)))
         self._reboots_us = sorted(round(t * 1e6) for t in faults.reboot_at_s)
+        self._faults = faults
+        self.mocap_gapped = 0
         self.t_us = 0
         self._next_tick_us = 0
         self._next_truth_us = 0
@@ -251,11 +253,20 @@ class Emulator:
             boot_id=self.firmware.boot_id,
             state=self.firmware.state.name,
             watchdog=self.firmware.watchdog.name,
+            output=list(self.firmware.applied),
+            setpoint_rx_us=self.firmware.setpoint_rx_us,
+            heartbeat_rx_us=self.firmware.heartbeat_rx_us,
         )
         _send(self.truth_link, truth_wire.encode(record))
 
     def _publish_mocap(self, frame: Any) -> None:
         if self.mocap_link is None:
+            return
+        released_at = self.world.hardware.released_at_s
+        if released_at is not None and self._faults.in_mocap_gap(
+            frame.capture_time_s - released_at
+        ):
+            self.mocap_gapped += 1
             return
         datagram = mocap_wire.MocapDatagram(
             body_id=self.body_id,
@@ -277,6 +288,7 @@ class Emulator:
             "frames_sent": self.sent,
             "frames_unsent": self.unsent,
             "mocap_sent": self.mocap_sent,
+            "mocap_gapped": self.mocap_gapped,
             "setpoints_accepted": self.firmware.setpoints_accepted,
             "uplink_lost": self.uplink.lost,
             "downlink_lost": self.downlink.lost,

@@ -6,9 +6,10 @@ station.common.settings; sim_device may not import station, so validation of val
 
     wind = "headwind-0.5"        # a scenario of sim_device/wind.py (default "calm")
     reboot_at_s = [4.0]          # the device reboots at these emulator times (s since start)
+    mocap_gaps = [[2.0, 0.2]]    # [after the release s, length s]: no mocap frame in that span
     [uplink]                     # station -> device frames; [downlink] for device -> station
     loss_percent = 5.0           # long-run fraction of frames lost
-    burst_frames = 3.0           # mean length of a loss burst (1: isolated losses)
+    burst_frames = 3.0           # mean length of a loss burst (0, the default: independent)
     latency_ms = 20.0            # added one-way delay
     jitter_ms = 5.0              # extra delay, uniform in [0, jitter_ms]; order is kept
     duplicate_percent = 1.0      # frames delivered twice (the copy a little later)
@@ -22,8 +23,13 @@ station.common.settings; sim_device may not import station, so validation of val
 
 Loss follows the Gilbert–Elliott model in its two-state Gilbert form: a Good state that loses
 nothing and a Bad state that loses every frame, with P(Bad→Good) = 1/burst_frames and
-P(Good→Bad) chosen so the stationary loss is loss_percent. `FaultyChannel` applies a LinkFaults
-to a stream of datagrams on the caller's clock (pure, clock-free: time is passed in).
+P(Good→Bad) chosen so the stationary loss is loss_percent. `burst_frames = 0` (the default) is
+independent loss, each frame lost with probability loss_percent (the Gilbert chain with
+P(Bad→Good) = 1 − loss: bursts of 1/(1 − loss) frames on average). A mean burst shorter than
+loss/(1 − loss) frames cannot give that loss (the good runs would have to be shorter than one
+frame) and is refused; at 50 % loss a burst of exactly 1 would be strict alternation.
+`FaultyChannel` applies a LinkFaults to a stream of datagrams on the caller's clock (pure,
+clock-free: time is passed in).
 """
 
 from __future__ import annotations
@@ -45,7 +51,7 @@ class LinkFaults:
     """Faults on one direction of the device link (see the module docstring)."""
 
     loss_percent: float = 0.0
-    burst_frames: float = 1.0
+    burst_frames: float = 0.0
     latency_ms: float = 0.0
     jitter_ms: float = 0.0
     duplicate_percent: float = 0.0
@@ -54,7 +60,16 @@ class LinkFaults:
 
     def __post_init__(self) -> None:
         _check("LinkFaults", "loss_percent", self.loss_percent, 0.0, 99.0)
-        _check("LinkFaults", "burst_frames", self.burst_frames, 1.0)
+        if self.burst_frames != 0.0:
+            _check("LinkFaults", "burst_frames", self.burst_frames, 1.0)
+            loss = self.loss_percent / 100.0
+            shortest = loss / (1.0 - loss)
+            if self.burst_frames < shortest:
+                raise ValueError(
+                    f"LinkFaults.burst_frames = {self.burst_frames!r}: at {self.loss_percent:g} %"
+                    f" loss a burst lasts at least {shortest:.3g} frames on average"
+                    " (0: independent losses)"
+                )
         for name in ("latency_ms", "jitter_ms", "reorder_delay_ms"):
             _check("LinkFaults", name, getattr(self, name), 0.0)
         for name in ("duplicate_percent", "reorder_percent"):
@@ -111,10 +126,21 @@ class FaultConfig:
     uplink: LinkFaults = field(default_factory=LinkFaults)
     downlink: LinkFaults = field(default_factory=LinkFaults)
     mocap: MocapFaults = field(default_factory=MocapFaults)
+    mocap_gaps: tuple[tuple[float, float], ...] = ()
+    """(start, length) in s, the start counted from the release: no mocap frame is captured in
+    that span (a marker occluded, the mocap PC stalled), so a test can time the station's
+    ride-through, hold and abort."""
 
     def __post_init__(self) -> None:
         for t in self.reboot_at_s:
             _check("FaultConfig", "reboot_at_s[]", t, 0.0)
+        for start, length in self.mocap_gaps:
+            _check("FaultConfig", "mocap_gaps[] start", start, 0.0)
+            _check("FaultConfig", "mocap_gaps[] length", length, 1e-3)
+
+    def in_mocap_gap(self, since_release_s: float) -> bool:
+        """Whether a frame captured `since_release_s` after the release falls in a gap."""
+        return any(start <= since_release_s < start + n for start, n in self.mocap_gaps)
 
 
 class GilbertElliottLoss:
@@ -122,7 +148,7 @@ class GilbertElliottLoss:
 
     def __init__(self, loss_percent: float, burst_frames: float, rng: random.Random) -> None:
         loss = loss_percent / 100.0
-        self._p_bad_to_good = 1.0 / burst_frames
+        self._p_bad_to_good = 1.0 / burst_frames if burst_frames else 1.0 - loss
         self._p_good_to_bad = loss * self._p_bad_to_good / (1.0 - loss) if loss > 0 else 0.0
         self._bad = False
         self._rng = rng

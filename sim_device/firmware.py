@@ -348,6 +348,16 @@ class Firmware:
         """(thrust_gf, delta_x_mm, delta_y_mm) the firmware drives now."""
         return self._output
 
+    @property
+    def setpoint_rx_us(self) -> int | None:
+        """Uptime when the setpoint in force (the last accepted) arrived; None if none yet."""
+        return None if self._setpoint is None else self._setpoint.received_us
+
+    @property
+    def heartbeat_rx_us(self) -> int | None:
+        """Uptime when the last station Heartbeat arrived; None if none this boot."""
+        return None if self._heartbeat is None else self._heartbeat[2]
+
     def telemetry(self, now_us: int) -> Telemetry:
         (roll, pitch, yaw), (p, q, r) = self.hardware.imu()
         sp = self._setpoint

@@ -58,11 +58,14 @@ class PlantHardware:
     def __init__(self, plant: Plant, wind: ReleaseClockWind | None = None) -> None:
         self.plant = plant
         self._wind = wind
+        self.released_at_s: float | None = None
+        """Plant time when the releaser last fired (None: still in the releaser)."""
 
     def command(self, thrust_gf: float, delta_x_mm: float, delta_y_mm: float) -> None:
         self.plant.command(arm_si_from_wire(thrust_gf, delta_x_mm, delta_y_mm))
 
     def release(self) -> None:
+        self.released_at_s = self.plant.t_s
         if self._wind is not None:
             self._wind.t0_s = self.plant.t_s
         self.plant.release()

@@ -7,8 +7,8 @@
 
 It speaks firmware_protocol over the device link exactly as the firmware does
 (sim_device/firmware.py), flies the plant behind it, publishes the mocap stream
-(sim_device/mocap_wire.py) and the ground truth (sim_device/truth_wire.py) on their own links.
-stdout carries JSON lines: first ``{"ready": true, "listen": URI, ...}`` once every link is
+(sim_device/mocap_wire.py) and the ground truth (firmware_protocol/truth_wire.py) on their own
+links. stdout carries JSON lines: first ``{"ready": true, "listen": URI, ...}`` once every link is
 open (with the bound port when ``--listen`` asked for port 0), last ``{"stopped": true, ...}``
 with counters. It runs on the wall clock unless ``--lockstep``; with it the lines in between
 answer the lockstep protocol of sim_device/runner.py, read from stdin.

@@ -107,7 +107,7 @@ def _args(**overrides) -> argparse.Namespace:
 def test_a_faults_file_loads_strictly(tmp_path):
     path = tmp_path / "faults.toml"
     path.write_text(
-        'wind = "headwind-0.5"\nreboot_at_s = [4.0]\n'
+        'wind = "headwind-0.5"\nreboot_at_s = [4.0]\nmocap_gaps = [[2.0, 0.2]]\n'
         "[uplink]\nloss_percent = 5.0\nburst_frames = 3.0\n"
         "[downlink]\nlatency_ms = 20.0\n[mocap]\ndropout_percent = 2.0\n"
     )
@@ -118,13 +118,18 @@ def test_a_faults_file_loads_strictly(tmp_path):
         uplink=LinkFaults(loss_percent=5.0, burst_frames=3.0),
         downlink=LinkFaults(latency_ms=20.0),
         mocap=MocapFaults(dropout_percent=2.0),
+        mocap_gaps=((2.0, 0.2),),
     )
+    assert [faults.in_mocap_gap(t) for t in (1.99, 2.0, 2.19, 2.2)] == [False, True, True, False]
     assert fault_config(_args(faults=str(path), wind="calm")).wind == "calm"
     path.write_text("[uplink]\nlos_percent = 5.0\n")
     with pytest.raises(UserError, match="uplink.los_percent"):
         fault_config(_args(faults=str(path)))
     path.write_text("[uplink]\nloss_percent = 150.0\n")
     with pytest.raises(UserError, match="loss_percent"):
+        fault_config(_args(faults=str(path)))
+    path.write_text("mocap_gaps = [[2.0, -0.2]]\n")
+    with pytest.raises(UserError, match="mocap_gaps"):
         fault_config(_args(faults=str(path)))
 
 
