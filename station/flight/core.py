@@ -19,7 +19,8 @@ What one tick does (paper §V):
   winches lag it, so the actuator model (station/estimation/actuators.py, the vehicle's
   [actuators] lags) gives the mean actuator state over the interval. The take-off thrust is held
   for `takeoff_s`, then the controller's proposal goes through the safety supervisor (veto,
-  clamp).
+  clamp); while the pose is older than the limits' `mocap_hold_s` (a mocap gap) the supervisor
+  holds the last command instead, and at `mocap_timeout_s` the checks abort.
 - An estimator that fails `estimator_reset_after` ticks in a row is restarted from the
   measurements: a diverged estimate does not come back by itself.
 
@@ -192,7 +193,10 @@ class FlightCore:
             return TickOutput("takeoff", self.takeoff_u.copy(), estimate=estimate, events=events)
         out = self.controller.step(estimate, tick.t_s)
         self._note(out.stats, "controller failures")
-        u = self.safety.command(out.u, out.stats)
+        if tick.pose_age_s >= self.safety.limits.mocap_hold_s:
+            u = self.safety.hold(f"mocap gap ({tick.pose_age_s:.2f} s without a pose)")
+        else:
+            u = self.safety.command(out.u, out.stats)
         veto = self.safety.last_veto if self.safety.vetoed else ""
         return TickOutput("control", u, estimate=estimate, control=out, veto=veto, events=events)
 

@@ -4,6 +4,8 @@ Pure and clock-free (times passed in). Every command the controller proposes pas
 `SafetySupervisor.command`: a non-finite or malformed command, or one from a failed solve, is
 vetoed and replaced by a safe command (the previous one for up to `hold_ticks` ticks, then
 neutral: minimum thrust, moving mass centred); every command is clamped to the vehicle's limits.
+While the pose is older than `mocap_hold_s` (a mocap gap) the core asks `hold` instead: the last
+command, for the whole gap, until the pose is back or `mocap_timeout_s` aborts.
 `SafetySupervisor.check` says when the flight must be aborted (|y| at the arena's lateral limit,
 altitude out of its band, mocap lost, device link lost) or is over (arena end, floor). Every veto
 and clamp is counted by reason, and the last one is kept in words for the dashboard.
@@ -44,6 +46,10 @@ class SafetyLimits:
     floor_m: float = _paper("landed_m")
     """At or below this altitude the vehicle has landed: the flight is over."""
     mocap_timeout_s: float = 0.5
+    """A pose this old (mocap gone) aborts the flight."""
+    mocap_hold_s: float = 0.1
+    """A pose this old (a mocap gap: the estimate only predicts) holds the last command until a
+    pose arrives or `mocap_timeout_s` aborts; shorter gaps are ridden through on the estimate."""
     link_timeout_s: float = 1.0
     hold_ticks: int = 3
     """A vetoed command repeats the previous one this many ticks, then goes neutral."""
@@ -51,6 +57,8 @@ class SafetyLimits:
     def __post_init__(self) -> None:
         if not (self.lateral_limit_m > 0 and self.mocap_timeout_s > 0 and self.link_timeout_s > 0):
             raise ValueError("SafetyLimits: lateral_limit_m, mocap/link timeouts must be > 0")
+        if not 0 < self.mocap_hold_s < self.mocap_timeout_s:
+            raise ValueError("SafetyLimits: need 0 < mocap_hold_s < mocap_timeout_s")
         if not self.altitude_min_m < self.floor_m < self.altitude_max_m:
             raise ValueError("SafetyLimits: need altitude_min_m < floor_m < altitude_max_m")
 
@@ -129,6 +137,18 @@ class SafetySupervisor:
                 self.clamps += 1
         self._previous = safe
         return safe.copy()
+
+    def hold(self, reason: str) -> np.ndarray:
+        """The command while the controller's proposal is not to be trusted (a mocap gap): the
+        last command sent (neutral if none), for as long as it lasts; counted by reason."""
+        self.vetoed = True
+        self.vetoes[reason.split(" (")[0]] += 1
+        if self._previous is None:
+            self.last_veto = f"{reason}: neutral command (minimum thrust, mass centred)"
+            self._previous = self.neutral.copy()
+        else:
+            self.last_veto = f"{reason}: holding the previous command"
+        return self._previous.copy()
 
     def check(self, pose_ned: np.ndarray | None, mocap_age_s: float, link_age_s: float) -> Verdict:
         """Abort or end the flight? pose = [p_ned_m, euler] (None before any mocap)."""

@@ -194,3 +194,24 @@ def test_the_report_refuses_a_name_it_does_not_define():
     core, _, _ = make_core()
     with pytest.raises(ValueError, match="not a station counter"):
         station_counters(core, {"frames": 3})
+
+
+def test_a_short_mocap_gap_is_ridden_through_a_longer_one_holds_then_aborts():
+    core, _est, ctl = make_core(takeoff_s=0.0)
+    core.release()
+    first = core.step(tick(0))
+    assert first.phase == "control" and np.allclose(first.u, ctl.u)
+    ctl.u = arm_command_si(12.0, -10.0, 10.0)  # what the controller wants during the gap
+    ridden = core.step(tick(1, new=False, pose_age=0.05))
+    assert np.allclose(ridden.u, ctl.u) and not ridden.veto, "50 ms: the estimate flies on"
+    held = core.step(tick(2, new=False, pose_age=0.2))
+    assert np.allclose(held.u, ctl.u), "the last command sent is held"
+    ctl.u = arm_command_si(4.0, 30.0, 30.0)
+    held = core.step(tick(3, new=False, pose_age=0.3))
+    assert np.allclose(held.u, arm_command_si(12.0, -10.0, 10.0))
+    assert "mocap gap (0.30 s without a pose): holding the previous command" in held.veto
+    assert core.safety.vetoes["mocap gap"] == 2
+    back = core.step(tick(4, pose_age=0.01))
+    assert np.allclose(back.u, ctl.u) and not back.veto, "the pose is back: control again"
+    aborted = core.step(tick(5, new=False, pose_age=0.5))
+    assert aborted.phase == "aborted" and aborted.code == "mocap-lost"
