@@ -55,8 +55,11 @@ from firmware_protocol.timing import COMMAND_ATTEMPTS, COMMAND_RETRY_MS
 
 STATION_SENDER_ID = 0
 HELLO_RETRY_S = 0.5
-SILENCE_S = 0.5
-"""A bound session that hears nothing from the device this long sends Hello again (a reboot)."""
+SILENCE_S = 0.25
+"""A bound session that hears nothing from the device this long sends Hello again: a rebooted
+device has nowhere to send until it answers one. About 15 device frames (telemetry at 50 Hz,
+heartbeat at 10 Hz): a reboot is known within about 0.3 s, and at 50 % loss 15 frames in a row
+are lost by chance about once in ten minutes, costing a Hello and an Identity."""
 _NOT_OURS = (errno.EADDRNOTAVAIL, errno.EADDRINUSE)
 """Bind failures that suggest the device's address was given as the station's."""
 

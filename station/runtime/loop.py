@@ -57,7 +57,7 @@ from station.flight.counters import station_counters
 from station.flight.safety import SafetyLimits
 from station.params.arena import paper_arena
 from station.params.vehicle import VehicleParams, arm_command_si, arm_command_wire
-from station.runtime.device_session import SILENCE_S, CommandOutcome, DeviceSession
+from station.runtime.device_session import CommandOutcome, DeviceSession
 from station.runtime.flight_log import FlightLog, tick_records
 from station.runtime.flight_state import (
     FlightState,
@@ -589,8 +589,8 @@ class StationRuntime:
     # -- shutdown --------------------------------------------------------------------------------
     def _leave(self) -> None:
         """Leave the device safe: abort a flight in progress, disarm an armed device, and wait
-        (at most LEAVE_S, while the device is heard) for the answer to that or to a Disarm or
-        Abort still being retried (a lossy link: the flight's end just sent one)."""
+        (at most LEAVE_S) for the answer to that or to a Disarm or Abort still being retried (a
+        lossy link: the flight's end just sent one, and a 300 ms burst may eat it)."""
         session = self.session
         if session is None:
             return
@@ -609,12 +609,11 @@ class StationRuntime:
         self._box.set(StationSnapshot(**{**snap.__dict__, "running": False}))
 
     def _settle(self, session: DeviceSession, deadline: float) -> None:
-        """Retry a pending Abort or Disarm until answered, the device falls silent or the
-        deadline passes; outcomes go to the events."""
+        """Retry a pending Abort or Disarm until answered or the deadline passes (a device
+        never heard is not waited for); outcomes go to the events."""
         while session.has_pending(Abort) or session.has_pending(Disarm):
             now = time.monotonic()
-            heard = session.last_rx_s is not None and now - session.last_rx_s < SILENCE_S
-            if now >= deadline or not heard:
+            if now >= deadline or session.last_rx_s is None:
                 self._event("stopping without the device's answer to the last Abort or Disarm")
                 return
             _, outcomes = session.receive(now)
