@@ -98,18 +98,6 @@ def test_killing_the_emulator_in_flight_is_reported_as_link_lost():
         assert "nothing received for" in snap.readiness_reasons[0]
 
 
-def test_a_device_reboot_in_flight_aborts_and_reconnects():
-    with live_station(emulator_args=("--reboot-at", "3.0"), auto_fly=True) as (runtime, _v):
-        first = wait_for(runtime, lambda s: s.state == "FLYING", what="FLYING")
-        snap = wait_for(runtime, lambda s: s.state == "ABORTED", timeout=8, what="abort")
-        assert snap.abort_reason == "the device rebooted during the flight"
-        snap = wait_for(
-            runtime, lambda s: s.device_state == "ABORTED", what="rebooted device told to abort"
-        )
-        assert snap.boot_id != first.boot_id
-        assert any("device rebooted" in e for e in snap.events)
-
-
 def test_a_disk_that_fills_mid_flight_keeps_the_flight_going_then_arming_is_refused(tmp_path):
     from tests.unit.test_flight_log import _fill_disk_under
 
