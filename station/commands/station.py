@@ -13,8 +13,12 @@ a scripted trial without a browser (`rgblimp fly` flies the emulator the same wa
 Ctrl-C, SIGTERM or --duration (with --auto, also the flight's end), then leaves the device safe
 (Abort in flight, Disarm when armed), closes every link and flushes the log. It exits 130 after
 Ctrl-C, else 1 when the control loop failed or the device never answered (why on stderr, and as
-"problem" in --json), else 0. This module is part of the
-composition root: it wires the dashboard in.
+"problem" in --json), else 0.
+
+Without --device (or with --estimate-only) it runs estimate-only (station/runtime/estimate_only.py):
+no device link at all, the estimator on the mocap stream each tick, the dashboard and the log; on
+a recorded flight (--mocap replay://FILE) it stops when the replay is over. This module is part
+of the composition root: it wires the dashboard in.
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ from station.model import codegen
 from station.model.codegen import CodegenError
 from station.params.arena import load_arena
 from station.params.vehicle import load_vehicle
+from station.runtime.estimate_only import EstimateOnlyConfig, EstimateOnlyRuntime
 from station.runtime.flight_log import FlightLogError
 from station.runtime.loop import StationConfig, StationRuntime
 
@@ -72,16 +77,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
-        "--device", required=True, metavar="URI",
+        "--device", metavar="URI",
         help="device link URI: the device's udp://IP:PORT (sent to from any local port),"
-        " udp://BIND:PORT?peer=IP:PORT or zenoh://...",
+        " udp://BIND:PORT?peer=IP:PORT or zenoh://...; without it the station runs"
+        " estimate-only",
     )  # fmt: skip
     p.add_argument(
         "--mocap", required=True, metavar="URI",
-        help="where mocap datagrams arrive (a link URI), or natnet://SERVER_IP?rigid_body=ID for"
-        " OptiTrack Motive (README: Flying with OptiTrack)",
+        help="where mocap datagrams arrive (a link URI), natnet://SERVER_IP?rigid_body=ID for"
+        " OptiTrack Motive, mocap://SYSTEM?host=H&body=NAME (Vicon, OptiTrack, Qualisys, VRPN,"
+        " mock) or replay://FILE (a recorded flight; README: Flying with OptiTrack)",
     )  # fmt: skip
-    p.add_argument("--key", required=True, metavar="FILE", help="the vehicle's protocol key file")
+    p.add_argument("--key", metavar="FILE", help="the vehicle's protocol key file (with --device)")
+    p.add_argument(
+        "--estimate-only", action="store_true",
+        help="no device link: the estimator on the mocap stream, the dashboard and the log,"
+        " nothing commanded (the default without --device)",
+    )  # fmt: skip
     p.add_argument("--truth", metavar="URI", help="ground truth from an emulator (optional)")
     p.add_argument("--controller", choices=catalogue.NAMES, default=catalogue.DEFAULT)
     p.add_argument("--duration", type=float, default=None, help="stop after S seconds")
@@ -209,6 +221,10 @@ def summary(runtime: StationRuntime, stats: bool) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.estimate_only or args.device is None:
+        return run_estimate_only(args)
+    if args.key is None:
+        raise UserError("--key FILE: the vehicle's protocol key is needed with --device")
     try:
         key = load_key(args.key)
     except KeyFileError as exc:
@@ -246,6 +262,92 @@ def run(args: argparse.Namespace) -> int:
         print(f"rgblimp station: {result['problem']}", file=sys.stderr)
     say_log_failure("station", result)
     return exit_code(how, failed=runtime.error is not None or result["problem"] is not None)
+
+
+def run_estimate_only(args: argparse.Namespace) -> int:
+    """`rgblimp station` without a device: the estimator on the mocap stream, nothing sent."""
+    if args.device is not None:
+        raise UserError(
+            f"--estimate-only with --device {args.device}: estimate-only opens no device link"
+            " (drop --device, or --estimate-only to fly)"
+        )
+    if args.auto:
+        raise UserError("--auto: nothing is flown estimate-only (no --device); drop --auto")
+    if not 0 <= args.dashboard_port <= 65535:
+        raise UserError(f"--dashboard-port {args.dashboard_port}: expected 0..65535")
+    params = load_vehicle(args.vehicle)
+    config = EstimateOnlyConfig(
+        mocap_uri=args.mocap, controller=args.controller, log_path=args.log, truth_uri=args.truth
+    )
+    runtime = EstimateOnlyRuntime(config, params)
+    announce_builds(args)
+    out = _human(args)
+    print(f"estimate-only: no device link, nothing is commanded ({args.mocap})", file=out,
+          flush=True)  # fmt: skip
+    try:
+        runtime.start()
+    except CodegenError as exc:
+        raise UserError(f"--controller {config.controller}: {exc}") from None
+    except LinkError as exc:
+        raise UserError(f"link: {exc}") from None
+    except FlightLogError as exc:
+        runtime.stop()
+        raise UserError(f"--log: {exc}") from None
+    dashboard = None
+    try:
+        if not args.no_dashboard:
+            from ui.dashboard import Dashboard
+
+            dashboard = Dashboard(
+                runtime, host=args.dashboard_host, port=args.dashboard_port,
+                controllers=(), arena=load_arena(args.arena),
+            )  # fmt: skip
+            dashboard.start()
+            print(f"dashboard: {dashboard.url}", flush=True, file=out)
+        how = wait_live(lambda: not runtime.running or runtime.finished.is_set(), args.duration)
+    finally:
+        if dashboard is not None:
+            dashboard.stop()
+        runtime.stop()
+    result = estimate_only_summary(runtime, args.stats)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        wind = result["estimate"]["wind_ned_mps"]
+        print(
+            f"estimate-only: {result['counters']['mocap frames']} mocap frames,"
+            f" {result['estimates']} estimates, wind estimate {wind} m/s NED; nothing commanded"
+        )
+    say_log_failure("station", result)
+    return exit_code(how, failed=runtime.error is not None)
+
+
+def estimate_only_summary(runtime: EstimateOnlyRuntime, stats: bool) -> dict[str, Any]:
+    """The estimate-only station's end: the keys of `summary` where they mean something, and
+    "mode", "estimator", "estimates" and the last "estimate"."""
+    snap = runtime.snapshot()
+    est = runtime.last_estimate
+    out: dict[str, Any] = {
+        "mode": "estimate-only",
+        "state": snap.state,
+        "controller": snap.controller,
+        "estimator": runtime.estimator_name,
+        "estimates": runtime.estimates,
+        "estimate": {
+            "x": None if est is None else [float(v) for v in est.x],
+            "wind_ned_mps": None if est is None else [round(float(v), 4) for v in est.wind_ned_mps],
+        },
+        "pose_ned": snap.pose_ned,
+        "counters": snap.counters,
+        "readiness_reasons": list(snap.readiness_reasons),
+        "log": runtime.config.log_path,
+        "log_failure": None if runtime.log is None else runtime.log.failure,
+        "error": None if runtime.error is None else repr(runtime.error),
+        "problem": None,
+    }
+    if stats:
+        out["loop"] = runtime.tick_stats()
+    return out
 
 
 def say_log_failure(command: str, result: dict[str, Any]) -> None:

@@ -166,6 +166,13 @@ class FlightCore:
         _fresh(self.estimator)
         _fresh(self.controller)
 
+    def estimate(self, tick: TickInput) -> tuple[StateEstimate, tuple[str, ...]]:
+        """Only the estimator's part of a tick: what acted (the actuator model, fed
+        `tick.reported_si`), the estimator's step with its restarts, and nothing else: no safety
+        check, no command. For a station running estimate-only (station/runtime/estimate_only.py:
+        a recorded flight replayed, a vehicle flown by someone else)."""
+        return self._estimate(tick, self._actuators(tick))
+
     def step(self, tick: TickInput) -> TickOutput:
         """The decision for one tick; see the module docstring."""
         if self._verdict is not None:

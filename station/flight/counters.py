@@ -10,7 +10,8 @@ wall clock to overrun), so a script reads a simulated and a real flight alike.
     clamps, vetoes {reason: n}                   the safety supervisor
     rejected {reason: n}, nacks {reason: n}      the device link (frames refused, Nacks)
     mocap frames, mocap missed, mocap malformed, the mocap source (frames received, gaps in the
-    mocap untracked, truth malformed             frame numbers, bad datagrams, body not tracked)
+    mocap untracked, mocap stalls,               frame numbers, bad datagrams, body not tracked,
+    truth malformed                              streams found stalled)
     log write failures                           flight log writes that failed or were dropped
                                                  once it was cut (a full disk): the flight goes on
     log records {topic: n}                       the flight log, when one is written
@@ -31,6 +32,7 @@ SHELL_COUNTS = (
     "mocap missed",
     "mocap malformed",
     "mocap untracked",
+    "mocap stalls",
     "truth malformed",
     "log write failures",
 )

@@ -3,8 +3,11 @@
 Any source of rigid-body poses (the emulator in sim_device, OptiTrack Motive through
 station/mocap/natnet_source.py) hands the station `MocapSample`s in the z-up convention below, and
 `MocapInput` turns them into the pose the estimators take: [p_ned_m (3), euler_rad (φ, θ, ψ; ZYX)
-(3)]. The only other frame change in the station is at the NatNet boundary: one fixed rotation of
-Motive's configurable axes (y-up or z-up) into this z-up world.
+(3)]. A mocap system whose world axes differ (Motive's default y-up; any system's forward along
+another axis than the arena's) is brought into this z-up world by one fixed rotation made here,
+`axes_to_zup(up, forward)` applied by `zup_pose`; the sources (NatNet, the motioncapture
+library) only name their axes. `zup_from_pose_ned` is the inverse, for a recorded pose streamed
+back as a sample (station/mocap/replay.py). No other module converts frames.
 
 The convention (mirrored, not imported, by sim_device/mocap.py; a round-trip test checks both):
 world z-up = x forward along the arena (= NED north), y left (= −east), z up (= −down); body FLU
@@ -23,6 +26,46 @@ from dataclasses import dataclass
 import numpy as np
 
 _NED_FROM_ZUP = np.diag([1.0, -1.0, -1.0])
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+def axes_to_zup(up: str = "z", forward: str = "x") -> np.ndarray:
+    """M, the rotation taking a mocap system's world axes to the station's z-up (forward, left,
+    up): `up` names the system's up axis (y or z), `forward` the system's axis (±x, ±y, ±z)
+    that points along the arena's +x (the station's forward, NED north). ValueError saying what
+    is wrong otherwise.
+
+    Because a rigid body's axes coincide with the system's world axes at the pose it was created
+    in, R_zup = M·R·Mᵀ, i.e. q_zup = (M·q_xyz, q_w): create (or reset) the body with the vehicle
+    level and its nose along the arena's +x, so its axes become FLU."""
+    if up not in ("y", "z"):
+        raise ValueError(f"up={up!r}: expected y or z")
+    sign = -1.0 if forward.startswith("-") else 1.0
+    axis = forward.lstrip("+-")
+    if axis not in _AXES or axis == up:
+        raise ValueError(f"forward={forward!r}: expected ±x, ±y or ±z, not the up axis {up}")
+    f = np.zeros(3)
+    f[_AXES[axis]] = sign
+    u = np.zeros(3)
+    u[_AXES[up]] = 1.0
+    return np.vstack([f, np.cross(u, f), u])
+
+
+def zup_pose(
+    m: np.ndarray,
+    position_m: tuple[float, float, float],
+    quaternion_xyzw: tuple[float, float, float, float],
+) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+    """A mocap system's position and quaternion (scalar last) in the station's z-up world, by the
+    rotation `m` of `axes_to_zup`."""
+    p = m @ np.asarray(position_m, dtype=float)
+    v = m @ np.asarray(quaternion_xyzw[:3], dtype=float)
+    return (float(p[0]), float(p[1]), float(p[2])), (
+        float(v[0]),
+        float(v[1]),
+        float(v[2]),
+        float(quaternion_xyzw[3]),
+    )
 
 
 @dataclass(frozen=True)
@@ -64,6 +107,25 @@ def pose_ned_from_zup(
     theta = -math.asin(max(-1.0, min(1.0, r[2, 0])))
     psi = math.atan2(r[1, 0], r[0, 0])
     return np.array([p_ned[0], p_ned[1], p_ned[2], phi, theta, psi])
+
+
+def zup_from_pose_ned(
+    pose_ned: np.ndarray,
+) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+    """The z-up position and quaternion (scalar last) of a pose [p_ned_m, φ, θ, ψ]: the inverse
+    of `pose_ned_from_zup` (ψ comes back in (−π, π])."""
+    pose = np.asarray(pose_ned, dtype=float)
+    phi, theta, psi = (float(a) for a in pose[3:6])
+    cr, sr = math.cos(phi / 2), math.sin(phi / 2)
+    cp, sp = math.cos(theta / 2), math.sin(theta / 2)
+    cy, sy = math.cos(psi / 2), math.sin(psi / 2)
+    # The NED attitude (ZYX), then R_zup = C·R_ned·C: the vector part's y and z change sign.
+    w = cr * cp * cy + sr * sp * sy
+    x = sr * cp * cy - cr * sp * sy
+    y = cr * sp * cy + sr * cp * sy
+    z = cr * cp * sy - sr * sp * cy
+    p = _NED_FROM_ZUP @ pose[:3]
+    return (float(p[0]), float(p[1]), float(p[2])), (x, -y, -z, w)
 
 
 class MocapInput:

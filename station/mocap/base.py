@@ -3,9 +3,10 @@
 A source hands out `MocapSample`s (station/mocap/adapter.py: z-up, metres, the station's clock
 on arrival) of the one tracked rigid body, oldest first, without blocking; counts what it could
 not use; says at what rate it nominally streams (readiness judges the received rate against it);
-and closes. The emulator's datagram (station/mocap/datagram.py) and OptiTrack's NatNet
-(station/mocap/natnet_source.py) are the two today; `station.mocap.sources.open_mocap` picks one
-by the URI's scheme. `PollingSource` gives a source that can `read` one sample the rest.
+and closes. The emulator's datagram (station/mocap/datagram.py), OptiTrack's NatNet
+(station/mocap/natnet_source.py), the motioncapture library (station/mocap/library.py) and a
+recorded flight (station/mocap/replay.py) are the four today; `station.mocap.sources.open_mocap`
+picks one by the URI's scheme. `PollingSource` gives a source that can `read` one sample the rest.
 
 Threads: every method runs on the caller's thread (the station's control loop).
 """
@@ -32,6 +33,12 @@ class MocapSource(Protocol):
         """Every sample waiting now, oldest first (never blocks)."""
         ...
 
+    def problems(self, t_s: float) -> list[str]:
+        """Why the stream must not be flown on at `t_s` (the station's clock), in words: a
+        stalled stream, a missing body, a dead worker, a replay at its end. Empty when healthy.
+        The rates are judged by readiness itself (station/runtime/flight_state.py)."""
+        ...
+
     def close(self) -> None: ...
 
 
@@ -43,6 +50,10 @@ class PollingSource:
 
     def close(self) -> None:
         raise NotImplementedError
+
+    def problems(self, t_s: float) -> list[str]:
+        """None of its own: readiness's rate band judges the stream (see MocapSource)."""
+        return []
 
     def poll(self) -> list[MocapSample]:
         """Every sample waiting now, oldest first (no waiting)."""

@@ -16,7 +16,8 @@
 - up, forward: Motive's up axis (y, Motive's default, or z) and the Motive axis that points along
   the arena's +x (the station's forward, NED north), default x. The station's z-up world is
   x = forward, z = up, y = z × x (left), so position and quaternion are rotated by one fixed
-  matrix M: p_zup = M·p_motive and, because Motive's rigid-body axes coincide with its world axes
+  matrix M (the adapter's `axes_to_zup`, station/mocap/adapter.py): p_zup = M·p_motive and,
+  because Motive's rigid-body axes coincide with its world axes
   at the pose the body was created in, R_zup = M·R_motive·Mᵀ, i.e. q_zup = (M·q_xyz, q_w). Create
   (or reset the orientation of) the rigid body with the vehicle level and its nose along the
   arena's +x, so that the body axes become FLU. `MocapInput` then makes NED of it as for every
@@ -50,7 +51,7 @@ import numpy as np
 
 from station.common.errors import UserError
 from station.mocap import natnet
-from station.mocap.adapter import MocapSample
+from station.mocap.adapter import MocapSample, axes_to_zup, zup_pose
 from station.mocap.base import PollingSource
 
 SCHEME = "natnet"
@@ -60,40 +61,14 @@ MULTICAST_GROUP = "239.255.42.99"
 KEEPALIVE_PERIOD_S = 1.0
 _RECV_BUFFER_BYTES = 1 << 20
 _MAX_DATAGRAM = 65535
-_AXES = {"x": 0, "y": 1, "z": 2}
 _OPTIONS = {"rigid_body", "mode", "multicast", "data_port", "local", "version", "up", "forward"}
 _OPTIONS |= {"timeout", "rate_hz"}
 
 
 def motive_to_zup(up: str = "y", forward: str = "x") -> np.ndarray:
-    """M, the rotation taking Motive's world axes to the station's z-up (forward, left, up)."""
-    if up not in ("y", "z"):
-        raise ValueError(f"up={up!r}: expected y or z")
-    sign = -1.0 if forward.startswith("-") else 1.0
-    axis = forward.lstrip("+-")
-    if axis not in _AXES or axis == up:
-        raise ValueError(f"forward={forward!r}: expected ±x, ±y or ±z, not the up axis {up}")
-    f = np.zeros(3)
-    f[_AXES[axis]] = sign
-    u = np.zeros(3)
-    u[_AXES[up]] = 1.0
-    return np.vstack([f, np.cross(u, f), u])
-
-
-def zup_pose(
-    m: np.ndarray,
-    position_m: tuple[float, float, float],
-    quaternion_xyzw: tuple[float, float, float, float],
-) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
-    """A Motive position and quaternion in the station's z-up world (see the module docstring)."""
-    p = m @ np.asarray(position_m, dtype=float)
-    v = m @ np.asarray(quaternion_xyzw[:3], dtype=float)
-    return (float(p[0]), float(p[1]), float(p[2])), (
-        float(v[0]),
-        float(v[1]),
-        float(v[2]),
-        float(quaternion_xyzw[3]),
-    )
+    """M, the rotation taking Motive's world axes to the station's z-up (the adapter's
+    `axes_to_zup`, with Motive's default up axis, y)."""
+    return axes_to_zup(up, forward)
 
 
 @dataclass(frozen=True)

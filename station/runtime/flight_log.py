@@ -4,7 +4,9 @@ MCAP (mcap.dev; Foxglove and the `mcap` Python package read it) with one JSON-en
 kind of record: /mocap (every pose received), /estimate, /command (every setpoint sent, with the
 controller's proposal and the safety verdict), /telemetry (every device frame), /truth (ground
 truth when an emulator publishes it), /events (state changes, refusals, Nacks, vetoes in words).
-The real-time and the lockstep shell write the same records (`tick_records`, `mocap_record`).
+The real-time and the lockstep shell write the same records (`tick_records`, `mocap_record`); the
+reading half (`read_log`, TOPICS) sits in station/common/log_reader.py, below the replay mocap
+source that streams a log's /mocap records back (station/mocap/replay.py), and is re-exported here.
 
 Chunking is off and the file is flushed after every control tick (`flush`), so an abort, a
 crash or a killed process loses at most the records of the current tick: a log cut short still
@@ -38,11 +40,11 @@ from typing import Any
 
 from mcap.writer import Writer
 
+from station.common.log_reader import TOPICS
+from station.common.log_reader import read_log as read_log
 from station.flight.core import TickOutput
 from station.mocap.adapter import MocapSample
 from station.params.vehicle import arm_command_wire
-
-TOPICS = ("/mocap", "/estimate", "/command", "/telemetry", "/truth", "/events")
 
 
 def _clean(value: Any) -> Any:
@@ -185,28 +187,3 @@ def mocap_record(t_s: float, sample: MocapSample, pose_ned: Any) -> dict[str, An
         "quaternion_xyzw": sample.quaternion_xyzw,
         "pose_ned": pose_ned,
     }
-
-
-def read_log(path: str | Path) -> dict[str, list[dict[str, Any]]]:
-    """Every record of a flight log by topic, in order (for tests and post-flight scripts).
-
-    Reads the file front to back, so a log cut short by a crash (no summary, maybe a partial
-    last record) gives every complete record before the cut.
-    """
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Message
-    from mcap.stream_reader import StreamReader
-
-    records: dict[str, list[dict[str, Any]]] = {topic: [] for topic in TOPICS}
-    topics: dict[int, str] = {}
-    with open(path, "rb") as handle:
-        try:
-            for record in StreamReader(handle, skip_magic=False).records:
-                if isinstance(record, Channel):
-                    topics[record.id] = record.topic
-                elif isinstance(record, Message):
-                    topic = topics[record.channel_id]
-                    records.setdefault(topic, []).append(json.loads(record.data))
-        except (McapError, EOFError, ValueError):
-            pass  # the cut: keep what came before it
-    return records

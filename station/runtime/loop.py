@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import queue
+import re
 import threading
 import time
 from collections import Counter, deque
@@ -108,6 +109,11 @@ class FlightSample:
     """(12,) SI, NED: pose as measured by mocap, rates and velocities as estimated."""
     u: np.ndarray
     controlled: bool
+
+
+def problem_kind(text: str) -> str:
+    """A mocap problem without its figures (a stall's duration grows while it lasts)."""
+    return re.sub(r"[0-9.]+ s\b", "", text).strip()
 
 
 class StationRuntime:
@@ -247,6 +253,7 @@ class StationRuntime:
         self._auto_tries = 0
         self._vouched = False
         self._log_cut_said = False
+        self._mocap_problems: set[str] = set()
         self._last_abort_send = -math.inf
         next_tick = next_heartbeat = time.monotonic()
         while not self._stop.is_set():
@@ -284,7 +291,7 @@ class StationRuntime:
             self._apply(intent, now, t)
         link_age = math.inf if self._session.last_rx_s is None else now - self._session.last_rx_s
         rates = {name: w.rate_hz(now) for name, w in self._rates.items()}
-        self.machine.on_rates(rates, link_age, t, holds=self._holds())
+        self.machine.on_rates(rates, link_age, t, holds=self._holds(now))
         self._fly(now, t, pose is not None, link_age)
         if self.machine.state is FlightState.ABORTED:
             self._keep_device_aborted(now)
@@ -302,12 +309,24 @@ class StationRuntime:
                     " the flight goes on without it, its records counted as log write failures"
                 )
 
-    def _holds(self) -> tuple[str, ...]:
-        """What keeps the station from READY besides the rates: a flight log that was cut."""
+    def _holds(self, now: float) -> tuple[str, ...]:
+        """What keeps the station from READY besides the rates: the mocap source's problems (a
+        stalled stream, a missing body; each said once in the events when it starts), a flight
+        log that was cut."""
+        problems = self._sources.problems(now)
+        for problem in problems:
+            # Said again only once it has cleared: the stall's duration in the text changes.
+            if problem_kind(problem) not in self._mocap_problems:
+                self._event(problem)
+        kinds = {problem_kind(p) for p in problems}
+        for kind in sorted(self._mocap_problems - kinds):
+            self._event(f"cleared: {kind}")
+        self._mocap_problems = kinds
         log = self.log
         if log is None or log.failure is None:
-            return ()
+            return tuple(problems)
         return (
+            *problems,
             f"the flight log {log.path} cannot be written ({log.failure}): no flight without"
             " the log asked for; restart the station with a log it can write",
         )

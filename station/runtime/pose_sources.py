@@ -1,12 +1,13 @@
 """The station's view of the world outside the device link: the mocap stream and ground truth.
 
-`PoseSources` owns the mocap source the URI names (station/mocap/sources.py: OptiTrack NatNet or
-the mocap datagram), feeding the one frame adapter (station/mocap/adapter.py), and the optional
-ground-truth link an emulator publishes (firmware_protocol/truth_wire.py). Every sample received
-is handed to
-`write(topic, record)` (the flight log). Threads: the links' receive threads only enqueue (the
-NatNet source has none: the loop thread reads its sockets); `read_*` and `close` run on the loop
-thread.
+`PoseSources` owns the mocap source the URI names (station/mocap/sources.py: the mocap datagram,
+OptiTrack NatNet, the motioncapture library or a recorded flight), feeding the one frame adapter
+(station/mocap/adapter.py), and the optional ground-truth link an emulator publishes
+(firmware_protocol/truth_wire.py). Every sample received is handed to `write(topic, record)` (the
+flight log); `problems` passes on the source's reasons not to fly (a stalled stream, a missing
+body). Threads: the links' receive threads only enqueue (the NatNet source has none: the loop
+thread reads its sockets; the motioncapture source has one reading its worker's pipe); `read_*`,
+`problems` and `close` run on the loop thread.
 """
 
 from __future__ import annotations
@@ -68,6 +69,11 @@ class PoseSources:
             self.trail.append((float(pose[0]), float(pose[1]), float(pose[2])))
         return pose
 
+    def problems(self, t_s: float) -> list[str]:
+        """The mocap source's own reasons not to fly (a stalled stream, a missing body: see
+        `MocapSource.problems`); `t_s` on the monotonic clock the samples are stamped with."""
+        return self.mocap.problems(t_s)
+
     def read_truth(self) -> None:
         if self.truth is None:
             return
@@ -89,6 +95,7 @@ class PoseSources:
             "mocap missed": self.input.frames_missed,
             "mocap malformed": self.mocap.malformed,
             "mocap untracked": self.mocap.untracked,
+            "mocap stalls": int(getattr(self.mocap, "stalls", 0)),
             "truth malformed": self.truth_malformed,
         }
 
