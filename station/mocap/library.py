@@ -24,7 +24,8 @@ mock (IMRCLab's libmotioncapture, which Crazyswarm2 uses; `pip install 'rgblimp-
 Why a child process (station/mocap/library_worker.py) and not a thread: the library's `connect`
 holds the GIL while it blocks (its Python binding releases it only in `waitForNextFrame`), and
 Vicon's and OptiTrack's `connect` loop until a server answers: a thread calling it freezes the
-whole station, its timeout included. The child blocks alone; the station kills it on a timeout
+whole station, its timeout included (docs/experiments.md, Mocap through the motioncapture
+library). The child blocks alone; the station kills it on a timeout
 or on `close`. Its frames come back as JSON lines on a pipe, read by one thread here that stamps
 them with the station's clock on arrival and queues them; `read`/`poll`/`problems`/`close` run on
 the caller's thread.
