@@ -178,10 +178,18 @@ def state_bounds(params: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
 
 
 def mhe_state_bounds(params: VehicleParams, settings: MheSettings) -> tuple[np.ndarray, np.ndarray]:
-    """The MHE's bounds of the `BOUNDED_STATES`: the attitude always, the speeds if asked."""
+    """The MHE's bounds of the `BOUNDED_STATES`: roll and pitch always, the speeds if asked.
+
+    Never the heading: the paper's |e| ≤ 90° is the controller's arena (it flies along +x), but
+    an estimator follows the vehicle wherever it points, and the mocap adapter's unwrapped ψ
+    passes ±90° in any turn. Bounded, the MHE of a spiral flight lost the pose by metres and
+    its heading by tens of degrees within seconds of passing 90° (docs/experiments.md, The
+    estimator on real flights)."""
     lb, ub = state_bounds(params)
     if not settings.bound_speed:
         lb[:3], ub[:3] = -np.inf, np.inf
+    heading = BOUNDED_STATES.index(YAW)
+    lb[heading], ub[heading] = -np.inf, np.inf
     return lb, ub
 
 

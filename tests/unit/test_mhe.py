@@ -107,3 +107,23 @@ def test_the_paper_speed_bound_is_softened_and_held(params):
     rec = fly(params, mhe, ConstantCommand(), ModelFlight(duration_s=3.0, wind_ned_mps=(1, 0, 0)))
     assert any("softened" in s for s in statuses)
     assert rec.x_hat[:, 6].max() < 1.55 and rec.x_true[:, 6].max() > 1.8
+
+
+class TurningCommand(ConstantCommand):
+    """δy = +30 mm: a steady turn of about 28°/s (MODEL.md), past ψ = 90° within 4 s."""
+
+    def step(self, estimate, t_s: float) -> ControlOutput:
+        return ControlOutput(np.array([10 * GF_TO_N, 0.0, 0.030]))
+
+
+def test_follows_a_turn_past_ninety_degrees_of_heading(params, mhe):
+    # The paper's |e| ≤ 90° bounds the controller's arena, not where a vehicle may point: a
+    # bounded heading made the estimator lose a real spiral flight by metres (issue 15).
+    flight = ModelFlight(duration_s=7.0, wind_ned_mps=(0.0, 0.0, 0.0), seed=3)
+    rec = fly(params, mhe, TurningCommand(), flight)
+    past = rec.x_true[:, 5] > np.deg2rad(100)
+    assert past.sum() > 40, "the turn never took the heading past 100°"
+    heading_error = np.rad2deg(np.abs(rec.x_hat[past, 5] - rec.x_true[past, 5]))
+    position_error = np.abs(rec.x_hat[past, :3] - rec.x_true[past, :3]).max()
+    assert heading_error.max() < 1.0, f"heading off by {heading_error.max():.1f}° past 100°"
+    assert position_error < 0.01, f"position off by {position_error * 1e3:.0f} mm past 100°"
