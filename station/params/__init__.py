@@ -1,5 +1,6 @@
 """Parameters as data: the vehicles (`vehicles/*.toml`) and the arena and experiment
-(`arenas/*.toml`), each read strictly into frozen dataclasses."""
+(`arenas/*.toml`), each read strictly into frozen dataclasses, and written back
+(`write_vehicle`)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from station.params.vehicle import (
     available_vehicles,
     load_vehicle,
 )
+from station.params.vehicle_file import vehicle_toml, write_vehicle
 
 __all__ = [
     "ActuatorLags",
@@ -25,4 +27,6 @@ __all__ = [
     "load_arena",
     "load_vehicle",
     "paper_arena",
+    "vehicle_toml",
+    "write_vehicle",
 ]
