@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
 import numpy as np
 
-from station.common.errors import UserError
+from station.commands.recorded import add_flight_arguments, check_limit
 from station.experiments.flight_estimation import estimate_directory
 from station.params.vehicle import load_vehicle
 
@@ -24,9 +23,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "is model error) and its body velocity against the recorded one."
         ),
     )
-    p.add_argument("directory", type=Path, metavar="DIR", help="directory of flight CSV files")
-    p.add_argument("--vehicle", default="rgblimp", help="vehicle name or .toml (default rgblimp)")
-    p.add_argument("--limit", type=int, help="only the first N flights (in file name order)")
+    add_flight_arguments(p, "flight CSV files")
     p.add_argument(
         "--simulated",
         action="store_true",
@@ -65,8 +62,7 @@ def _table(report: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.limit is not None and args.limit < 1:
-        raise UserError(f"--limit must be at least 1, got {args.limit}")
+    check_limit(args.limit)
     params = load_vehicle(args.vehicle)
     with np.errstate(over="ignore", invalid="ignore"):  # rejected line-search trials overflow
         report = estimate_directory(

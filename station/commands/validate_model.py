@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
+from station.commands.recorded import add_flight_arguments
 from station.experiments.validation import METRICS, validate_directory
 from station.params.vehicle import load_vehicle
 
@@ -22,8 +22,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "of the flight) of the data and the simulation."
         ),
     )
-    p.add_argument("directory", type=Path, metavar="DIR", help="directory of flight CSV files")
-    p.add_argument("--vehicle", default="rgblimp", help="vehicle name or .toml (default rgblimp)")
+    add_flight_arguments(p, "flight CSV files", limit=False)
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(run=run)
 
