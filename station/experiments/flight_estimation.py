@@ -1,6 +1,6 @@
 """The station's MHE over recorded flights: what it estimates where the air was still.
 
-Each flight of the CSV dataset (station.experiments.validation reads it: 60 Hz, NED, body
+Each flight of the CSV dataset (station.common.flight_csv reads it: 60 Hz, NED, body
 velocity) is fed to the estimator the station flies (`make_estimator("mhe-fast")`, the paper's
 settings: Δt = 25 ms, N = 20) exactly as the flight core would feed it, one tick every 25 ms:
 
@@ -33,14 +33,9 @@ import numpy as np
 from firmware_protocol.state import V_BODY
 from sim_device.dynamics import rotation_body_to_ned
 from station.common.errors import UserError
+from station.common.flight_csv import SAMPLE_RATE_HZ, Flight, flight_files, load_flight
 from station.common.lifecycle import Estimator
-from station.experiments.validation import (
-    SAMPLE_RATE_HZ,
-    Flight,
-    flight_files,
-    load_flight,
-    simulate,
-)
+from station.experiments.validation import simulate
 from station.flight.catalogue import make_estimator
 from station.params.vehicle import VehicleParams
 from station.problems.ocp import MheSettings

@@ -44,13 +44,8 @@ from typing import Any
 import numpy as np
 
 from station.common.errors import UserError
-from station.experiments.validation import (
-    SAMPLE_RATE_HZ,
-    Flight,
-    compare,
-    simulate,
-    steady_state,
-)
+from station.common.flight_csv import SAMPLE_RATE_HZ, Flight
+from station.experiments.validation import compare, simulate, steady_state
 from station.params.vehicle import VehicleParams
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from station.common.errors import UserError
+from station.common.flight_csv import Flight, load_flight
 from station.experiments import identification as ident
 from station.experiments.log_flights import (
     LoggedFlight,
@@ -23,7 +24,6 @@ from station.experiments.log_flights import (
     read_flight_log,
     with_actuators,
 )
-from station.experiments.validation import Flight, load_flight
 from station.params.vehicle import VehicleParams
 from station.params.vehicle_file import write_vehicle
 

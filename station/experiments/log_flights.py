@@ -3,7 +3,7 @@
 A log holds what the station saw and did: every mocap pose (/mocap), every command it sent
 (/command, in the wire's units) and, from the emulator, the plant's truth (/truth, with the
 inputs its actuators actually produced). `load_log_flight` turns one into the dataset's form
-(`validation.Flight`: 12 states and the applied inputs at 60 Hz) from the release on:
+(`station.common.flight_csv.Flight`: 12 states and the applied inputs at 60 Hz) from the release on:
 
 - time: a pose's `receive_time_s`, moved onto the records' clock by the smallest
   (t_s − receive_time_s) in the log (the two are the same clock in lockstep and may differ by a
@@ -32,10 +32,10 @@ from typing import Any
 import numpy as np
 
 from station.common.errors import UserError
+from station.common.flight_csv import MIN_SAMPLES, SAMPLE_RATE_HZ, Flight
+from station.common.log_reader import read_log
 from station.estimation.actuators import ActuatorModel
-from station.experiments.validation import MIN_SAMPLES, SAMPLE_RATE_HZ, Flight
 from station.params.vehicle import ActuatorLags, VehicleParams, arm_command_si
-from station.runtime.flight_log import read_log
 
 DERIVATIVE_WINDOW = 9
 

@@ -12,9 +12,10 @@ import pytest
 from sim_device.plant import Plant
 from sim_device.world import start_state
 from station.common.errors import UserError
+from station.common.flight_csv import Flight
 from station.experiments import identification as ident
 from station.experiments.log_flights import LoggedFlight, fit_actuators
-from station.experiments.validation import Flight, simulate
+from station.experiments.validation import simulate
 from station.params.vehicle import ActuatorLags, load_vehicle
 
 NOMINAL = load_vehicle("rgblimp")
