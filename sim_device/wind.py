@@ -237,3 +237,58 @@ def parse_wind_scenario(name: str, sites: FanSites, seed: int = 0) -> WindField:
         return UniformWind(values)
     known = ", ".join(SCENARIOS)
     raise WindScenarioError(f"unknown wind scenario {name!r} (known: {known})")
+
+
+@dataclass(frozen=True)
+class WindSum:
+    """Several fields blowing at once (a wind file's uniform winds, fans and gusts): the sum."""
+
+    parts: tuple[WindField, ...]
+
+    def wind_at(self, p_ned_m: np.ndarray, t_s: float) -> np.ndarray:
+        total = np.zeros(3)
+        for part in self.parts:
+            total = total + part.wind_at(p_ned_m, t_s)
+        return total
+
+
+def _smooth_window(value: float, start: float, end: float, ramp: float) -> float:
+    """1 inside [start, end], 0 outside, with raised-cosine edges `ramp` wide (0: sharp)."""
+    if ramp <= 0.0:
+        return 1.0 if start <= value <= end else 0.0
+    if value <= start - ramp or value >= end + ramp:
+        return 0.0
+    if start <= value <= end:
+        return 1.0
+    edge = start - value if value < start else value - end
+    return 0.5 * (1.0 + math.cos(math.pi * edge / ramp))
+
+
+@dataclass(frozen=True)
+class Gust:
+    """A uniform gust over a window of time (from the release) or of x (along the arena), or both:
+    `velocity_ned_mps` inside, zero outside, with smooth edges `ramp_s` / `ramp_m` wide."""
+
+    velocity_ned_mps: tuple[float, float, float]
+    time_window_s: tuple[float, float] | None = None
+    x_window_m: tuple[float, float] | None = None
+    ramp_s: float = 0.0
+    ramp_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        UniformWind(self.velocity_ned_mps)  # the same check of the components
+        for label, window in (("time", self.time_window_s), ("x", self.x_window_m)):
+            if window is not None and not (
+                all(math.isfinite(v) for v in window) and window[0] < window[1]
+            ):
+                raise WindScenarioError(f"gust {label} window must be [start, end], start < end")
+        if self.ramp_s < 0 or self.ramp_m < 0:
+            raise WindScenarioError("gust ramps must be ≥ 0")
+
+    def wind_at(self, p_ned_m: np.ndarray, t_s: float) -> np.ndarray:
+        weight = 1.0
+        if self.time_window_s is not None:
+            weight *= _smooth_window(t_s, *self.time_window_s, self.ramp_s)
+        if self.x_window_m is not None:
+            weight *= _smooth_window(float(p_ned_m[0]), *self.x_window_m, self.ramp_m)
+        return weight * np.array(self.velocity_ned_mps, dtype=float)

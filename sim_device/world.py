@@ -16,7 +16,18 @@ from typing import Any
 
 import numpy as np
 
-from firmware_protocol.state import DOWN, EULER, OMEGA_BODY, P_NED, PITCH, ROLL, STATE_SIZE, V_BODY
+from firmware_protocol.state import (
+    DOWN,
+    EAST,
+    EULER,
+    OMEGA_BODY,
+    P_NED,
+    PITCH,
+    ROLL,
+    STATE_SIZE,
+    V_BODY,
+    YAW,
+)
 from firmware_protocol.units import arm_si_from_wire, arm_wire_from_si
 from sim_device.actuators import ActuatorParams
 from sim_device.mocap import MocapEmulator, MocapEmulatorConfig, MocapFrame
@@ -30,10 +41,13 @@ BATTERY_SAG_V_PER_GF = 0.01
 """E: internal resistance seen as volts lost per gram-force of thrust."""
 
 
-def start_state(altitude_m: float) -> np.ndarray:
-    """In the releaser: at the arena origin, `altitude_m` up, heading +x, at rest."""
+def start_state(altitude_m: float, east_m: float = 0.0, yaw_rad: float = 0.0) -> np.ndarray:
+    """In the releaser: at the arena origin (`east_m` aside), `altitude_m` up, heading +x (turned
+    by `yaw_rad`), at rest."""
     x0 = np.zeros(STATE_SIZE)
     x0[DOWN] = -altitude_m
+    x0[EAST] = east_m
+    x0[YAW] = yaw_rad
     return x0
 
 
@@ -96,6 +110,8 @@ class World:
         start_altitude_m: float,
         actuator_params: ActuatorParams | None = None,
         t0_s: float = 0.0,
+        start_east_m: float = 0.0,
+        start_yaw_rad: float = 0.0,
     ) -> None:
         if params.arm is None:
             raise ValueError(
@@ -106,7 +122,7 @@ class World:
         # The firmware applies the limits (thrust may be cut to 0, below the flying minimum).
         self.plant = Plant(
             params,
-            start_state(start_altitude_m),
+            start_state(start_altitude_m, start_east_m, start_yaw_rad),
             u0=np.zeros(3),
             actuator_params=actuator_params,
             wind=self.wind,
