@@ -30,7 +30,7 @@ import os
 import sys
 from typing import Any
 
-from station.commands.winds import check_wind
+from station.commands.winds import FILE_HELP, check_wind
 from station.common.errors import UserError
 from station.experiments.bench import FAST, REFERENCE, bench
 from station.flight.catalogue import BACKENDS
@@ -53,6 +53,7 @@ def register(subparsers: Any) -> None:
         default="crosswind-1.0",
         help="wind scenario, repeated every 6 m (default %(default)s)",
     )
+    p.add_argument("--wind-file", default=None, metavar="F", help=FILE_HELP + " (for --wind)")
     p.add_argument(
         "--backends",
         default=f"{REFERENCE},{FAST}",
@@ -85,7 +86,9 @@ def run(args: argparse.Namespace) -> int:
         except (OSError, ValueError) as exc:
             raise UserError(f"--cpu {args.cpu}: cannot pin to that core ({exc})") from None
     params = load_vehicle(args.vehicle)
-    check_wind("--wind", args.wind)
+    if args.wind_file is not None:
+        args.wind = check_wind("--wind-file", args.wind_file)
+    args.wind = check_wind("--wind", args.wind)
     flight = FlightSettings(
         wind=args.wind,
         wind_repeat_m=paper_arena().limits.length_m,

@@ -16,7 +16,7 @@ import json
 import sys
 from typing import Any
 
-from station.commands.winds import check_winds
+from station.commands.winds import FILE_HELP, check_wind, check_winds
 from station.common.errors import UserError
 from station.experiments.compare import compare
 from station.flight import catalogue
@@ -34,6 +34,8 @@ def register(subparsers: Any) -> None:
         help=f"comma-separated, from {', '.join(catalogue.NAMES)} (default %(default)s)",
     )
     p.add_argument("--winds", default=DEFAULT_WINDS, help="comma-separated scenarios")
+    p.add_argument("--wind-file", action="append", default=[], metavar="F",
+                   help=FILE_HELP + "; flown instead of --winds (repeat for several)")  # fmt: skip
     p.add_argument("--trials", type=int, default=1, help="seeds per cell (default 1)")
     p.add_argument("--time-limit", type=float, default=20.0, help="s per flight (default 20)")
     p.add_argument("--vehicle", default="rgblimp-q")
@@ -54,7 +56,10 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(
                 f"--controllers: unknown {name!r} (known: {', '.join(catalogue.NAMES)})"
             )
-    winds = check_winds("--winds", args.winds)
+    if args.wind_file:
+        winds = [check_wind("--wind-file", f) for f in args.wind_file]
+    else:
+        winds = check_winds("--winds", args.winds)
     if args.trials < 1:
         raise UserError(f"--trials must be at least 1, got {args.trials}")
     params = load_vehicle(args.vehicle)

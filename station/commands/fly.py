@@ -37,8 +37,8 @@ from station.commands.station import (
     summary,
     wait_live,
 )
+from station.commands.winds import FILE_HELP, check_wind
 from station.commands.winds import HELP as WIND_HELP
-from station.commands.winds import check_wind
 from station.common.errors import UserError
 from station.common.settings import SettingsError, load_toml
 from station.flight import catalogue
@@ -72,6 +72,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--wind", default=None, help=WIND_HELP + " (default: the --faults file's, else calm)"
     )
+    p.add_argument("--wind-file", default=None, metavar="F", help=FILE_HELP + " (for --wind)")
     p.add_argument(
         "--transport",
         choices=("udp", "zenoh"),
@@ -136,9 +137,15 @@ def run(args: argparse.Namespace) -> int:
         ):
             if given:
                 raise UserError(f"{option} needs the real-time flight (without --lockstep)")
+    if args.wind_file is not None:
+        if args.wind is not None:
+            raise UserError("give --wind or --wind-file, not both")
+        args.wind = check_wind("--wind-file", args.wind_file)
     if args.wind is None:
         args.wind = _faults(args.faults).wind if args.faults else "calm"
-    check_wind("--wind", args.wind)  # before a child process starts or a solver is built
+    args.wind = check_wind(
+        "--wind", args.wind
+    )  # before a child process starts or a solver is built
     if args.controller is None:
         args.controller, why = catalogue.default_name()
         if why:

@@ -1,20 +1,33 @@
-"""The one reading of a wind-scenario argument for every command (`--wind`, `--winds`).
+"""The one reading of a wind-scenario argument for every command (`--wind`, `--winds`,
+`--wind-file`).
 
 A name the command line gives is checked here, worded as a user error naming the option, before
-any child process starts or any solver is built; the scenarios themselves are sim_device/wind.py's.
+any child process starts or any solver is built; the scenarios themselves are sim_device/wind.py's,
+wind files station/simulation/winds.py's (a path ending in .toml, made absolute here so a child
+process started elsewhere reads the same file).
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from sim_device.wind import SCENARIOS, WindScenarioError
 from station.common.errors import UserError
-from station.simulation.winds import wind_field
+from station.simulation.winds import is_wind_file, wind_field
 
-HELP = "wind scenario: " + ", ".join(SCENARIOS)
+HELP = "wind scenario: " + ", ".join(SCENARIOS) + ", or a wind file F.toml"
+FILE_HELP = "a wind file (TOML: uniform winds, fans, gusts; station/simulation/winds.py)"
 
 
 def check_wind(option: str, name: str) -> str:
-    """`name` if it is a wind scenario; else a UserError naming `option` and the scenarios."""
+    """`name` if it is a wind scenario or a readable wind file (then as an absolute path); else a
+    UserError naming `option` and the scenarios."""
+    name = name.strip()
+    if is_wind_file(name):
+        path = Path(name).expanduser()
+        if not path.is_file():
+            raise UserError(f"{option}: no wind file {name!r}")
+        name = str(path.resolve())
     try:
         wind_field(name)
     except WindScenarioError as exc:

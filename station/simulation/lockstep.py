@@ -80,7 +80,14 @@ class FlightSettings:
     """Seeds the wind turbulence and the mocap noise."""
     mocap: MocapEmulatorConfig = field(default_factory=MocapEmulatorConfig)
     actuators: ActuatorParams | None = None
-    """The plant's actuators (None: the vehicle's, its file's [actuators] table)."""
+    """The plant's actuators (None: the plant vehicle's, its file's [actuators] table)."""
+    plant_params: VehicleParams | None = None
+    """The plant's vehicle when it differs from the station's (model mismatch,
+    station/params/mismatch.py); None: the station's own."""
+    release_east_m: float = 0.0
+    """Where the releaser holds the vehicle off the centre line (trial-to-trial jitter)."""
+    release_yaw_rad: float = 0.0
+    """How far its heading is off +x in the releaser."""
 
     @classmethod
     def in_arena(cls, arena: Arena, **overrides: Any) -> FlightSettings:
@@ -201,9 +208,10 @@ class _Shell:
 
     def __init__(self, params: VehicleParams, s: FlightSettings, t0_s: float) -> None:
         self.world = World(
-            params, wind=make_wind(s), mocap=replace(s.mocap, start_s=-MOCAP_LEAD_S),
-            seed=s.seed, start_altitude_m=s.start_altitude_m, actuator_params=s.actuators,
-            t0_s=t0_s,
+            s.plant_params or params, wind=make_wind(s),
+            mocap=replace(s.mocap, start_s=-MOCAP_LEAD_S), seed=s.seed,
+            start_altitude_m=s.start_altitude_m, actuator_params=s.actuators, t0_s=t0_s,
+            start_east_m=s.release_east_m, start_yaw_rad=s.release_yaw_rad,
         )  # fmt: skip
         self.plant = self.world.plant
         self.adapter = MocapInput()
