@@ -9,18 +9,21 @@ JSON (`--json`): {"vehicle", "wind", "seeds", "configurations", "target": {"fina
 "max_abs_psi_deg"}, "paper": O, "front": [O], "meeting_target": [O], "failed": n} with
 O = {"index", "overrides", "final_abs_y_m", "max_abs_psi_deg", "min_altitude_m",
 "max_altitude_m", "exit_reasons", "error"}; `overrides` are station.problems.ocp.MpcSettings fields.
+
+Where the configurations fly: `--jobs N` local processes (all cores by default) or the workers of
+a Dask cluster (`--scheduler tcp://HOST:8786`; station/experiments/executors.py).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from typing import Any
 
-from station.commands.winds import check_wind
+from station.commands.winds import FILE_HELP, check_wind
 from station.common.errors import UserError
+from station.experiments.executors import Executor, default_jobs
 from station.experiments.tuning import Outcome, pareto_front, search
 from station.params.vehicle import load_vehicle
 
@@ -30,6 +33,7 @@ def register(subparsers: Any) -> None:
         "tune", help="random search over the MPC's settings in a wind: the |y|-|ψ| trade-off"
     )
     p.add_argument("--wind", default="crosswind-1.0", help="a wind scenario (crosswind-1.0)")
+    p.add_argument("--wind-file", default=None, metavar="F", help=FILE_HELP + " (for --wind)")
     p.add_argument("--vehicle", default="rgblimp-q")
     p.add_argument(
         "--configurations", type=int, default=200, help="how many, the paper's first (200)"
@@ -40,8 +44,9 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--target-y-m", type=float, default=0.35, help="final |y| limit (0.35)")
     p.add_argument("--psi-max-deg", type=float, default=5.0, help="max |ψ| limit (5)")
+    p.add_argument("--jobs", type=int, default=default_jobs(), help="processes (all CPUs)")
     p.add_argument(
-        "--jobs", type=int, default=len(os.sched_getaffinity(0)), help="processes (all CPUs)"
+        "--scheduler", default=None, metavar="tcp://HOST:8786", help="fly on a Dask cluster"
     )
     p.add_argument("--json", action="store_true", help="one JSON document on stdout")
     p.set_defaults(run=run)
@@ -60,20 +65,20 @@ def _seeds(text: str) -> list[int]:
 def run(args: argparse.Namespace) -> int:
     if args.configurations < 1:
         raise UserError("tune: --configurations must be at least 1 (the paper's)")
-    if args.jobs < 1:
-        raise UserError("tune: --jobs must be at least 1")
     if not (args.target_y_m > 0 and args.psi_max_deg > 0):
         raise UserError("tune: --target-y-m and --psi-max-deg must be positive")
     seeds = _seeds(args.seeds)
-    check_wind("--wind", args.wind)
+    args.wind = check_wind("--wind-file", args.wind_file) if args.wind_file else args.wind
+    args.wind = check_wind("--wind", args.wind)
+    executor = Executor(jobs=args.jobs, scheduler=args.scheduler)
     load_vehicle(args.vehicle)  # a UserError naming the file if it does not load
     print(
         f"tune: flying {args.configurations} configurations x {len(seeds)} seeds in "
-        f"{args.wind} on {args.jobs} processes",
+        f"{args.wind} on {executor.name}",
         file=sys.stderr,
     )
     outcomes = search(
-        args.configurations, args.search_seed, args.vehicle, args.wind, seeds, args.jobs
+        args.configurations, args.search_seed, args.vehicle, args.wind, seeds, executor
     )
     meeting = [o for o in outcomes if o.meets(args.target_y_m, args.psi_max_deg)]
     front = pareto_front(outcomes)

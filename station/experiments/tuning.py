@@ -20,12 +20,12 @@ import dataclasses
 import math
 import random
 from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
 
 from firmware_protocol.state import DOWN
+from station.experiments.executors import Executor, run_all
 from station.flight.catalogue import make_controller, make_estimator
 from station.params.vehicle import load_vehicle
 from station.problems.ocp import MpcSettings
@@ -135,14 +135,22 @@ def pareto_front(outcomes: Iterable[Outcome]) -> list[Outcome]:
     return sorted(front, key=lambda o: (o.final_abs_y_m, o.max_abs_psi_deg))
 
 
+def _evaluate(args: tuple[int, dict[str, Any], str, str, tuple[int, ...]]) -> Outcome:
+    return evaluate(*args)
+
+
 def search(
-    count: int, seed: int, vehicle: str, wind: str, seeds: Sequence[int], jobs: int
+    count: int,
+    seed: int,
+    vehicle: str,
+    wind: str,
+    seeds: Sequence[int],
+    executor: Executor | int = 1,
+    progress: bool | None = None,
 ) -> list[Outcome]:
-    """Every configuration's outcome, in configuration order (`jobs` processes fly them)."""
+    """Every configuration's outcome, in configuration order, flown where `executor` says
+    (station/experiments/executors.py; an int: that many local processes)."""
     configs = configurations(count, seed)
-    args = [(i, c, vehicle, wind, tuple(seeds)) for i, c in enumerate(configs)]
-    if jobs <= 1:
-        return [evaluate(*a) for a in args]
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(evaluate, *a) for a in args]
-        return [f.result() for f in futures]
+    items = [(i, c, vehicle, wind, tuple(seeds)) for i, c in enumerate(configs)]
+    where = executor if isinstance(executor, Executor) else Executor(jobs=executor)
+    return run_all(_evaluate, items, where, progress=progress, label="configurations")
