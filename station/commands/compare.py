@@ -16,7 +16,7 @@ import json
 import sys
 from typing import Any
 
-from station.commands.winds import FILE_HELP, check_wind, check_winds
+from station.commands.winds import FILE_HELP, selected_winds
 from station.common.errors import UserError
 from station.experiments.compare import compare
 from station.flight import catalogue
@@ -42,24 +42,9 @@ def register(subparsers: Any) -> None:
     p.set_defaults(run=run)
 
 
-def _split(text: str, option: str) -> list[str]:
-    items = [t.strip() for t in text.split(",") if t.strip()]
-    if not items:
-        raise UserError(f"{option}: give at least one name")
-    return items
-
-
 def run(args: argparse.Namespace) -> int:
-    controllers = _split(args.controllers, "--controllers")
-    for name in controllers:
-        if name not in catalogue.NAMES:
-            raise UserError(
-                f"--controllers: unknown {name!r} (known: {', '.join(catalogue.NAMES)})"
-            )
-    if args.wind_file:
-        winds = [check_wind("--wind-file", f) for f in args.wind_file]
-    else:
-        winds = check_winds("--winds", args.winds)
+    controllers = catalogue.parse_names(args.controllers, "--controllers")
+    winds = selected_winds(args.winds, args.wind_file)
     if args.trials < 1:
         raise UserError(f"--trials must be at least 1, got {args.trials}")
     params = load_vehicle(args.vehicle)

@@ -35,6 +35,13 @@ def check_wind(option: str, name: str) -> str:
     return name
 
 
+def selected_winds(winds_text: str, wind_files: list[str]) -> list[str]:
+    """The winds of a command with `--winds` and a repeatable `--wind-file` (files win)."""
+    if wind_files:
+        return [check_wind("--wind-file", f) for f in wind_files]
+    return check_winds("--winds", winds_text)
+
+
 def check_winds(option: str, text: str) -> list[str]:
     """The comma-separated scenarios of `text`, each checked."""
     names = [w.strip() for w in text.split(",") if w.strip()]

@@ -27,18 +27,22 @@ class SettingsError(UserError):
     """A settings file or table that does not match its dataclass."""
 
 
-def load_toml(cls: type[T], path: str | Path) -> T:
-    """Read `path` and build `cls` from it; every problem raises `SettingsError` naming the key."""
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The tables of a TOML file; `SettingsError` naming the file when it cannot be read."""
     path = Path(path)
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise SettingsError(f"{path}: no such file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise SettingsError(f"{path}: cannot read: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise SettingsError(f"{path}: not valid TOML: {exc}") from None
-    return from_mapping(cls, raw, source=str(path))
+
+
+def load_toml(cls: type[T], path: str | Path) -> T:
+    """Read `path` and build `cls` from it; every problem raises `SettingsError` naming the key."""
+    return from_mapping(cls, read_toml(path), source=str(path))
 
 
 def from_mapping(cls: type[T], data: Any, source: str = "<settings>", prefix: str = "") -> T:

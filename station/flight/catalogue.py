@@ -64,6 +64,18 @@ def load_control_settings(path: str | Path) -> ControlSettings:
     return load_toml(ControlSettings, path)
 
 
+def parse_names(text: str, option: str) -> list[str]:
+    """The comma-separated controller names of a command-line option, each checked; UserError
+    naming `option` and the known names otherwise."""
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    if not names:
+        raise UserError(f"{option}: give at least one name")
+    for name in names:
+        if name not in NAMES:
+            raise UserError(f"{option}: unknown {name!r} (known: {', '.join(NAMES)})")
+    return names
+
+
 def canonical(name: str) -> str:
     """The pair a name stands for (an alias resolved); UserError listing the names if unknown."""
     pair = ALIASES.get(name, name)

@@ -21,13 +21,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from station.common.settings import SettingsError
+from station.common.settings import SettingsError, read_toml
 from station.params.vehicle import VehicleParams
 
 NONE = "none"
@@ -73,14 +72,7 @@ def load_mismatch(name_or_path: str, params: VehicleParams) -> Mismatch | None:
             raise SettingsError(
                 f"unknown mismatch {name_or_path!r} (presets: {known}; or give a .toml path)"
             )
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SettingsError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SettingsError(f"{path}: cannot read: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SettingsError(f"{path}: not valid TOML: {exc}") from None
+    raw = read_toml(path)
     unknown = sorted(set(raw) - {"name", "scale", "offset"})
     if unknown:
         raise SettingsError(f"{path}: unknown key {unknown[0]!r} (known: name, scale, offset)")

@@ -1,0 +1,221 @@
+"""`rgblimp campaign` and `rgblimp report` as a user runs them: processes, a real Dask cluster
+(the `dask scheduler` and `dask worker` commands on 127.0.0.1), figures on disk, flight logs."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+SMALL = ("--controllers", "pid,mhe-mpc", "--winds", "calm,crosswind-1.0", "--trials", "2",
+         "--time-limit", "12")  # fmt: skip
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+def _rgblimp(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "station.cli", *args],
+        capture_output=True, text=True, timeout=timeout, cwd=ROOT, env=ENV,
+    )  # fmt: skip
+
+
+def _json(*args: str) -> dict:
+    result = _rgblimp(*args, "--json")
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout)
+
+
+def _rows_without_timing(report: dict) -> list[dict]:
+    return report["rows"]
+
+
+@pytest.fixture(scope="module")
+def local_runs():
+    """The same small campaign in this process's child on 1 and on 2 local workers."""
+    return {jobs: _json("campaign", *SMALL, "--jobs", str(jobs)) for jobs in (1, 2)}
+
+
+def test_the_campaign_json_has_the_documented_shape(local_runs):
+    report = local_runs[2]
+    assert report["executor"] == "local x2" and report["flights"] == 8
+    assert report["elapsed_s"] > 0 and report["mismatch"] is None
+    rows = report["rows"]
+    assert [(r["controller"], r["wind"]) for r in rows] == [
+        ("pid", "calm"), ("mhe-mpc", "calm"),
+        ("pid", "crosswind-1.0"), ("mhe-mpc", "crosswind-1.0"),
+    ]  # fmt: skip
+    for r in rows:
+        assert r["trials"] == 2 and len(r["final_y_m"]) == 2
+        assert r["final_y_mean_m"] == pytest.approx(sum(r["final_y_m"]) / 2)
+        for key in ("final_y_std_m", "rmse_y_m", "rmse_psi_deg", "crmse_y_m", "crmse_psi_deg"):
+            assert isinstance(r[key], float), key
+        assert isinstance(r["corridor_exits"], int)
+        assert all(e == "arena-end" for e in r["exit_reasons"]), r["exit_reasons"]
+    mpc_cross = rows[3]
+    assert 0 <= mpc_cross["wind_est_err_mps"] < 0.5, "the MHE sees the jet at x = 3 m"
+    assert mpc_cross["wind_est_ned_mps"][1] > 0.3 and mpc_cross["wind_true_ned_mps"][1] > 0.3
+    assert rows[2]["wind_est_err_mps"] is None
+    # Paired trials: both controllers of a wind flew the same seeds.
+    assert rows[0]["seeds"] == rows[1]["seeds"] != rows[2]["seeds"]
+    assert {c["claim"] for c in report["claims"]} >= {"MHE-MPC's cRMSE of y at most half of PID's"}
+
+
+def test_one_and_two_local_workers_give_the_same_rows(local_runs):
+    assert local_runs[1]["executor"] == "in-process"
+    assert _rows_without_timing(local_runs[1]) == _rows_without_timing(local_runs[2])
+
+
+def _dask_command() -> str:
+    beside = Path(sys.executable).parent / "dask"
+    found = str(beside) if beside.exists() else shutil.which("dask")
+    if found is None:
+        pytest.fail("the `dask` command (pip install '.[test]' installs distributed) is missing")
+    return found
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    """A real local Dask cluster: `dask scheduler` and `dask worker` (2 processes, 1 thread each)
+    on 127.0.0.1; yields the scheduler's address; both stopped after the test."""
+    dask = _dask_command()
+    info = tmp_path / "scheduler.json"
+    logs = [open(tmp_path / name, "w") for name in ("scheduler.log", "worker.log")]  # noqa: SIM115
+    procs = [subprocess.Popen(
+        [dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+         "--scheduler-file", str(info)], stdout=logs[0], stderr=subprocess.STDOUT, env=ENV,
+    )]  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not info.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert info.exists(), (tmp_path / "scheduler.log").read_text()
+        address = json.loads(info.read_text())["address"]
+        procs.append(subprocess.Popen(
+            [dask, "worker", address, "--nworkers", "2", "--nthreads", "1", "--no-dashboard",
+             "--host", "127.0.0.1", "--memory-limit", "0"],
+            stdout=logs[1], stderr=subprocess.STDOUT, env=ENV,
+        ))  # fmt: skip
+        from distributed import Client
+
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(2, timeout=60)
+        yield address
+    finally:
+        for proc in reversed(procs):
+            proc.terminate()
+        for proc in reversed(procs):
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        for log in logs:
+            log.close()
+
+
+def test_a_dask_cluster_flies_the_same_rows_as_the_local_workers(local_runs, dask_cluster):
+    report = _json("campaign", *SMALL, "--scheduler", dask_cluster)
+    assert report["executor"] == f"dask {dask_cluster}"
+    assert report["executor_detail"]["kind"] == "dask"
+    assert _rows_without_timing(report) == _rows_without_timing(local_runs[1])
+
+
+def test_tune_runs_on_the_dask_cluster_too(dask_cluster):
+    args = ("tune", "--configurations", "2", "--json")
+    here = _json(*args, "--jobs", "1")
+    there = _json(*args, "--scheduler", dask_cluster)
+    assert here["front"] == there["front"] and here["paper"] == there["paper"]
+
+
+def test_a_scheduler_that_does_not_answer_is_a_clear_error():
+    result = _rgblimp("campaign", *SMALL, "--scheduler", "tcp://127.0.0.1:9",
+                      "--scheduler-timeout", "2")  # fmt: skip
+    assert result.returncode == 2
+    assert "tcp://127.0.0.1:9" in result.stderr and "no Dask scheduler answered" in result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def test_figures_are_written_for_every_wind(tmp_path):
+    out = tmp_path / "figs"
+    report = _json("campaign", "--controllers", "open-loop,mhe-mpc", "--winds", "crosswind-0.5",
+                   "--trials", "1", "--jobs", "1", "--figures", str(out))  # fmt: skip
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["fig6_crosswind-0.5.png", "fig7_crosswind-0.5.png", "fig8_crosswind-0.5.png"]
+    assert sorted(Path(p).name for p in report["figures"]) == names
+    for name in names:
+        data = (out / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, name
+
+
+def test_a_wind_file_named_like_a_scenario_flies_that_scenarios_trials(tmp_path, local_runs):
+    wind = tmp_path / "fan.toml"
+    wind.write_text('name = "crosswind-1.0"\n[[fan]]\nspeed_mps = 1.0\nsite = "crosswind"\n')
+    report = _json("campaign", *SMALL[:2], "--wind-file", str(wind), "--trials", "2",
+                   "--time-limit", "12", "--jobs", "2")  # fmt: skip
+    filed = report["rows"]
+    named = [r for r in local_runs[1]["rows"] if r["wind"] == "crosswind-1.0"]
+    assert [r["wind_scenario"] for r in filed] == [str(wind)] * 2
+    for a, b in zip(filed, named, strict=True):
+        assert {**a, "wind_scenario": None} == {**b, "wind_scenario": None}
+
+
+def test_a_mismatched_plant_is_flown_and_reported(local_runs):
+    report = _json("campaign", "--controllers", "mhe-mpc", "--winds", "calm", "--trials", "2",
+                   "--time-limit", "12", "--jobs", "2", "--mismatch", "severe")  # fmt: skip
+    assert report["mismatch"]["name"] == "severe"
+    nominal = next(
+        r for r in local_runs[1]["rows"] if (r["controller"], r["wind"]) == ("mhe-mpc", "calm")
+    )  # noqa: E501
+    mismatched = report["rows"][0]
+    assert mismatched["seeds"] == nominal["seeds"]
+    assert mismatched["final_y_m"] != nominal["final_y_m"], "the plant differs from the model"
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (("--trials", "0"), "--trials must be at least 1"),
+        (("--controllers", "pid,bogus"), "--controllers: unknown 'bogus'"),
+        (("--winds", "hurricane"), "--winds: unknown wind scenario 'hurricane'"),
+        (("--wind-file", "/nonexistent/w.toml"), "--wind-file: no wind file"),
+        (("--mismatch", "wobbly"), "unknown mismatch 'wobbly'"),
+        (("--jobs", "0"), "--jobs must be at least 1"),
+        (("--figures", "/proc/no/such"), "--figures /proc/no/such: cannot create"),
+    ],
+)
+def test_bad_campaign_input_is_refused_before_any_flight(args, words):
+    result = _rgblimp("campaign", *args, timeout=60)
+    assert result.returncode == 2, result.stderr
+    assert words in result.stderr and "Traceback" not in result.stderr
+
+
+def test_report_judges_a_lockstep_log_exactly_as_the_campaign_judges_the_flight(tmp_path):
+    log = tmp_path / "flight.mcap"
+    fly = _rgblimp("fly", "--lockstep", "--wind", "crosswind-1.0", "--log", str(log), "--json")
+    assert fly.returncode == 0, fly.stderr
+    flown = json.loads(fly.stdout)
+    report = _json("report", str(log), "--wind", "crosswind-1.0", "--figures", str(tmp_path / "f"))
+    m = report["metrics"]
+    assert report["source"] == "truth" and report["exit_reason"] == flown["exit_reason"]
+    assert m["final_y_m"] == pytest.approx(flown["metrics"]["final_y_m"], abs=1e-12)
+    assert m["rmse_y_m"] == pytest.approx(flown["metrics"]["rmse_y_m"], abs=1e-12)
+    assert m["crmse_y_m"] == pytest.approx(flown["metrics"]["crmse_y_m"], abs=1e-9)
+    assert m["wind_est_err_mps"] is not None and m["wind_probe_x_m"] == 3.0
+    assert len(report["figures"]) == 3 and all(
+        Path(p).stat().st_size > 0 for p in report["figures"]
+    )
+
+
+def test_report_refuses_what_is_not_a_flight_log(tmp_path):
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not an mcap file at all")
+    for path, words in ((junk, "not an MCAP flight log"), (tmp_path / "no.mcap", "no such")):
+        result = _rgblimp("report", str(path), timeout=60)
+        assert result.returncode == 2 and words in result.stderr, result.stderr
