@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from station.commands import (
     bench,
+    bench_campaign,
     bench_emulator,
     bench_link,
     bound,
@@ -41,5 +42,6 @@ COMMANDS: list = [
     tune,
     device_emulator,
     bench_emulator,
+    bench_campaign,
     station,
 ]

@@ -23,9 +23,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from station.commands.outputs import finite_or_null, writable_dir
+from station.commands.outputs import writable_dir
 from station.commands.winds import FILE_HELP, selected_winds
 from station.common.errors import UserError
+from station.common.jsonable import jsonable
 from station.experiments import campaign as c
 from station.experiments.executors import Executor, default_jobs, run_all
 from station.flight import catalogue
@@ -142,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
         "figures": written,
     }
     if args.json:
-        json.dump(finite_or_null(report), sys.stdout, allow_nan=False)
+        json.dump(jsonable(report), sys.stdout, allow_nan=False)
         sys.stdout.write("\n")
     else:
         print_report(report)

@@ -21,8 +21,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from station.commands.outputs import finite_or_null, writable_dir
+from station.commands.outputs import writable_dir
 from station.common.errors import UserError
+from station.common.jsonable import jsonable
 from station.experiments.series import series_of_log_file, trial_metrics, wind_probe_x_m
 from station.params.arena import load_arena
 
@@ -69,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
         "figures": written,
     }
     if args.json:
-        json.dump(finite_or_null(report), sys.stdout, allow_nan=False)
+        json.dump(jsonable(report), sys.stdout, allow_nan=False)
         sys.stdout.write("\n")
         return 0
     m = metrics

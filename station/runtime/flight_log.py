@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -40,24 +39,12 @@ from typing import Any
 
 from mcap.writer import Writer
 
+from station.common.jsonable import jsonable
 from station.common.log_reader import TOPICS
 from station.common.log_reader import read_log as read_log
 from station.flight.core import TickOutput
 from station.mocap.adapter import MocapSample
 from station.params.vehicle import arm_command_wire
-
-
-def _clean(value: Any) -> Any:
-    """JSON-ready: numpy arrays to lists, non-finite floats to None (JSON has no NaN)."""
-    if hasattr(value, "tolist"):
-        value = value.tolist()
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    return value
 
 
 class FlightLogError(OSError):
@@ -105,7 +92,7 @@ class FlightLog:
             self.failures += 1
             return
         now_ns = self._clock_ns()
-        data = json.dumps(_clean(record), separators=(",", ":")).encode()
+        data = json.dumps(jsonable(record), separators=(",", ":")).encode()
         try:
             self._writer.add_message(
                 self._channels[topic],

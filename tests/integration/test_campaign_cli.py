@@ -219,3 +219,15 @@ def test_report_refuses_what_is_not_a_flight_log(tmp_path):
     for path, words in ((junk, "not an MCAP flight log"), (tmp_path / "no.mcap", "no such")):
         result = _rgblimp("report", str(path), timeout=60)
         assert result.returncode == 2 and words in result.stderr, result.stderr
+
+
+def test_bench_campaign_times_each_executor_and_checks_their_rows_agree():
+    report = _json("bench-campaign", "--trials", "1", "--controllers", "pid", "--jobs", "1,2",
+                   "--dask-workers", "2")  # fmt: skip
+    assert report["flights"] == 5 and report["cpus"] >= 1
+    runs = report["runs"]
+    assert [r["executor"] for r in runs] == ["in-process", "local x2", "dask local cluster x2"]
+    assert all(r["same_rows"] for r in runs), runs
+    assert runs[0]["speedup_vs_first"] == 1.0
+    for r in runs:
+        assert r["elapsed_s"] > 0 and r["flights_per_s"] == pytest.approx(5 / r["elapsed_s"])
