@@ -165,15 +165,17 @@ def print_report(report: dict[str, Any]) -> None:
     )
     print(
         "| controller | wind | trials | final y (m) | paper | RMSE y (m) | RMSE ψ (°) "
-        "| cRMSE y (m) | cRMSE ψ (°) | window (s) | corridor exits (at x m) | wind err (m/s) |"
+        "| cRMSE y (m) | cRMSE ψ (°) | window (s) | corridor exits (at x m) | wind err (m/s) "
+        "| altitude at the probe (m) |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in report["rows"]:
         paper = r["paper"].get("final_y_m")
         exits = str(r["corridor_exits"])
         if r["exit_x_m"]:
             exits += " (" + ", ".join(f"{x:.1f}" for x in r["exit_x_m"]) + ")"
         err = "—" if r["wind_est_err_mps"] is None else f"{r['wind_est_err_mps']:.2f}"
+        altitude = "—" if r["probe_altitude_m"] is None else f"{r['probe_altitude_m']:.2f}"
         print(
             f"| {r['controller']} | {r['wind']} | {r['trials']} "
             f"| {_pm(r['final_y_mean_m'], r['final_y_std_m'], '+.2f')} "
@@ -182,7 +184,8 @@ def print_report(report: dict[str, Any]) -> None:
             f"| {_pm(r['rmse_psi_deg'], r['rmse_psi_std_deg'], '.1f')} "
             f"| {_pm(r['crmse_y_m'], r['crmse_y_std_m'], '.1f')} "
             f"| {_pm(r['crmse_psi_deg'], r['crmse_psi_std_deg'], '.0f')} "
-            f"| {r['crmse_window_s']:.2f} | {exits} | {err} |"
+            f"| {r['crmse_window_s']:.2f} | {exits} | {err} "
+            f"| {altitude} |"
         )
     print()
     for claim in report["claims"]:

@@ -215,7 +215,8 @@ def row(
     MHE's; None for controllers without one), and more: "wind_label", "seeds", "rmse_y_std_m",
     "rmse_psi_std_m", "crmse_y_std_m", "crmse_psi_std_deg", "crmse_window_s", "crmse_trials",
     "exit_x_m" (where each exit happened), "exit_reasons", "max_abs_psi_deg" (worst trial),
-    "wind_probe_x_m", "wind_est_ned_mps" and "wind_true_ned_mps" (means), "estimator_failures",
+    "wind_probe_x_m", "wind_est_ned_mps" and "wind_true_ned_mps" (means), "probe_altitude_m"
+    (the mean altitude there), "estimator_failures",
     "controller_failures", "paper" (the paper's figures for this cell, if any)}."""
     limit = trials[0].spec.arena.limits.lateral_limit_m
     x0 = probe_x(scenario_label(wind))
@@ -256,6 +257,7 @@ def row(
         "exit_reasons": [o.exit_reason for o in trials],
         "max_abs_psi_deg": max((m.max_abs_psi_deg for m in metrics), default=math.nan),
         "wind_probe_x_m": x0,
+        "probe_altitude_m": _mean([m.probe_altitude_m for m in metrics if m.probe_altitude_m]),
         "wind_est_ned_mps": np.mean(est, axis=0).tolist() if est else None,
         "wind_true_ned_mps": np.mean(true, axis=0).tolist() if true else None,
         "estimator_failures": sum(o.estimator_failures for o in trials),

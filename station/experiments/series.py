@@ -15,7 +15,8 @@ Figures of merit (`trial_metrics`; paper §V, station/flight/metrics.py):
 - a corridor exit: |y| reached the lateral limit; where (x) and when;
 - the wind estimate at a probe point x₀ (3 m for crosswinds and other winds, 4 m for headwinds,
   MODEL.md's "Reported results"): the mean estimate and the mean true wind while |x − x₀| ≤
-  0.25 m, and the norm of their difference.
+  0.25 m, and the norm of their difference; and the altitude there (a fan's jet is about 1 m
+  tall: a vehicle that has sunk below it meets little wind).
 """
 
 from __future__ import annotations
@@ -118,7 +119,8 @@ def series_of_log(records: dict[str, list[dict[str, Any]]], source_name: str) ->
     truth = records.get("/truth", [])
     source = "truth" if truth else "mocap"
     if truth:
-        pose_t = np.array([r["t_s"] for r in truth], dtype=float)
+        # A real-time log stamps each record on arrival (the record's t_s is the emulator's).
+        pose_t = np.array([r.get("received_t_s", r["t_s"]) for r in truth], dtype=float)
         poses = np.array([[*r["p_ned_m"], *r["euler_rad"]] for r in truth], dtype=float)
         winds = np.array([r.get("wind_ned_mps", [math.nan] * 3) for r in truth], dtype=float)
     else:
@@ -181,22 +183,30 @@ def series_of_log_file(path: str | Path) -> FlightSeries:
     return series_of_log(records, str(p))
 
 
-def _is_end(text: str) -> bool:
-    return text.startswith("flight over: ") or "abort" in text.lower()
+def _end_of(text: str) -> str | None:
+    """The exit reason an event's text announces, else None: the lockstep shell's "flight over:
+    X" or its abort in words, the real-time station's "FLYING -> ENDED: X" / "-> ABORTED: X"."""
+    if text.startswith("flight over: "):
+        return text[len("flight over: ") :]
+    for marker, prefix in ((" -> ENDED: ", ""), (" -> ABORTED: ", "aborted: ")):
+        if marker in text:
+            return prefix + text.split(marker, 1)[1]
+    lowered = text.lower()
+    if "abort" in lowered and not lowered.endswith(("acknowledged", "refused", "unanswered")):
+        return f"aborted: {text}"
+    return None
 
 
 def _end_time(events: list[dict[str, Any]]) -> float | None:
-    ends = [float(e["t_s"]) for e in events if _is_end(str(e.get("text", ""))) and "t_s" in e]
+    ends = [float(e["t_s"]) for e in events if "t_s" in e and _end_of(str(e.get("text", "")))]
     return ends[0] if ends else None
 
 
 def _exit_reason(events: list[dict[str, Any]]) -> str:
-    for event in reversed(events):
-        text = str(event.get("text", ""))
-        if text.startswith("flight over: "):
-            return text[len("flight over: ") :]
-        if "abort" in text.lower():
-            return f"aborted: {text}"
+    for event in events:
+        reason = _end_of(str(event.get("text", "")))
+        if reason is not None:
+            return reason
     return "unknown (the log has no end of flight)"
 
 
@@ -218,6 +228,8 @@ class TrialMetrics:
     wind_est_ned_mps: tuple[float, float, float] | None
     wind_true_ned_mps: tuple[float, float, float] | None
     wind_est_err_mps: float | None
+    probe_altitude_m: float | None
+    """The mean altitude over the probe window: whether the flight met the jet at its height."""
 
     def as_dict(self) -> dict[str, Any]:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
@@ -245,7 +257,7 @@ def trial_metrics(
     if len(s.t_s) == 0:
         nan = math.nan
         return TrialMetrics(0.0, nan, nan, nan, nan, None, None, window_s, nan, False, None, None,
-                            probe_x_m, None, None, None)  # fmt: skip
+                            probe_x_m, None, None, None, None)  # fmt: skip
     y, psi = s.y_m, s.psi_deg
     out = np.flatnonzero(np.abs(y) >= lateral_limit_m - 1e-9)
     exit_i = int(out[0]) if out.size else None
@@ -270,7 +282,13 @@ def trial_metrics(
         wind_est_ned_mps=est,
         wind_true_ned_mps=true,
         wind_est_err_mps=err,
+        probe_altitude_m=_probe_altitude(s, probe_x_m),
     )
+
+
+def _probe_altitude(s: FlightSeries, x0: float) -> float | None:
+    near = np.abs(s.x_m - x0) <= PROBE_HALF_WIDTH_M
+    return float(-np.mean(s.p_ned_m[near, 2])) if near.any() else None
 
 
 Vec3 = tuple[float, float, float]

@@ -161,7 +161,7 @@ class EstimateOnlyRuntime:
     def _tick(self, sources: PoseSources, now: float) -> None:
         t = now - self._t0
         pose = sources.read_mocap(t)
-        sources.read_truth()
+        sources.read_truth(t)
         latest = sources.input.pose_ned
         if latest is not None:
             if self._first_pose_s is None:

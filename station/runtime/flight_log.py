@@ -3,7 +3,8 @@
 MCAP (mcap.dev; Foxglove and the `mcap` Python package read it) with one JSON-encoded channel per
 kind of record: /mocap (every pose received), /estimate, /command (every setpoint sent, with the
 controller's proposal and the safety verdict), /telemetry (every device frame), /truth (ground
-truth when an emulator publishes it), /events (state changes, refusals, Nacks, vetoes in words).
+truth when an emulator publishes it, with `received_t_s`: when the station got it), /events
+(state changes, refusals, Nacks, vetoes in words).
 The real-time and the lockstep shell write the same records (`tick_records`, `mocap_record`); the
 reading half (`read_log`, TOPICS) sits in station/common/log_reader.py, below the replay mocap
 source that streams a log's /mocap records back (station/mocap/replay.py), and is re-exported here.

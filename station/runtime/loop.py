@@ -281,7 +281,7 @@ class StationRuntime:
         t = now - self._t0
         self._receive_device(now, t)
         pose = self._sources.read_mocap(t)
-        self._sources.read_truth()
+        self._sources.read_truth(t)
         self._check_build()
         while True:
             try:

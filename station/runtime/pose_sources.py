@@ -74,7 +74,9 @@ class PoseSources:
         `MocapSource.problems`); `t_s` on the monotonic clock the samples are stamped with."""
         return self.mocap.problems(t_s)
 
-    def read_truth(self) -> None:
+    def read_truth(self, t_s: float) -> None:
+        """Every waiting ground-truth record into the log, stamped `received_t_s` (the station's
+        clock, as the other records' `t_s`; the record's own `t_s` is the emulator's)."""
         if self.truth is None:
             return
         while (data := self.truth.recv(timeout=0)) is not None:
@@ -87,7 +89,7 @@ class PoseSources:
             except (ValueError, KeyError, TypeError):
                 self.truth_malformed += 1
                 continue
-            self._write("/truth", record)
+            self._write("/truth", {**record, "received_t_s": t_s})
 
     def counters(self) -> dict[str, int]:
         return {

@@ -231,3 +231,22 @@ def test_bench_campaign_times_each_executor_and_checks_their_rows_agree():
     assert runs[0]["speedup_vs_first"] == 1.0
     for r in runs:
         assert r["elapsed_s"] > 0 and r["flights_per_s"] == pytest.approx(5 / r["elapsed_s"])
+
+
+def test_progress_goes_to_stderr_when_asked_and_json_stays_clean():
+    result = _rgblimp("campaign", "--controllers", "pid", "--winds", "calm", "--trials", "2",
+                      "--jobs", "1", "--progress", "--json")  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "flights" in result.stderr and "2/2" in result.stderr, result.stderr
+    assert json.loads(result.stdout)["flights"] == 2
+
+
+def test_fly_lockstep_reads_a_wind_file_like_the_campaign(tmp_path):
+    wind = tmp_path / "fan.toml"
+    wind.write_text('[[fan]]\nspeed_mps = 1.0\nsite = "crosswind"\n')
+    named = _json("fly", "--lockstep", "--wind", "crosswind-1.0")
+    filed = _json("fly", "--lockstep", "--wind-file", str(wind))
+    assert filed["wind"] == str(wind)
+    assert filed["track"] == named["track"] and filed["metrics"] == named["metrics"]
+    both = _rgblimp("fly", "--lockstep", "--wind", "calm", "--wind-file", str(wind))
+    assert both.returncode == 2 and "not both" in both.stderr

@@ -59,6 +59,13 @@ def test_fly_in_real_time_with_mhe_mpc_and_the_dashboard(tmp_path):
     assert report["emulator"]["setpoints_accepted"] >= 100, report["emulator"]
     print("mhe-mpc control loop:", station["loop"])
     assert log.stat().st_size > 0
+    # The campaign's judge reads the real-time log: the emulator's ground truth, the same end.
+    judged = _rgblimp("report", str(log), "--json")
+    assert judged.returncode == 0, judged.stderr
+    verdict = json.loads(judged.stdout)
+    assert verdict["source"] == "truth" and verdict["exit_reason"] == "time-limit"
+    assert verdict["metrics"]["duration_s"] == pytest.approx(track[-1]["t_s"], abs=0.1)
+    assert verdict["metrics"]["final_x_m"] == pytest.approx(track[-1]["x_m"], abs=0.1)
 
 
 def test_fly_over_zenoh_flies_the_same_flight_through_a_zenoh_session():

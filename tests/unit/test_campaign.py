@@ -95,6 +95,7 @@ def test_the_wind_probe_averages_estimate_and_truth_near_x0():
     assert m.wind_est_ned_mps == pytest.approx((0.0, 0.6, 0.0))
     assert m.wind_true_ned_mps == pytest.approx((0.0, 0.8, 0.0))
     assert m.wind_est_err_mps == pytest.approx(0.2)
+    assert m.probe_altitude_m == pytest.approx(1.5)
     no_truth = trial_metrics(_series(np.zeros(k), x, hat), window_s=1.0, lateral_limit_m=2.0,
                              probe_x_m=3.0)  # fmt: skip
     assert no_truth.wind_est_err_mps is None and no_truth.wind_est_ned_mps is not None
