@@ -14,6 +14,8 @@ wall clock to overrun), so a script reads a simulated and a real flight alike.
     truth malformed                              streams found stalled)
     log write failures                           flight log writes that failed or were dropped
                                                  once it was cut (a full disk): the flight goes on
+    recorded inputs                              estimate-only ticks fed a replay's recorded
+                                                 inputs (station/runtime/estimate_only.py)
     log records {topic: n}                       the flight log, when one is written
 """
 
@@ -35,6 +37,7 @@ SHELL_COUNTS = (
     "mocap stalls",
     "truth malformed",
     "log write failures",
+    "recorded inputs",
 )
 CORE_COUNTS = ("estimator failures", "controller failures", "estimator resets", "aborts")
 BY_REASON = ("vetoes", "rejected", "nacks", "log records")

@@ -22,6 +22,7 @@ True and `problems` says the replay is over. No thread, no socket: `poll` does i
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable
@@ -31,6 +32,7 @@ from urllib.parse import parse_qsl
 
 import numpy as np
 
+from firmware_protocol.units import arm_si_from_wire
 from station.common.errors import UserError
 from station.common.flight_csv import SAMPLE_RATE_HZ, load_flight
 from station.common.log_reader import read_log
@@ -57,6 +59,12 @@ class Recording:
     frames: np.ndarray
     positions_zup_m: np.ndarray
     quaternions_xyzw: np.ndarray
+    inputs_si: np.ndarray | None = None
+    """(n, 3) what acted at each pose, SI, when the recording has it: a CSV's recorded thrusts and
+    gondola x (F_left_n, F_right_n, gondola_x_m); a log's applied output from its /telemetry
+    (F, δx, δy), else what its /command records sent."""
+    input_layout: str | None = None
+    """"gondola" (the original RGBlimp's inputs) or "arm" (the continuum arm's), with inputs_si."""
 
     @property
     def rate_hz(self) -> float:
@@ -116,12 +124,15 @@ def load_recording(path: Path, csv_rate_hz: float = SAMPLE_RATE_HZ) -> Recording
             frames=np.arange(n),
             positions_zup_m=np.array([p for p, _ in pairs]),
             quaternions_xyzw=np.array([q for _, q in pairs]),
+            inputs_si=np.asarray(flight.inputs, dtype=float),
+            input_layout="gondola",
         )
     try:
-        records = read_log(path)["/mocap"]
+        log = read_log(path)
     except (OSError, ValueError) as exc:
         raise UserError(f"replay: {path}: cannot read the flight log: {exc}") from None
-    rows = []
+    records = log["/mocap"]
+    rows, logged_t = [], []
     for record in records:
         try:
             values = [float(record["receive_time_s"]), float(record["frame_number"])]
@@ -131,18 +142,43 @@ def load_recording(path: Path, csv_rate_hz: float = SAMPLE_RATE_HZ) -> Recording
             continue  # a record without a finite pose (logged as null) is not replayed
         if len(values) == 9 and all(math.isfinite(v) for v in values):
             rows.append(values)
+            with contextlib.suppress(KeyError, TypeError, ValueError):
+                logged_t.append(float(record["t_s"]))  # when the station logged it
     if len(rows) < 2:
         raise UserError(
             f"replay: {path}: {len(rows)} /mocap records with a pose; expected a flight log"
             " the station wrote (rgblimp station --log, rgblimp fly --log)"
         )
     table = np.array(rows)
+    inputs = _logged_inputs(log, np.array(logged_t)) if len(logged_t) == len(rows) else None
     return Recording(
         times_s=table[:, 0] - table[0, 0],
         frames=table[:, 1].astype(int),
         positions_zup_m=table[:, 2:5],
         quaternions_xyzw=table[:, 5:9],
+        inputs_si=inputs,
+        input_layout=None if inputs is None else "arm",
     )
+
+
+def _logged_inputs(log: dict[str, list[dict]], at_t_s: np.ndarray) -> np.ndarray | None:
+    """What acted at each time (the log's clock): the device's applied output (/telemetry), else
+    the commands sent (/command), held from one record to the next; None if the log has neither."""
+    source = [r for r in log.get("/telemetry", []) if r.get("type") == "Telemetry"]
+    if not source:
+        source = log.get("/command", [])
+    try:
+        t = np.array([float(r["t_s"]) for r in source])
+        u = np.array([arm_si_from_wire(r["thrust_gf"], r["delta_x_mm"], r["delta_y_mm"])
+                      for r in source], dtype=float)  # fmt: skip
+    except (KeyError, TypeError, ValueError):
+        return None
+    if len(t) == 0:
+        return None
+    index = np.searchsorted(t, at_t_s, side="right") - 1
+    held = u[np.clip(index, 0, None)]
+    held[index < 0] = 0.0  # before the first report: nothing acted
+    return held
 
 
 class ReplayStream(PollingSource):
@@ -157,6 +193,7 @@ class ReplayStream(PollingSource):
         self.untracked = 0
         self._t0: float | None = None
         self._next = 0
+        self._last: int | None = None
         self._lap = 0
         rec = self.recording
         self.duration_s = float(rec.times_s[-1]) + 1.0 / rec.rate_hz
@@ -191,6 +228,7 @@ class ReplayStream(PollingSource):
             time.sleep(wait)
         k = self._next
         self._next += 1
+        self._last = k
         p, q = rec.positions_zup_m[k], rec.quaternions_xyzw[k]
         return MocapSample(
             frame_number=int(rec.frames[k]) + self._lap * self._frames_per_lap,
@@ -199,6 +237,14 @@ class ReplayStream(PollingSource):
             position_zup_m=(float(p[0]), float(p[1]), float(p[2])),
             quaternion_xyzw=(float(q[0]), float(q[1]), float(q[2]), float(q[3])),
         )
+
+    @property
+    def known_input_si(self) -> np.ndarray | None:
+        """What acted at the pose handed out last (`Recording.inputs_si`), None if unknown."""
+        rec = self.recording
+        if rec.inputs_si is None or self._last is None:
+            return None
+        return rec.inputs_si[self._last].copy()
 
     def problems(self, t_s: float) -> list[str]:
         if self.finished:

@@ -9,10 +9,11 @@ leave it, and an Arm or Release from the dashboard is refused with the reason.
 Per 40 Hz tick on the monotonic clock ("station-estimate" thread): every waiting mocap sample
 into the adapter and the log (station/runtime/pose_sources.py), then the flight core's estimator
 step (`FlightCore.estimate`: the MHE, or the pose filter of the PID's pair; restarted after its
-failures like in flight) with the newest pose (NaN on a tick without one) and, as what acted, no
-thrust and the arm centred (a replay has no telemetry of what the vehicle applied), its /estimate
-record into the log, and a snapshot for the dashboard. The estimator runs from the first pose on,
-so its wind estimate on a powered flight is the model's error made visible, not wind.
+failures like in flight) with the newest pose (NaN on a tick without one) and, as what acted, the
+recording's inputs at that pose when a replay has them for this vehicle's layout (a CSV's thrusts
+and gondola x for `--vehicle rgblimp`; a log's applied output or commands), else no thrust and the
+arm centred; its /estimate record into the log, and a snapshot for the dashboard. Without the
+inputs, the wind estimate on a powered flight is mostly the missing thrust, not wind.
 """
 
 from __future__ import annotations
@@ -28,7 +29,6 @@ import numpy as np
 
 from station.common.lifecycle import StateEstimate
 from station.common.percentiles import summary
-from station.control.open_loop import OpenLoopController
 from station.flight.catalogue import canonical, make_pair
 from station.flight.core import FlightCore, TickInput, TickOutput
 from station.flight.counters import station_counters
@@ -62,9 +62,9 @@ class EstimateOnlyRuntime:
     def __init__(self, config: EstimateOnlyConfig, params: VehicleParams) -> None:
         self.config = config
         self.params = params
-        estimator, _ = make_pair(config.controller, params)
-        # The core's estimator step only: its controller is never stepped, so the open loop.
-        self.core = FlightCore(params, estimator, OpenLoopController(params))
+        estimator, controller = make_pair(config.controller, params)
+        # The core's estimator step only: the pair's controller is never set up nor stepped.
+        self.core = FlightCore(params, estimator, controller)
         self._box = SnapshotBox()
         self._stop = threading.Event()
         self.finished = threading.Event()
@@ -83,6 +83,7 @@ class EstimateOnlyRuntime:
         self._first_pose_s: float | None = None
         self._solver: dict[str, Any] = {}
         self._u_known = arm_command_si(0.0, 0.0, 0.0)
+        self._layout_warned = False
 
     @property
     def estimator_name(self) -> str:
@@ -171,7 +172,7 @@ class EstimateOnlyRuntime:
                 TickInput(
                     released=True, clock_s=now, t_s=now - self._first_pose_s, pose_ned=latest,
                     pose_is_new=pose is not None, pose_age_s=sources.input.age_s(now),
-                    link_age_s=math.inf, reported_si=self._u_known,
+                    link_age_s=math.inf, reported_si=self._known_input(sources),
                 )
             )  # fmt: skip
             self.estimates += 1
@@ -191,6 +192,25 @@ class EstimateOnlyRuntime:
         self._publish(sources, now, t)
         if self.log is not None:
             self.log.flush()
+
+    def _known_input(self, sources: PoseSources) -> np.ndarray:
+        """What acted: the recording's inputs when a replay has them for this vehicle's layout
+        (station/mocap/replay.py `known_input_si`), else no thrust and the arm centred."""
+        recorded = getattr(sources.mocap, "known_input_si", None)
+        layout = getattr(getattr(sources.mocap, "recording", None), "input_layout", None)
+        if recorded is None or layout is None:
+            return self._u_known
+        ours = "arm" if self.params.arm is not None else "gondola"
+        if layout != ours:
+            if not self._layout_warned:
+                self._layout_warned = True
+                self._event(
+                    f"the recording's inputs are the {layout}'s and this vehicle has the "
+                    f"{ours}: estimating as if nothing acted (give the recording's --vehicle)"
+                )
+            return self._u_known
+        self.counters["recorded inputs"] += 1
+        return np.asarray(recorded, dtype=float)
 
     # -- output ----------------------------------------------------------------------------------
     def _event(self, text: str) -> None:

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from station.common.flight_csv import load_flight
@@ -58,6 +59,28 @@ def test_a_csv_flight_replays_into_an_estimate_only_station(tmp_path):
     assert 0.7 * 551 / 240 * 40 <= summary["estimates"] <= 1.3 * 551 / 240 * 40 + 5
 
 
+def test_a_csv_flights_recorded_thrusts_feed_the_estimator_of_its_own_vehicle(tmp_path):
+    """flight_121 was flown by the original RGBlimp (two propellers, a gondola): with
+    --vehicle rgblimp the MHE knows what acted and sees little wind in the still air (about
+    0.06 m/s; 0.9 m/s when told nothing acted); with the arm vehicle the layouts differ and it
+    says so."""
+    path = FLIGHTS / "flight_121.csv"
+    log = tmp_path / "replayed.mcap"
+    result = _station("--mocap", f"replay://{path}", "--json", "--log", str(log),
+                      "--vehicle", "rgblimp")  # fmt: skip
+    summary = _check_estimate_only(result, len(load_flight(path).states), log)
+    assert summary["counters"]["recorded inputs"] == summary["estimates"]
+    winds = np.array([r["wind_ned_mps"] for r in read_log(log)["/estimate"]])
+    late = np.linalg.norm(winds[len(winds) // 2 :], axis=1)
+    assert late.mean() < 0.2, late.mean()
+    other = tmp_path / "arm.mcap"
+    result = _station("--mocap", f"replay://{path}?speed=4", "--json", "--log", str(other))
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)["counters"]["recorded inputs"] == 0
+    events = [e["text"] for e in read_log(other)["/events"]]
+    assert any("the recording's inputs are the gondola's" in e for e in events), events
+
+
 def test_an_mcap_flight_log_replays_into_an_estimate_only_station(tmp_path):
     params = load_vehicle("rgblimp-q")
     estimator, controller = make_pair("pid", params)
@@ -71,6 +94,8 @@ def test_an_mcap_flight_log_replays_into_an_estimate_only_station(tmp_path):
                       "--estimate-only", "--controller", "mhe-mpc")  # fmt: skip
     summary = _check_estimate_only(result, len(mocap), replayed)
     assert summary["estimator"] == "Mhe"
+    # What acted came from the log's commands on every estimator tick.
+    assert summary["counters"]["recorded inputs"] == summary["estimates"]
     again = read_log(replayed)["/mocap"]
     assert [r["frame_number"] for r in again] == [r["frame_number"] for r in mocap]
     assert again[-1]["pose_ned"] == pytest.approx(mocap[-1]["pose_ned"], abs=1e-9)
