@@ -231,6 +231,7 @@ def _fly_realtime(args: argparse.Namespace) -> tuple[dict, str]:
             truth_uri=vehicle.truth_uri, controller=args.controller, log_path=args.log,
             max_flight_s=args.duration, auto_fly=not args.manual, limits=SafetyLimits.of(arena),
             takeoff_s=arena.release.takeoff_s, takeoff_thrust_gf=arena.release.takeoff_thrust_gf,
+            arena=arena,
         )  # fmt: skip
         runtime, dashboard = start_live(config, args, wind=args.wind)
         try:

@@ -234,7 +234,7 @@ def run(args: argparse.Namespace) -> int:
         device_uri=args.device, mocap_uri=args.mocap, key=key, truth_uri=args.truth,
         controller=args.controller, log_path=args.log, limits=SafetyLimits.of(arena),
         takeoff_s=arena.release.takeoff_s, takeoff_thrust_gf=arena.release.takeoff_thrust_gf,
-        auto_fly=args.auto,
+        auto_fly=args.auto, arena=arena,
     )  # fmt: skip
     runtime, dashboard = start_live(config, args)
     try:
@@ -277,7 +277,11 @@ def run_estimate_only(args: argparse.Namespace) -> int:
         raise UserError(f"--dashboard-port {args.dashboard_port}: expected 0..65535")
     params = load_vehicle(args.vehicle)
     config = EstimateOnlyConfig(
-        mocap_uri=args.mocap, controller=args.controller, log_path=args.log, truth_uri=args.truth
+        mocap_uri=args.mocap,
+        controller=args.controller,
+        log_path=args.log,
+        truth_uri=args.truth,
+        arena=load_arena(args.arena),
     )
     runtime = EstimateOnlyRuntime(config, params)
     announce_builds(args)

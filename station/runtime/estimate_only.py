@@ -22,7 +22,7 @@ import math
 import threading
 import time
 from collections import Counter, deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -32,8 +32,9 @@ from station.common.percentiles import summary
 from station.flight.catalogue import canonical, make_pair
 from station.flight.core import FlightCore, TickInput, TickOutput
 from station.flight.counters import station_counters
+from station.params.arena import Arena, paper_arena
 from station.params.vehicle import VehicleParams, arm_command_si
-from station.runtime.flight_log import FlightLog, tick_records
+from station.runtime.flight_log import FlightLog
 from station.runtime.flight_state import Intent, IntentKind
 from station.runtime.pose_sources import PoseSources
 from station.runtime.snapshot import SnapshotBox, StationSnapshot
@@ -51,6 +52,8 @@ class EstimateOnlyConfig:
     log_path: str | None = None
     truth_uri: str | None = None
     control_period_s: float = 0.025
+    arena: Arena = field(default_factory=paper_arena)
+    """What the flight log draws for Foxglove."""
 
 
 class EstimateOnlyRuntime:
@@ -94,7 +97,7 @@ class EstimateOnlyRuntime:
         c = self.config
         try:
             self.sources = PoseSources(c.mocap_uri, c.truth_uri, self._write)
-            self.log = FlightLog(c.log_path) if c.log_path else None
+            self.log = FlightLog(c.log_path, arena=c.arena) if c.log_path else None
         except BaseException:
             self._close_all()
             raise
@@ -186,12 +189,12 @@ class EstimateOnlyRuntime:
             out = TickOutput("control", None, estimate=estimate, events=events)
             for text in events:
                 self._recent.append(f"{t:7.2f} s  {text}")
-            for topic, record in tick_records(t, out, None):
-                self._write(topic, record)
+            if self.log is not None:
+                self.log.write_tick(t, out, None)
         self.counters["ticks"] += 1
         self._publish(sources, now, t)
         if self.log is not None:
-            self.log.flush()
+            self.log.flush_if_due()
 
     def _known_input(self, sources: PoseSources) -> np.ndarray:
         """What acted: the recording's inputs when a replay has them for this vehicle's layout

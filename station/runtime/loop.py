@@ -56,10 +56,10 @@ from station.flight.catalogue import make_pair
 from station.flight.core import FlightCore, FlightRules, TickInput, TickOutput
 from station.flight.counters import station_counters
 from station.flight.safety import SafetyLimits
-from station.params.arena import paper_arena
+from station.params.arena import Arena, paper_arena
 from station.params.vehicle import VehicleParams, arm_command_si, arm_command_wire
 from station.runtime.device_session import CommandOutcome, DeviceSession
-from station.runtime.flight_log import FlightLog, tick_records
+from station.runtime.flight_log import FlightLog
 from station.runtime.flight_state import (
     FlightState,
     FlightStateMachine,
@@ -97,6 +97,8 @@ class StationConfig:
     auto_fly: bool = False
     """Arm as soon as READY and release as soon as ARMED (`rgblimp fly` without --manual)."""
     limits: SafetyLimits = field(default_factory=SafetyLimits)
+    arena: Arena = field(default_factory=paper_arena)
+    """What the flight log draws for Foxglove (the limits above are the ones flown)."""
 
 
 @dataclass(frozen=True)
@@ -168,7 +170,7 @@ class StationRuntime:
             # Readiness judges the mocap rate against what this source streams (Motive: 120+ Hz).
             m = self.machine
             m.bands = with_mocap_band(m.bands, self.sources.mocap_rate_hz)
-            self.log = FlightLog(c.log_path) if c.log_path else None
+            self.log = FlightLog(c.log_path, arena=c.arena) if c.log_path else None
             if self.session.notice:
                 self._event(self.session.notice)
         except BaseException:
@@ -301,7 +303,7 @@ class StationRuntime:
             self._note_outcome(outcome, now, t)
         self._publish(now, t, rates)
         if self.log is not None:
-            self.log.flush()
+            self.log.flush_if_due()
             if self.log.failure is not None and not self._log_cut_said:
                 self._log_cut_said = True
                 self._refuse(
@@ -487,8 +489,8 @@ class StationRuntime:
             self._recent.append(f"{t:7.2f} s  {text}")
         released_at = self._released_at  # None before the release, -1 while it is asked for
         t_flight = now - released_at if released_at is not None and released_at >= 0 else None
-        for topic, record in tick_records(t, out, t_flight):
-            self._write(topic, record)
+        if self.log is not None:
+            self.log.write_tick(t, out, t_flight)
         if out.estimate is not None:
             self._estimate = out.estimate
             self._note_solve("estimator", out.estimate.stats)

@@ -45,7 +45,7 @@ from station.flight.safety import SafetyLimits
 from station.mocap.adapter import MocapInput, MocapSample
 from station.params.arena import Arena, paper_arena
 from station.params.vehicle import VehicleParams
-from station.runtime.flight_log import FlightLog, mocap_record, tick_records
+from station.runtime.flight_log import FlightLog, mocap_record
 from station.simulation.winds import wind_field
 
 PRE_RELEASE_S = 0.075
@@ -276,7 +276,7 @@ def run_flight(
     exit_reason, last = "plant-diverged", None
     epoch_ns = time.time_ns()
     log = (
-        FlightLog(log_path, clock_ns=lambda: epoch_ns + round(plant.t_s * 1e9))
+        FlightLog(log_path, clock_ns=lambda: epoch_ns + round(plant.t_s * 1e9), arena=s.arena)
         if log_path is not None
         else None
     )
@@ -324,8 +324,7 @@ def _log_tick(
 ) -> None:
     for sample, pose in world.samples:
         log.write("/mocap", mocap_record(t_s, sample, pose))
-    for topic, record in tick_records(t_s, out, t_flight_s):
-        log.write(topic, record)
+    log.write_tick(t_s, out, t_flight_s)
     log.write("/truth", world.world.truth())
 
 

@@ -78,6 +78,9 @@ class _FullAfter:
     def flush(self) -> None:
         self._handle.flush()
 
+    def tell(self) -> int:
+        return self._handle.tell()
+
     def close(self) -> None:
         self._handle.close()
 
@@ -97,7 +100,7 @@ def test_a_lockstep_flight_whose_log_fills_flies_on_and_counts_the_lost_writes(
     unlogged, whole = fly(), fly(tmp_path / "whole.mcap")
     real_open = open
     monkeypatch.setattr(
-        flight_log, "open", lambda path, mode: _FullAfter(real_open(path, mode), 200), raising=False
+        flight_log, "open", lambda path, mode: _FullAfter(real_open(path, mode), 12), raising=False
     )
     cut = fly(tmp_path / "cut.mcap")
     monkeypatch.undo()
@@ -105,9 +108,26 @@ def test_a_lockstep_flight_whose_log_fills_flies_on_and_counts_the_lost_writes(
     np.testing.assert_array_equal(cut.x_true, unlogged.x_true)  # the loop never stopped
     assert cut.log_failure == "No space left on device"
     written = sum(cut.counters["log records"].values())
-    assert 100 < written < 200, "the cut fell at the 200th write, headers included"
     every = sum(whole.counters["log records"].values())
-    assert written + cut.counters["log write failures"] == every, "each lost record counted"
+    assert 0 < written < every / 2, "the cut fell at the 12th write (a few chunks in)"
+    # Every record lost is counted (those of the chunk that failed too), and the failed write.
+    assert written + cut.counters["log write failures"] == every + 1
     assert list(cut.counters) == list(NAMES)
     assert whole.counters["log write failures"] == 0 and whole.log_failure is None
     assert 0 < len(read_log(tmp_path / "cut.mcap")["/mocap"]) < cut.counters["mocap frames"]
+
+
+def test_an_open_log_is_on_disk_up_to_half_a_second_behind_its_last_record(tmp_path):
+    """Chunks are cut by the log's clock: what a killed writer leaves is read as far as
+    FLUSH_S (plus one record) before its last write, and all of it once closed."""
+    clock = {"ns": 1_000_000_000}
+    log = FlightLog(tmp_path / "open.mcap", clock_ns=lambda: clock["ns"])
+    for k in range(200):  # 5 s at 40 Hz
+        clock["ns"] += 25_000_000
+        log.write("/events", {"t_s": k * 0.025, "text": f"tick {k}"})
+        on_disk = read_log(tmp_path / "open.mcap")["/events"]
+        behind_s = k * 0.025 - (on_disk[-1]["t_s"] if on_disk else -0.025)
+        assert behind_s <= flight_log.FLUSH_S + 0.025
+    assert len(on_disk) < 200, "the last chunk is still in memory: compressed as a whole"
+    log.close()
+    assert len(read_log(tmp_path / "open.mcap")["/events"]) == 200
