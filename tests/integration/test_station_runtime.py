@@ -104,6 +104,9 @@ def test_a_disk_that_fills_mid_flight_keeps_the_flight_going_then_arming_is_refu
     log = tmp_path / "flight.mcap"
     with live_station(log_path=str(log), auto_fly=True, max_flight_s=3.0) as (runtime, _v):
         wait_for(runtime, lambda s: s.state == "FLYING", what="FLYING")
+        # The log writes a chunk once its oldest record is 0.5 s old (station/runtime/
+        # flight_log.py): let the take-off's commands reach the disk before it fills.
+        time.sleep(0.7)
         _fill_disk_under(runtime.log)  # /dev/full under the log's descriptor: ENOSPC from now
         snap = wait_for(
             runtime, lambda s: s.counters["log write failures"] > 0, what="a failed log write"
