@@ -7,6 +7,8 @@ station.common.settings; sim_device may not import station, so validation of val
     wind = "headwind-0.5"        # a scenario of sim_device/wind.py (default "calm")
     reboot_at_s = [4.0]          # the device reboots at these emulator times (s since start)
     mocap_gaps = [[2.0, 0.2]]    # [after the release s, length s]: no mocap frame in that span
+    battery_drop_v = 0.6         # a run-down battery: every reading this much lower (V)
+    start_offset_ned_m = [0.5, 0.0, 0.0]  # the vehicle starts this far from the releaser (NED m)
     [uplink]                     # station -> device frames; [downlink] for device -> station
     loss_percent = 5.0           # long-run fraction of frames lost
     burst_frames = 3.0           # mean length of a loss burst (0, the default: independent)
@@ -130,10 +132,21 @@ class FaultConfig:
     """(start, length) in s, the start counted from the release: no mocap frame is captured in
     that span (a marker occluded, the mocap PC stalled), so a test can time the station's
     ride-through, hold and abort."""
+    battery_drop_v: float = 0.0
+    """A run-down battery: the device reports every voltage this much lower than a charged one
+    (sim_device/world.py: 4.1 V at rest), so readiness can be seen to refuse it."""
+    start_offset_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """The vehicle starts (held, at rest) this far from the releaser, NED m: someone left it
+    aside, so readiness can be seen to refuse a vehicle off the release pose."""
 
     def __post_init__(self) -> None:
         for t in self.reboot_at_s:
             _check("FaultConfig", "reboot_at_s[]", t, 0.0)
+        _check("FaultConfig", "battery_drop_v", self.battery_drop_v, 0.0, 4.0)
+        if len(self.start_offset_ned_m) != 3:
+            raise ValueError("FaultConfig.start_offset_ned_m: expected [north, east, down] m")
+        for v in self.start_offset_ned_m:
+            _check("FaultConfig", "start_offset_ned_m[]", v, -100.0, 100.0)
         for start, length in self.mocap_gaps:
             _check("FaultConfig", "mocap_gaps[] start", start, 0.0)
             _check("FaultConfig", "mocap_gaps[] length", length, 1e-3)

@@ -20,6 +20,7 @@ from firmware_protocol.state import (
     DOWN,
     EAST,
     EULER,
+    NORTH,
     OMEGA_BODY,
     P_NED,
     PITCH,
@@ -41,10 +42,13 @@ BATTERY_SAG_V_PER_GF = 0.01
 """E: internal resistance seen as volts lost per gram-force of thrust."""
 
 
-def start_state(altitude_m: float, east_m: float = 0.0, yaw_rad: float = 0.0) -> np.ndarray:
-    """In the releaser: at the arena origin (`east_m` aside), `altitude_m` up, heading +x (turned
-    by `yaw_rad`), at rest."""
+def start_state(
+    altitude_m: float, east_m: float = 0.0, yaw_rad: float = 0.0, north_m: float = 0.0
+) -> np.ndarray:
+    """In the releaser: at the arena origin (`east_m`, `north_m` aside), `altitude_m` up,
+    heading +x (turned by `yaw_rad`), at rest."""
     x0 = np.zeros(STATE_SIZE)
+    x0[NORTH] = north_m
     x0[DOWN] = -altitude_m
     x0[EAST] = east_m
     x0[YAW] = yaw_rad
@@ -69,9 +73,13 @@ class ReleaseClockWind:
 class PlantHardware:
     """firmware.Hardware on top of a Plant whose inputs are [F_n, δx_m, δy_m]."""
 
-    def __init__(self, plant: Plant, wind: ReleaseClockWind | None = None) -> None:
+    def __init__(
+        self, plant: Plant, wind: ReleaseClockWind | None = None, battery_drop_v: float = 0.0
+    ) -> None:
         self.plant = plant
         self._wind = wind
+        self.battery_drop_v = battery_drop_v
+        """A run-down battery (sim_device/faults.py): every reading this much lower."""
         self.released_at_s: float | None = None
         """Plant time when the releaser last fired (None: still in the releaser)."""
 
@@ -91,7 +99,7 @@ class PlantHardware:
         return (roll, pitch, yaw), (p, q, r)
 
     def battery_v(self) -> float:
-        return BATTERY_FULL_V - BATTERY_SAG_V_PER_GF * self.thrust_gf()
+        return BATTERY_FULL_V - self.battery_drop_v - BATTERY_SAG_V_PER_GF * self.thrust_gf()
 
     def thrust_gf(self) -> float:
         return arm_wire_from_si(*self.plant.applied_inputs)[0]
@@ -112,6 +120,8 @@ class World:
         t0_s: float = 0.0,
         start_east_m: float = 0.0,
         start_yaw_rad: float = 0.0,
+        start_north_m: float = 0.0,
+        battery_drop_v: float = 0.0,
     ) -> None:
         if params.arm is None:
             raise ValueError(
@@ -122,7 +132,7 @@ class World:
         # The firmware applies the limits (thrust may be cut to 0, below the flying minimum).
         self.plant = Plant(
             params,
-            start_state(start_altitude_m, start_east_m, start_yaw_rad),
+            start_state(start_altitude_m, start_east_m, start_yaw_rad, start_north_m),
             u0=np.zeros(3),
             actuator_params=actuator_params,
             wind=self.wind,
@@ -130,7 +140,7 @@ class World:
             enforce_limits=False,
             t0_s=t0_s,
         )
-        self.hardware = PlantHardware(self.plant, self.wind)
+        self.hardware = PlantHardware(self.plant, self.wind, battery_drop_v)
         self.mocap = MocapEmulator(mocap, seed=seed)
         self.landed = False
         self._deliveries: deque[float] = deque()

@@ -222,9 +222,11 @@ def run(args: argparse.Namespace) -> int:
         dropout_probability=m.burst_start_probability,
         dropout_burst_frames=m.dropout_burst_frames,
     )
+    north, east, down = faults.start_offset_ned_m
     world = World(
         params, wind=wind, mocap=mocap_config, seed=args.seed,
-        start_altitude_m=arena.release.altitude_m,
+        start_altitude_m=arena.release.altitude_m - down, start_north_m=north,
+        start_east_m=east, battery_drop_v=faults.battery_drop_v,
     )  # fmt: skip
 
     stopping = []

@@ -41,6 +41,10 @@ class Release:
     takeoff_thrust_gf: float
     takeoff_s: float
     """The take-off thrust is held this long after the release, then the controller commands."""
+    ready_tolerance_m: float = 0.15
+    """Readiness: the vehicle's mocap position within this distance of the release pose."""
+    ready_heading_tolerance_deg: float = 15.0
+    """Readiness: its heading within this many degrees of the release heading (+x)."""
 
 
 @dataclass(frozen=True)
@@ -80,6 +84,11 @@ class Arena:
             raise SettingsError(
                 f"arena {self.name!r}: need limits.below_floor_m < landed_m < release.altitude_m"
                 " < limits.ceiling_m"
+            )
+        if not (rel.ready_tolerance_m > 0 and 0 < rel.ready_heading_tolerance_deg <= 180):
+            raise SettingsError(
+                f"arena {self.name!r}: release.ready_tolerance_m > 0,"
+                " 0 < ready_heading_tolerance_deg <= 180"
             )
         if not (rel.takeoff_thrust_gf > 0 and rel.takeoff_s >= 0):
             raise SettingsError(

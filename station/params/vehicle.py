@@ -128,6 +128,24 @@ class ActuatorLags:
 
 
 @dataclass(frozen=True)
+class Battery:
+    """What the station asks of the vehicle's battery before a flight (readiness,
+    station/runtime/readiness.py); the device reports its voltage in every Telemetry."""
+
+    min_ready_v: float = 3.6
+    """Below this resting voltage the station is not READY. E: a 1S LiPo (the RGBlimp's) rests
+    at 4.2 V full, about 3.7 V half charged and about 3.6 V with a fifth of its charge left
+    (the usual LiPo discharge curve); below that, the voltage under the propeller's load sags
+    toward the 3.0-3.3 V cut-off within a flight, so a flight is not started."""
+
+    def __post_init__(self) -> None:
+        if not 0 < self.min_ready_v < 10:
+            raise SettingsError(
+                f"battery.min_ready_v must be a 1S LiPo voltage (0-10 V), got {self.min_ready_v}"
+            )
+
+
+@dataclass(frozen=True)
 class VehicleParams:
     name: str
     description: str
@@ -138,6 +156,7 @@ class VehicleParams:
     arm: ContinuumArm | None = None
     gondola: TwinPropellerGondola | None = None
     actuators: ActuatorLags = ActuatorLags()
+    battery: Battery = Battery()
 
     def __post_init__(self) -> None:
         if (self.arm is None) == (self.gondola is None):

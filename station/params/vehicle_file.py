@@ -16,7 +16,7 @@ from typing import Any
 from station.common.errors import UserError
 from station.params.vehicle import VehicleParams
 
-_TABLES = ("environment", "mass", "aero", "limits", "arm", "gondola", "actuators")
+_TABLES = ("environment", "mass", "aero", "limits", "arm", "gondola", "actuators", "battery")
 
 
 def _value(value: Any) -> str:
