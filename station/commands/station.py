@@ -44,6 +44,7 @@ from station.params.vehicle import load_vehicle
 from station.runtime.estimate_only import EstimateOnlyConfig, EstimateOnlyRuntime
 from station.runtime.flight_log import FlightLogError
 from station.runtime.loop import StationConfig, StationRuntime
+from station.runtime.readiness import ReadinessRules
 
 
 def add_live_arguments(p: argparse.ArgumentParser) -> None:
@@ -112,6 +113,19 @@ def start_live(
     """The runtime and (unless --no-dashboard) the dashboard, started; UserError on bad input."""
     if not 0 <= args.dashboard_port <= 65535:
         raise UserError(f"--dashboard-port {args.dashboard_port}: expected 0..65535")
+    runtime = start_runtime(config, args)
+    dashboard = None
+    if not args.no_dashboard:
+        try:
+            dashboard = start_dashboard(runtime, args, wind)
+        except BaseException:
+            runtime.stop()
+            raise
+    return runtime, dashboard
+
+
+def start_runtime(config: StationConfig, args: argparse.Namespace) -> StationRuntime:
+    """The real-time station, started; its failures to start as UserErrors, worded."""
     params = load_vehicle(args.vehicle)
     if params.arm is None:
         raise UserError(
@@ -136,20 +150,22 @@ def start_live(
     except OSError as exc:
         runtime.stop()
         raise UserError(f"--log {config.log_path}: {exc}") from None
-    dashboard = None
-    if not args.no_dashboard:
-        from ui.dashboard import Dashboard
+    return runtime
 
-        dashboard = Dashboard(
-            runtime, host=args.dashboard_host, port=args.dashboard_port,
-            controllers=catalogue.OPERATOR_CHOICES, wind=wind, arena=load_arena(args.arena),
-        )  # fmt: skip
-        try:
-            dashboard.start()
-        except BaseException:
-            runtime.stop()
-            raise
-    return runtime, dashboard
+
+def start_dashboard(
+    station: Any, args: argparse.Namespace, wind: str | None = None, simulation: Any = None
+) -> Any:
+    """The dashboard on `station` (a runtime, or anything with its `submit` and `snapshot`)."""
+    from ui.dashboard import Dashboard
+
+    dashboard = Dashboard(
+        station, host=args.dashboard_host, port=args.dashboard_port,
+        controllers=catalogue.OPERATOR_CHOICES, wind=wind, arena=load_arena(args.arena),
+        simulation=simulation,
+    )  # fmt: skip
+    dashboard.start()
+    return dashboard
 
 
 def announce_builds(args: argparse.Namespace) -> None:
@@ -235,6 +251,7 @@ def run(args: argparse.Namespace) -> int:
         controller=args.controller, log_path=args.log, limits=SafetyLimits.of(arena),
         takeoff_s=arena.release.takeoff_s, takeoff_thrust_gf=arena.release.takeoff_thrust_gf,
         auto_fly=args.auto, arena=arena,
+        readiness=ReadinessRules.of(arena, load_vehicle(args.vehicle).battery),
     )  # fmt: skip
     runtime, dashboard = start_live(config, args)
     try:

@@ -9,9 +9,13 @@
     for another flight
 
 CONNECTED is "connected but not ready": `readiness_reasons` says in words why (heartbeat,
-telemetry or mocap rate outside its band, link silent). Arming is refused unless READY, with
-the reason. The device's own state (from Telemetry) confirms ARMED and FLYING, and a device that
-reports ABORTED, disarms itself in flight or reboots in flight latches ABORTED here too.
+telemetry or mocap rate outside its band, link silent; and, given a `VehicleCheck`, the vehicle
+itself: no fresh pose, off the releaser, an implausible altitude, a low battery:
+station/runtime/readiness.py). Arming is refused unless READY, with the reason. `refusal(kind)`
+says what `apply_intent` would answer, without applying anything, so a dashboard can disable
+what would be refused and say why. The device's own state (from Telemetry) confirms ARMED and
+FLYING, and a device that reports ABORTED, disarms itself in flight or reboots in flight
+latches ABORTED here too.
 
 A station flies only the vehicle it armed and released itself. The device's ARMED confirms ARMED
 here only after this station's own Arm was accepted (and not refused or left unanswered since:
@@ -54,6 +58,7 @@ from firmware_protocol.timing import (
     TELEMETRY_PERIOD_MS,
 )
 from station.mocap.datagram import RATE_HZ as DATAGRAM_RATE_HZ
+from station.runtime.readiness import ReadinessRules, VehicleCheck, vehicle_reasons
 
 
 class FlightState(enum.Enum):
@@ -162,8 +167,11 @@ def foreign_reason(device_state: DeviceState) -> str:
 class FlightStateMachine:
     """See the module docstring. Call the `on_*` inputs and `apply_intent` from one thread."""
 
-    def __init__(self, bands: tuple[RateBand, ...] = DEFAULT_BANDS) -> None:
+    def __init__(
+        self, bands: tuple[RateBand, ...] = DEFAULT_BANDS, rules: ReadinessRules | None = None
+    ) -> None:
         self.bands = bands
+        self.rules = rules or ReadinessRules()
         self.state = FlightState.DISCONNECTED
         self.reasons: list[str] = ["no Identity from the device yet"]
         self.abort_reason = ""
@@ -263,10 +271,15 @@ class FlightStateMachine:
         link_age_s: float,
         t_s: float,
         holds: Sequence[str] = (),
+        vehicle: VehicleCheck | None = None,
     ) -> None:
         """Stream rates over the last second and the age of the newest device frame; `holds`
-        are the shell's own reasons not to be READY (e.g. a flight log that cannot be written)."""
+        are the shell's own reasons not to be READY (e.g. a flight log that cannot be written);
+        `vehicle`, the pose and battery to judge by `rules` (not while FLYING: a vehicle in
+        flight is off the releaser by design)."""
         reasons = [*holds, *readiness_reasons(rates_hz, self.bands)]
+        if vehicle is not None and self.state is not FlightState.FLYING:
+            reasons += vehicle_reasons(vehicle, self.rules)
         if self.foreign and self.device_state is not None:
             reasons.insert(0, foreign_reason(self.device_state))
         if self._disarming:
@@ -300,29 +313,42 @@ class FlightStateMachine:
             self._abort(t_s, reason)
 
     # -- operator intents ------------------------------------------------------------------------
+    def refusal(self, kind: IntentKind) -> str:
+        """Why `apply_intent` would refuse an intent of this kind now, in words; "" when it
+        would accept it (ABORT always). Applies nothing."""
+        s = self.state
+        if kind is IntentKind.ARM and s is not FlightState.READY:
+            if s is FlightState.ABORTED:
+                why = f"abort latched ({self.abort_reason}); reset it first"
+            else:
+                why = "; ".join(self.reasons) or f"state is {s.value}"
+            return f"arm refused: not READY ({why})"
+        if kind is IntentKind.RELEASE and s is not FlightState.ARMED:
+            return f"release refused: state is {s.value}, not ARMED"
+        if kind is IntentKind.RESET_ABORT:
+            if s not in (FlightState.ABORTED, FlightState.ENDED):
+                return f"reset refused: nothing to reset (state {s.value})"
+            if self.device_state not in (None, *_DISARMED_ON_DEVICE):
+                return "reset refused: the device is not disarmed"
+        if kind is IntentKind.MODE and s in (FlightState.ARMED, FlightState.FLYING):
+            return f"mode change refused while {s.value}"
+        return ""
+
     def apply_intent(self, intent: Intent, t_s: float) -> Decision:
         kind, s = intent.kind, self.state
         if kind is IntentKind.ABORT:
             self.abort(intent.value or "operator abort", t_s)
             return Decision(True)
+        refused = self.refusal(kind)
+        if refused:
+            return self._refuse(t_s, refused)
         if kind is IntentKind.ARM:
-            if s is not FlightState.READY:
-                why = "; ".join(self.reasons) or f"state is {s.value}"
-                if s is FlightState.ABORTED:
-                    why = f"abort latched ({self.abort_reason}); reset it first"
-                return self._refuse(t_s, f"arm refused: not READY ({why})")
             self._arm_pending = True
             return Decision(True)
         if kind is IntentKind.RELEASE:
-            if s is not FlightState.ARMED:
-                return self._refuse(t_s, f"release refused: state is {s.value}, not ARMED")
             self._release_pending = True
             return Decision(True)
         if kind is IntentKind.RESET_ABORT:
-            if s not in (FlightState.ABORTED, FlightState.ENDED):
-                return self._refuse(t_s, f"reset refused: nothing to reset (state {s.value})")
-            if self.device_state not in (None, *_DISARMED_ON_DEVICE):
-                return self._refuse(t_s, "reset refused: the device is not disarmed")
             if s is FlightState.ABORTED and self.device_state is DeviceState.ABORTED:
                 # The latch clears when the device reports it has left ABORTED: telemetry sent
                 # before it handled ResetAbort must not re-latch a cleared station.
@@ -332,8 +358,6 @@ class FlightStateMachine:
                 self._clear(t_s)
             return Decision(True)
         if kind is IntentKind.MODE:
-            if s in (FlightState.ARMED, FlightState.FLYING):
-                return self._refuse(t_s, f"mode change refused while {s.value}")
             self.mode = intent.value
             self._event(t_s, f"controller mode {intent.value}")
             return Decision(True)

@@ -68,6 +68,7 @@ from station.runtime.flight_state import (
     RateWindow,
 )
 from station.runtime.pose_sources import PoseSources, with_mocap_band
+from station.runtime.readiness import ReadinessRules, VehicleCheck
 from station.runtime.snapshot import SnapshotBox, StationSnapshot
 
 RECENT_EVENTS = 12
@@ -99,6 +100,9 @@ class StationConfig:
     limits: SafetyLimits = field(default_factory=SafetyLimits)
     arena: Arena = field(default_factory=paper_arena)
     """What the flight log draws for Foxglove (the limits above are the ones flown)."""
+    readiness: ReadinessRules | None = None
+    """The vehicle's readiness (station/runtime/readiness.py): release pose and tolerances,
+    battery threshold; None: the paper arena's and this vehicle file's."""
 
 
 @dataclass(frozen=True)
@@ -124,7 +128,8 @@ class StationRuntime:
     def __init__(self, config: StationConfig, params: VehicleParams) -> None:
         self.config = config
         self.params = params
-        self.machine = FlightStateMachine()
+        readiness = config.readiness or ReadinessRules.of(paper_arena(), params.battery)
+        self.machine = FlightStateMachine(rules=readiness)
         self.machine.mode = config.controller
         rules = FlightRules(
             takeoff_s=config.takeoff_s,
@@ -146,6 +151,12 @@ class StationRuntime:
         self.counters: Counter[str] = Counter()
         self.jitter_ms: deque[float] = deque(maxlen=20_000)
         self.track: list[FlightSample] = []
+        """The samples of the last released flight (a new list at each release)."""
+        self.flights: list[list[FlightSample]] = []
+        """Every released flight's samples, in order (the last is `track`)."""
+        self.flight_ends: list[str] = []
+        """How each of `flights` ended (the core's code, "aborted" for an operator's abort;
+        "" while it flies or when the station stopped it)."""
         self.exit_reason = ""
         self.loop_cpu_s = 0.0
         self.loop_wall_s = 0.0
@@ -293,7 +304,13 @@ class StationRuntime:
             self._apply(intent, now, t)
         link_age = math.inf if self._session.last_rx_s is None else now - self._session.last_rx_s
         rates = {name: w.rate_hz(now) for name, w in self._rates.items()}
-        self.machine.on_rates(rates, link_age, t, holds=self._holds(now))
+        tel, p = self._telemetry, self._input.pose_ned
+        vehicle = VehicleCheck(
+            None if p is None else tuple(float(v) for v in p),
+            self._input.age_s(now),
+            None if tel is None else tel.battery_v,
+        )
+        self.machine.on_rates(rates, link_age, t, holds=self._holds(now), vehicle=vehicle)
         self._fly(now, t, pose is not None, link_age)
         if self.machine.state is FlightState.ABORTED:
             self._keep_device_aborted(now)
@@ -401,6 +418,7 @@ class StationRuntime:
         elif kind is IntentKind.ABORT:
             self._session.command(Abort(), now)
             self._last_abort_send = now
+            self._flight_over("aborted")
         elif kind is IntentKind.RESET_ABORT:
             self._session.cancel(Abort)
             self._session.command(ResetAbort(), now)
@@ -463,6 +481,10 @@ class StationRuntime:
             if self._released_at is None or self._released_at < 0:
                 self._released_at = now
                 self.core.release()
+                # A new flight: its own samples, never mixed with an earlier flight's.
+                self.track = []
+                self.flights.append(self.track)
+                self.flight_ends.append("")
             t_s = now - self._released_at
         tel = self._telemetry
         out = self.core.step(
@@ -505,6 +527,8 @@ class StationRuntime:
             # once the controller has taken over.
             controlled = out.controlled or (out.over and t_flight >= self.config.takeoff_s)
             self.track.append(FlightSample(t_flight, x, np.array(u, dtype=float), controlled))
+        if out.phase in ("aborted", "ended"):
+            self._flight_over(out.code if out.phase == "aborted" else out.end)
         if out.phase == "aborted":
             self.exit_reason = out.code
             self.machine.abort(out.abort, t)
@@ -518,6 +542,11 @@ class StationRuntime:
             return
         if out.u is not None:  # only an ended or aborted flight has no command
             self._send_setpoint(out.u)
+
+    def _flight_over(self, how: str) -> None:
+        """The released flight in progress, if any, ended so."""
+        if self.flight_ends and not self.flight_ends[-1] and self._released_at is not None:
+            self.flight_ends[-1] = how
 
     def _send_setpoint(self, u: np.ndarray) -> None:
         thrust_gf, dx_mm, dy_mm = arm_command_wire(u)
@@ -604,8 +633,20 @@ class StationRuntime:
                 counters=counters,
                 solver=dict(self._solver),
                 events=tuple(self._recent),
+                battery_v=None if tel is None else round(tel.battery_v, 3),
+                refusals=self._refusals(),
             )
         )
+
+    def _refusals(self) -> dict[str, str]:
+        """Why each operator intent would be refused now ("" when it would be accepted): the
+        state machine's rules, and the loop's own (an Arm while a controller is being set up)."""
+        out = {kind.value: self.machine.refusal(kind) for kind in IntentKind}
+        if self._building is not None and not out[IntentKind.ARM.value]:
+            out[IntentKind.ARM.value] = (
+                f"arm refused: controller {self._building[0]} is still being set up"
+            )
+        return out
 
     # -- shutdown --------------------------------------------------------------------------------
     def _leave(self) -> None:

@@ -48,6 +48,11 @@ class StationSnapshot:
     events: tuple[str, ...] = ()
     """The most recent events in words, oldest first."""
     running: bool = True
+    battery_v: float | None = None
+    """The device's last reported battery voltage, V."""
+    refusals: dict[str, str] = field(default_factory=dict)
+    """Per operator intent (IntentKind's value: "arm", "release", "abort", "reset-abort",
+    "mode"), why the station would refuse it now; "" when it would accept it."""
 
 
 class SnapshotBox:

@@ -5,8 +5,9 @@ flies, the station is killed with SIGKILL (no Disarm, no Abort: the device is le
 a second station starts at once against the same emulator with the same key, well inside the
 device's 1 s link-loss window. The second must never go ARMED or FLYING nor send a setpoint
 while the device reports ARMED or RELEASED, must say why in its readiness reasons (and so on
-the dashboard), and must become READY once the device's own watchdog has disarmed it; the
-emulator ends DISARMED.
+the dashboard), and must be free to fly it once the device's own watchdog has disarmed it (READY
+but for the blimp's pose: it was released, so it is off the releaser,
+station/runtime/readiness.py); the emulator ends DISARMED.
 
 RGBLIMP_RESTART_TRIALS=20 runs the issue's measurement (default 3 trials); every trial prints
 its figures (`pytest -s`).
@@ -90,7 +91,13 @@ def _restart(vehicle: EmulatedVehicle, killed_at: float) -> tuple[Trial, Station
                     heard_after = time.monotonic() - killed_at
                 saw_foreign = True
                 dashboard_said |= "RELEASED (flying) under another session" in status_markdown(snap)
-            if snap.state == "READY" and snap.device_state == "DISARMED":
+            pose_only = all(r.startswith(("not on the releaser", "altitude"))
+                            for r in snap.readiness_reasons)  # fmt: skip
+            if (
+                snap.state in ("READY", "CONNECTED")
+                and pose_only
+                and (snap.device_state == "DISARMED")
+            ):
                 ready_after = time.monotonic() - killed_at
                 break
             time.sleep(0.005)

@@ -60,7 +60,15 @@ def test_flight_abort_latch_reset_and_the_log_has_every_sample(tmp_path):
 
         runtime.submit(Intent(IntentKind.RESET_ABORT))
         wait_for(runtime, lambda s: s.device_state == "DISARMED", what="device reset")
-        snap = wait_for(runtime, lambda s: s.state == "READY", what="READY after reset")
+        # Reset mid-glide: connected, and not READY while the blimp is off the releaser.
+        snap = wait_for(
+            runtime,
+            lambda s: (
+                s.state == "CONNECTED"
+                and any(r.startswith("not on the releaser") for r in s.readiness_reasons)
+            ),
+            what="not READY off the releaser after the reset",
+        )
         assert not snap.abort_reason
         runtime.stop()
         received = runtime.sources.frames
