@@ -7,7 +7,8 @@
     dashboard.stop()
 
 Threads: viser runs its own server thread; button and dropdown callbacks run on it and only
-enqueue an `Intent` with `station.submit` (never any work). The "dashboard-update" thread reads
+enqueue an `Intent` with `station.submit` (never any work). The operator's controls, one browser
+in control at a time, are ui/controls.py's. The "dashboard-update" thread reads
 `station.runtime.snapshot()` at `update_hz` and moves the scene (ui/scene.py) and the GUI texts; it
 sends a text only when it changed, so an idle dashboard costs little.
 """
@@ -17,17 +18,24 @@ from __future__ import annotations
 import contextlib
 import sys
 import threading
-from collections.abc import Callable, Sequence
-from typing import Literal, Protocol
+import time
+from collections.abc import Sequence
+from typing import Protocol
 
 import viser
 
 from firmware_protocol.state import P_NED
 from station.common.errors import UserError
 from station.params.arena import Arena, paper_arena
-from station.runtime.flight_state import Intent, IntentKind
+from station.runtime.flight_state import Intent
 from station.runtime.snapshot import StationSnapshot
+from ui.controls import Controls, Simulation
 from ui.scene import ArenaScene
+
+FAST_PERIOD_S = 0.005
+FAST_FOR_S = 0.3
+"""After an intent, how often and how long the update thread redraws the controls (a tick is
+25 ms; the device's answer comes within a few ticks); the rest keeps `update_hz`."""
 
 
 class Station(Protocol):
@@ -99,6 +107,7 @@ class Dashboard:
         wind: str | None = None,
         arena: Arena | None = None,
         update_hz: float = 15.0,
+        simulation: Simulation | None = None,
     ) -> None:
         self.station = station
         self.arena = arena or paper_arena()
@@ -106,8 +115,13 @@ class Dashboard:
         self.controllers = tuple(controllers)
         self.wind = wind
         self.update_hz = update_hz
+        self.simulation = simulation
         self.server: viser.ViserServer | None = None
         self._stop = threading.Event()
+        self._wake = threading.Event()
+        """Set when an operator's intent was submitted: the update thread then redraws every
+        FAST_PERIOD_S for FAST_FOR_S, so the state it causes (ABORTED) is drawn within a few ms
+        of the station's tick, not up to a whole update period later."""
         self._thread: threading.Thread | None = None
         self.update_errors = 0
         self.last_update_error = ""
@@ -133,46 +147,43 @@ class Dashboard:
 
     def _build_gui(self, server: viser.ViserServer) -> None:
         gui = server.gui
-        self.status = gui.add_markdown("## State: –")
-        submit = self.station.submit
-
-        def on_click(kind: IntentKind) -> Callable[[viser.GuiEvent], None]:
-            # viser's thread: enqueue the intent, nothing else.
-            return lambda _event: submit(Intent(kind))
-
-        buttons: tuple[tuple[str, IntentKind, Literal["green", "blue", "red", "gray"]], ...] = (
-            ("Arm", IntentKind.ARM, "green"),
-            ("Release", IntentKind.RELEASE, "blue"),
-            ("Abort", IntentKind.ABORT, "red"),
-            ("Reset abort", IntentKind.RESET_ABORT, "gray"),
-        )
-        for label, kind, color in buttons:
-            gui.add_button(label, color=color).on_click(on_click(kind))
-        if self.controllers:
-            current = self.station.snapshot().controller or self.controllers[0]
-            initial = current if current in self.controllers else self.controllers[0]
-            mode = gui.add_dropdown("Controller", self.controllers, initial_value=initial)
-            mode.on_update(lambda _event: submit(Intent(IntentKind.MODE, str(mode.value))))
-        self.details = gui.add_markdown("")
+        self.status = gui.add_markdown("## State: –", order=0)
+        self.controls = Controls(
+            server, self.station, controllers=self.controllers, simulation=self.simulation,
+            on_intent=self._wake.set,
+        )  # fmt: skip
+        self.details = gui.add_markdown("", order=100)
 
     def _update_loop(self) -> None:
         shown: dict[int, str] = {}
         period = 1.0 / self.update_hz
-        while not self._stop.wait(period):
+        fast_until = next_full = 0.0
+        while True:
+            now = time.monotonic()
+            if self._wake.wait(FAST_PERIOD_S if now < fast_until else period):
+                self._wake.clear()
+                fast_until = time.monotonic() + FAST_FOR_S
+            if self._stop.is_set():
+                break
             snap = self.station.snapshot()
+            full = time.monotonic() >= next_full
             try:
-                for handle, text in ((self.status, status_markdown(snap)),
-                                     (self.details, telemetry_markdown(snap))):  # fmt: skip
-                    if shown.get(id(handle)) != text:
-                        handle.content = text
-                        shown[id(handle)] = text
-                self.scene.update(snap)
+                if full:  # the fast redraws are the controls' only (their own cache)
+                    next_full = time.monotonic() + period
+                    for handle, text in ((self.status, status_markdown(snap)),
+                                         (self.details, telemetry_markdown(snap))):  # fmt: skip
+                        if shown.get(id(handle)) != text:
+                            handle.content = text
+                            shown[id(handle)] = text
+                    self.scene.update(snap)
+                self.controls.update(snap)
             except Exception as exc:  # a display problem must not end the updates; count it
                 self.update_errors += 1
                 self.last_update_error = repr(exc)
 
     def stop(self) -> None:
         self._stop.set()
+        self._wake.set()
         if self._thread is not None:
             self._thread.join(2.0)
         if self.server is not None:

@@ -46,12 +46,13 @@ def test_dashboard_shows_state_refuses_arm_with_reason_abort_latches_and_resets(
                     page.get_by_text("State: CONNECTED").wait_for()
                     page.get_by_text("no mocap received").first.wait_for()
 
-                    page.get_by_role("button", name="Arm", exact=True).click()
-                    page.get_by_text("arm refused: not READY").first.wait_for()
-                    snap = runtime.snapshot()
-                    assert snap.state == "CONNECTED" and "mocap" in snap.notice
+                    # Arm is disabled, with the station's reason beside it.
+                    arm = page.get_by_role("button", name="Arm", exact=True)
+                    sync_api.expect(arm).to_be_disabled()
+                    page.get_by_text("arm refused: not READY (no mocap received").first.wait_for()
+                    assert runtime.snapshot().state == "CONNECTED"
 
-                    page.get_by_role("button", name="Abort", exact=True).click()
+                    page.get_by_role("button", name="ABORT (Esc)", exact=True).click()
                     snap = wait_for(runtime, lambda s: s.state == "ABORTED", what="ABORTED")
                     assert snap.abort_reason == "operator abort"
                     page.get_by_text("State: ABORTED").wait_for()
