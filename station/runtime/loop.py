@@ -140,6 +140,9 @@ class StationRuntime:
         self._box = SnapshotBox()
         self._intents: queue.SimpleQueue[Intent] = queue.SimpleQueue()
         self._stop = threading.Event()
+        self._urgent = threading.Event()
+        """Set by `submit(ABORT)` (and `stop`): the loop applies the queued intents at once
+        instead of at its next tick (up to a period later)."""
         self.finished = threading.Event()
         """Set when a released flight has ended or been aborted, or the loop has stopped."""
         self._thread: threading.Thread | None = None
@@ -195,14 +198,18 @@ class StationRuntime:
         return self._thread is not None and self._thread.is_alive()
 
     def submit(self, intent: Intent) -> None:
-        """Queue an operator intent (any thread; applied on the loop's next tick)."""
+        """Queue an operator intent (any thread; applied on the loop's next tick, an Abort at
+        once: the loop wakes for it)."""
         self._intents.put(intent)
+        if intent.kind is IntentKind.ABORT:
+            self._urgent.set()
 
     def snapshot(self) -> StationSnapshot:
         return self._box.get()
 
     def stop(self, timeout: float = 5.0) -> None:
         self._stop.set()
+        self._urgent.set()
         if self._thread is not None:
             self._thread.join(timeout)
         self._close_all()
@@ -268,10 +275,17 @@ class StationRuntime:
         self._log_cut_said = False
         self._mocap_problems: set[str] = set()
         self._last_abort_send = -math.inf
+        self._last_rates: dict[str, float] = {}
         next_tick = next_heartbeat = time.monotonic()
         while not self._stop.is_set():
             delay = next_tick - time.monotonic()
-            if delay > 0 and self._stop.wait(delay):
+            if delay > 0 and self._urgent.wait(delay):
+                self._urgent.clear()
+                if self._stop.is_set():
+                    break
+                self._apply_now(time.monotonic())
+                continue
+            if self._stop.is_set():
                 break
             now = time.monotonic()
             self.jitter_ms.append((now - next_tick) * 1000)
@@ -296,14 +310,10 @@ class StationRuntime:
         pose = self._sources.read_mocap(t)
         self._sources.read_truth(t)
         self._check_build()
-        while True:
-            try:
-                intent = self._intents.get_nowait()
-            except queue.Empty:
-                break
-            self._apply(intent, now, t)
+        self._drain_intents(now, t)
         link_age = math.inf if self._session.last_rx_s is None else now - self._session.last_rx_s
         rates = {name: w.rate_hz(now) for name, w in self._rates.items()}
+        self._last_rates = rates
         tel, p = self._telemetry, self._input.pose_ned
         vehicle = VehicleCheck(
             None if p is None else tuple(float(v) for v in p),
@@ -327,6 +337,20 @@ class StationRuntime:
                     f"the flight log {self.log.path} cannot be written ({self.log.failure}):"
                     " the flight goes on without it, its records counted as log write failures"
                 )
+
+    def _apply_now(self, now: float) -> None:
+        """Between ticks, for an Abort: the queued intents applied, the state published."""
+        t = now - self._t0
+        self._drain_intents(now, t)
+        self._publish(now, t, self._last_rates, tick=False)
+
+    def _drain_intents(self, now: float, t: float) -> None:
+        while True:
+            try:
+                intent = self._intents.get_nowait()
+            except queue.Empty:
+                break
+            self._apply(intent, now, t)
 
     def _holds(self, now: float) -> tuple[str, ...]:
         """What keeps the station from READY besides the rates: the mocap source's problems (a
@@ -583,7 +607,7 @@ class StationRuntime:
         if self.log is not None:
             self.log.write(topic, record)
 
-    def _publish(self, now: float, t: float, rates: dict[str, float]) -> None:
+    def _publish(self, now: float, t: float, rates: dict[str, float], tick: bool = True) -> None:
         m = self.machine
         for t_event, text in m.events[self._events_seen :]:
             self._recent.append(f"{t_event:7.2f} s  {text}")
@@ -591,9 +615,10 @@ class StationRuntime:
         self._events_seen = len(m.events)
         if m.state is FlightState.ENDED:
             self.finished.set()
-        if self.counters["ticks"] % 4 == 0:
-            self._link_dict = self._session.link.stats.snapshot().to_dict()
-        self.counters["ticks"] += 1
+        if tick:
+            if self.counters["ticks"] % 4 == 0:
+                self._link_dict = self._session.link.stats.snapshot().to_dict()
+            self.counters["ticks"] += 1
         tel, est, identity = self._telemetry, self._estimate, self._session.identity
         pose, truth = self._input.pose_ned, self._sources.truth_state
         counters = station_counters(
