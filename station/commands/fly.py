@@ -5,10 +5,16 @@ handed to the emulator on its stdin), the device emulator (`rgblimp device-emula
 child process on free loopback ports, with its mocap and ground-truth streams, that ends when this
 process does, even killed), the real-time station (station/runtime/loop.py) against it over UDP
 and the live dashboard (ui/dashboard.py; its URL is printed). Once the vehicle is READY the
-station arms and releases it (`--manual`: wait for the operator's buttons), flies until |y| ≥ 2 m
-(a safety abort), x ≥ 6 m, the floor or `--duration`, prints the track, keeps the dashboard up for
+station arms and releases it, flies until |y| ≥ 2 m (a safety abort), x ≥ 6 m, the floor or
+`--duration`, prints the track (of the last released flight only), keeps the dashboard up for
 `--linger` seconds and shuts everything down (child ended, links closed, log flushed); Ctrl-C
 does the same, the report included, and exits 130.
+
+`--manual`: the operator flies from the dashboard (Arm, Release, Abort; "Fly again" in a wind
+chosen there restarts the emulated vehicle: station/simulation/manual.py says why). The session
+ends on Ctrl-C, SIGTERM, the emulator's end, or `--wait` seconds without a release (never during
+a flight); it says why on stderr, prints every released flight separately, and exits 1 when
+nothing was flown.
 
 `--lockstep` flies the same flight core (station/flight/core.py: estimator, controller, safety
 supervisor, end and abort rules) against the plant in simulated time (station/simulation/
@@ -28,12 +34,15 @@ import numpy as np
 
 from firmware_protocol.state import DOWN, EAST, NORTH, V_BODY, YAW
 from sim_device.faults import FaultConfig
+from sim_device.wind import SCENARIOS
 from station.commands.station import (
     add_live_arguments,
     announce_builds,
     exit_code,
     say_log_failure,
+    start_dashboard,
     start_live,
+    start_runtime,
     summary,
     wait_live,
 )
@@ -48,8 +57,11 @@ from station.params.arena import load_arena
 from station.params.vehicle import VehicleParams, load_vehicle
 from station.runtime.flight_log import FlightLogError
 from station.runtime.loop import StationConfig
+from station.runtime.readiness import ReadinessRules
 from station.simulation.emulated_vehicle import EmulatedVehicle
 from station.simulation.lockstep import FlightResult, FlightSettings, run_flight
+from station.simulation.manual import ManualSession
+from ui.controls import Simulation
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -92,6 +104,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--manual", action="store_true", help="wait for the operator's Arm and Release buttons"
     )
     p.add_argument(
+        "--wait",
+        type=float,
+        default=300.0,
+        metavar="S",
+        help="with --manual: how long to wait for the operator's next release (after the start,"
+        " after each flight and each Fly again) before stopping, saying so (300)",
+    )
+    p.add_argument(
         "--linger",
         type=float,
         default=5.0,
@@ -126,6 +146,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--duration must be positive, got {args.duration}")
     if args.linger < 0:
         raise UserError(f"--linger must be ≥ 0, got {args.linger}")
+    if not args.wait > 0:
+        raise UserError(f"--wait must be positive, got {args.wait}")
     params = load_vehicle(args.vehicle)
     if params.arm is None:
         raise UserError(f"vehicle {params.name!r} has no continuum arm; fly needs one (rgblimp-q)")
@@ -153,6 +175,8 @@ def run(args: argparse.Namespace) -> int:
     announce_builds(args)
     if args.lockstep:  # Ctrl-C there raises KeyboardInterrupt: 130 from station.cli
         report, how = _fly_lockstep(args, params), "done"
+    elif args.manual:
+        report, how = _fly_manual(args)
     else:
         report, how = _fly_realtime(args)
     if args.json:
@@ -160,6 +184,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_report(report, load_arena(args.arena).release.altitude_m)
     say_log_failure("fly", report["station"])
+    if args.manual and how != "interrupted":
+        print(f"rgblimp fly --manual: {report['manual_end']}", file=sys.stderr)
+        return 0 if report["flights"] else 1
     return exit_code(how, failed=False)
 
 
@@ -218,22 +245,29 @@ def _lockstep_summary(args: argparse.Namespace, result: FlightResult) -> dict:
     return out
 
 
+def _vehicle(args: argparse.Namespace, wind: str) -> EmulatedVehicle:
+    return EmulatedVehicle(
+        wind=wind, seed=args.seed, vehicle=args.vehicle, transport=args.transport,
+        arena=args.arena, extra_args=("--faults", args.faults) if args.faults else (),
+    )  # fmt: skip
+
+
+def _config(args: argparse.Namespace, vehicle: EmulatedVehicle) -> StationConfig:
+    arena = load_arena(args.arena)
+    return StationConfig(
+        device_uri=vehicle.device_uri, mocap_uri=vehicle.mocap_uri, key=vehicle.key,
+        truth_uri=vehicle.truth_uri, controller=args.controller, log_path=args.log,
+        max_flight_s=args.duration, auto_fly=not args.manual, limits=SafetyLimits.of(arena),
+        takeoff_s=arena.release.takeoff_s, takeoff_thrust_gf=arena.release.takeoff_thrust_gf,
+        readiness=ReadinessRules.of(arena, load_vehicle(args.vehicle).battery), arena=arena,
+    )  # fmt: skip
+
+
 def _fly_realtime(args: argparse.Namespace) -> tuple[dict, str]:
     """The report, and how the run ended (`wait_live`'s word, the linger's if it lingered)."""
     human = sys.stderr if args.json else sys.stdout
-    arena = load_arena(args.arena)
-    with EmulatedVehicle(
-        wind=args.wind, seed=args.seed, vehicle=args.vehicle, transport=args.transport,
-        arena=args.arena, extra_args=("--faults", args.faults) if args.faults else (),
-    ) as vehicle:  # fmt: skip
-        config = StationConfig(
-            device_uri=vehicle.device_uri, mocap_uri=vehicle.mocap_uri, key=vehicle.key,
-            truth_uri=vehicle.truth_uri, controller=args.controller, log_path=args.log,
-            max_flight_s=args.duration, auto_fly=not args.manual, limits=SafetyLimits.of(arena),
-            takeoff_s=arena.release.takeoff_s, takeoff_thrust_gf=arena.release.takeoff_thrust_gf,
-            arena=arena,
-        )  # fmt: skip
-        runtime, dashboard = start_live(config, args, wind=args.wind)
+    with _vehicle(args, args.wind) as vehicle:
+        runtime, dashboard = start_live(_config(args, vehicle), args, wind=args.wind)
         try:
             if dashboard is not None:
                 print(f"dashboard: {dashboard.url}", file=human, flush=True)
@@ -250,6 +284,75 @@ def _fly_realtime(args: argparse.Namespace) -> tuple[dict, str]:
             runtime.stop()
             emulator = vehicle.stop()
     return _realtime_report(args, runtime, emulator, how), ended
+
+
+def _fly_manual(args: argparse.Namespace) -> tuple[dict, str]:
+    """The operator flies from the dashboard: Arm, Release, Abort, and Fly again in a wind of
+    their choice (station/simulation/manual.py), until Ctrl-C, SIGTERM, the emulator's end or
+    `--wait` s without a release; the report has every flight, and why the session ended."""
+    human = sys.stderr if args.json else sys.stdout
+    session = ManualSession(
+        lambda wind: _vehicle(args, wind),
+        lambda vehicle: start_runtime(_config(args, vehicle), args),
+        args.wind,
+    )
+    dashboard = None
+    try:
+        if not args.no_dashboard:
+            winds = tuple(dict.fromkeys((args.wind, *SCENARIOS)))
+            simulation = Simulation(winds, args.wind, session.request)
+            dashboard = start_dashboard(session, args, args.wind, simulation)
+            print(f"dashboard: {dashboard.url}", file=human, flush=True)
+        _say(human, args, "--manual: waiting for the operator's Arm and Release")
+        how, end = _operate(session, args, human)
+    finally:
+        if dashboard is not None:
+            dashboard.stop()
+        emulator = session.stop()
+    runtime = session.runtime
+    report = _realtime_report(args, runtime, emulator, how)
+    flights = [_flight_report(args, f.samples, f.control_period_s) | {"wind": f.wind,
+               "exit_reason": f.end or "stopped"} for f in session.flights()]  # fmt: skip
+    report["flights"] = flights
+    report["manual_end"] = end
+    report["wind"] = session.wind
+    if flights:  # the last flight's, as the automatic flight reports its one
+        report["track"], report["metrics"] = flights[-1]["track"], flights[-1]["metrics"]
+        report["exit_reason"] = flights[-1]["exit_reason"]
+    else:
+        report["exit_reason"] = "not flown"
+    return report, how
+
+
+def _operate(session: ManualSession, args: argparse.Namespace, human) -> tuple[str, str]:
+    """Serve the operator until the session ends: `wait_live`'s word and why, in words."""
+    while True:
+        released = len(session.runtime.flights)
+
+        def stop_waiting(released: int = released) -> bool:
+            rt = session.runtime
+            flying = rt.snapshot().state in ("ARMED", "FLYING")
+            return session.asked() or not session.vehicle.running or (
+                len(rt.flights) > released and not flying
+            )  # fmt: skip
+
+        how = wait_live(stop_waiting, args.wait)
+        if how in ("signal", "interrupted"):
+            return how, "stopped by " + ("SIGTERM" if how == "signal" else "Ctrl-C")
+        if how == "duration":
+            if session.runtime.snapshot().state in ("ARMED", "FLYING"):
+                continue  # never stop a flight in progress for the wait
+            flown = len(session.flights())
+            return how, (
+                f"stopped after {args.wait:g} s (--wait) without a release;"
+                f" {flown} flight{'s' if flown != 1 else ''} flown"
+            )
+        if not session.vehicle.running:
+            return "done", "the emulated vehicle exited"
+        wind = session.relaunch_if_asked()
+        if wind is not None:
+            print(f"fly again: the emulated vehicle restarted in wind {wind}", file=human,
+                  flush=True)  # fmt: skip
 
 
 def _say(human, args: argparse.Namespace, text: str) -> None:
@@ -283,33 +386,53 @@ def _realtime_report(args: argparse.Namespace, runtime, emulator: dict, how: str
         },
     }
     if samples:
-        t = np.array([s.t_s for s in samples])
-        x = np.array([s.x for s in samples])
-        u = np.array([s.u for s in samples])
-        controlled = np.array([s.controlled for s in samples], dtype=bool)
-        metrics = flight_metrics(
-            x,
-            u,
-            controlled,
-            load_arena(args.arena).release.altitude_m,
-            runtime.config.control_period_s,
-        )
-        metrics = replace(metrics, duration_s=float(t[-1]))
-        report["track"] = _track(t, x)
-        report["metrics"] = metrics.as_dict()
+        flight = _flight_report(args, samples, runtime.config.control_period_s)
+        report["track"], report["metrics"] = flight["track"], flight["metrics"]
     return report
+
+
+def _flight_report(args: argparse.Namespace, samples: list, control_period_s: float) -> dict:
+    """One released flight's track and metrics (empty when it has no sample)."""
+    if not samples:
+        return {"track": [], "metrics": {}}
+    t = np.array([s.t_s for s in samples])
+    x = np.array([s.x for s in samples])
+    u = np.array([s.u for s in samples])
+    controlled = np.array([s.controlled for s in samples], dtype=bool)
+    metrics = flight_metrics(
+        x, u, controlled, load_arena(args.arena).release.altitude_m, control_period_s
+    )
+    metrics = replace(metrics, duration_s=float(t[-1]))
+    return {"track": _track(t, x), "metrics": metrics.as_dict()}
 
 
 def _print_report(report: dict, altitude_m: float) -> None:
     mode = " (real time)" if report.get("mode") == "realtime" else ""
-    print(
-        f"{report['vehicle']}, {report['controller']}, wind {report['wind']}{mode}:"
-        f" released at x = 0, {altitude_m:g} m up"
-    )
-    track = report["track"]
+    flights = report.get("flights")
+    if flights and len(flights) > 1:  # --manual flew more than once: each flight on its own
+        for k, flight in enumerate(flights, 1):
+            print(
+                f"flight {k} of {len(flights)}: {report['vehicle']}, {report['controller']},"
+                f" wind {flight['wind']}{mode}: released at x = 0, {altitude_m:g} m up"
+            )
+            _print_track(flight["track"], flight["metrics"], flight["exit_reason"])
+    else:
+        print(
+            f"{report['vehicle']}, {report['controller']}, wind {report['wind']}{mode}:"
+            f" released at x = 0, {altitude_m:g} m up"
+        )
+        if not report["track"]:
+            station = report.get("station", {})
+            print(f"not flown: state {station.get('state')} {station.get('abort_reason', '')}")
+            return
+        _print_track(report["track"], report["metrics"], report["exit_reason"])
+    if "station" in report and report["station"].get("loop"):
+        print(f"control loop: {report['station']['loop']}")
+
+
+def _print_track(track: list[dict], metrics: dict, exit_reason: str) -> None:
     if not track:
-        station = report.get("station", {})
-        print(f"not flown: state {station.get('state')} {station.get('abort_reason', '')}")
+        print(f"no sample recorded ({exit_reason})")
         return
     print(f"{'t s':>6} {'x m':>7} {'y m':>7} {'alt m':>7} {'head deg':>9} {'V m/s':>6}")
     for r in track:
@@ -317,12 +440,10 @@ def _print_report(report: dict, altitude_m: float) -> None:
             f"{r['t_s']:6.1f} {r['x_m']:7.2f} {r['y_m']:7.2f} {r['altitude_m']:7.2f}"
             f" {r['heading_deg']:9.1f} {r['speed_mps']:6.2f}"
         )
-    m = FlightMetrics(**report["metrics"])
+    m = FlightMetrics(**metrics)
     end = track[-1]
     print(
-        f"ended after {m.duration_s:.1f} s ({report['exit_reason']}) at x = {end['x_m']:.2f} m,"
+        f"ended after {m.duration_s:.1f} s ({exit_reason}) at x = {end['x_m']:.2f} m,"
         f" y = {end['y_m']:+.2f} m, altitude {end['altitude_m']:.2f} m;"
         f" RMSE y {m.rmse_y_m:.2f} m, RMSE heading {m.rmse_psi_deg:.1f} deg"
     )
-    if "station" in report and report["station"].get("loop"):
-        print(f"control loop: {report['station']['loop']}")
