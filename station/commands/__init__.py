@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from station.commands import (
     bench,
+    bench_abort,
     bench_campaign,
     bench_emulator,
     bench_link,
@@ -43,5 +44,6 @@ COMMANDS: list = [
     device_emulator,
     bench_emulator,
     bench_campaign,
+    bench_abort,
     station,
 ]
