@@ -54,7 +54,7 @@ def status_markdown(s: StationSnapshot) -> str:
         lines.append("**Not ready:**")
         lines += [f"- {r}" for r in s.readiness_reasons]
     else:
-        lines.append("Readiness: all rates in band")
+        lines.append("Readiness: every check passes (rates, pose on the releaser, battery)")
     if s.notice:
         lines.append(f"**Last notice:** {s.notice}")
     lines.append(f"Device {s.device_id} boot {s.boot_id}: {s.device_state or '?'}"
