@@ -37,11 +37,11 @@ from station.params.vehicle import VehicleParams, arm_command_si
 from station.runtime.flight_log import FlightLog
 from station.runtime.flight_state import Intent, IntentKind
 from station.runtime.pose_sources import PoseSources
-from station.runtime.snapshot import SnapshotBox, StationSnapshot
+from station.runtime.snapshot import RECENT_TICKS, SnapshotBox, StationSnapshot, tick_row
 
 STATE = "ESTIMATE-ONLY"
 REASON = "estimate-only: no device link, nothing is commanded"
-RECENT_EVENTS = 12
+RECENT_EVENTS = 50
 
 
 @dataclass(frozen=True)
@@ -81,6 +81,8 @@ class EstimateOnlyRuntime:
         self.estimates = 0
         self.last_estimate: StateEstimate | None = None
         self._recent: deque[str] = deque(maxlen=RECENT_EVENTS)
+        self._ticks: deque = deque(maxlen=RECENT_TICKS)
+        self._solve_ms = math.nan
         self._notice = ""
         self._t0 = time.monotonic()
         self._first_pose_s: float | None = None
@@ -164,6 +166,7 @@ class EstimateOnlyRuntime:
 
     def _tick(self, sources: PoseSources, now: float) -> None:
         t = now - self._t0
+        self._solve_ms = math.nan
         pose = sources.read_mocap(t)
         sources.read_truth(t)
         latest = sources.input.pose_ned
@@ -180,6 +183,7 @@ class EstimateOnlyRuntime:
             )  # fmt: skip
             self.estimates += 1
             self.last_estimate = estimate
+            self._solve_ms = estimate.stats.solve_time_ms
             self._solver["estimator"] = {
                 "status": estimate.stats.status,
                 "solve_time_ms": round(estimate.stats.solve_time_ms, 3),
@@ -237,6 +241,15 @@ class EstimateOnlyRuntime:
             log_records=self.log.counts if self.log else None,
         )
         counters["estimates"] = self.estimates
+        wind_true = None if truth is None else truth["wind_ned_mps"]
+        wind_hat = None if est is None else _vec3(est.wind_ned_mps)
+        self._ticks.append(
+            tick_row(
+                t, pose_ned=pose, wind_hat_ned_mps=wind_hat, wind_true_ned_mps=wind_true,
+                solve_ms=self._solve_ms, late_ms=self.jitter_ms[-1] if self.jitter_ms else math.nan,
+            )
+        )  # fmt: skip
+        mocap_age = sources.input.age_s(now)
         self._box.set(
             StationSnapshot(
                 t_s=t,
@@ -247,13 +260,17 @@ class EstimateOnlyRuntime:
                 pose_ned=None if pose is None else tuple(float(v) for v in pose),
                 trail_ned_m=tuple(sources.trail),
                 estimate_x=None if est is None else tuple(float(v) for v in est.x),
-                wind_hat_ned_mps=None if est is None else _vec3(est.wind_ned_mps),
-                wind_true_ned_mps=None if truth is None else truth["wind_ned_mps"],
+                wind_hat_ned_mps=wind_hat,
+                wind_true_ned_mps=wind_true,
                 truth_p_ned_m=None if truth is None else truth["p_ned_m"],
                 rates_hz={"mocap": round(sources.rate.rate_hz(now), 1)},
                 counters=counters,
                 solver=dict(self._solver),
                 events=tuple(self._recent),
+                trail_count=sources.trail_count,
+                recent_ticks=tuple(self._ticks),
+                mocap_age_s=mocap_age if math.isfinite(mocap_age) else None,
+                truth_age_s=None if sources.truth_t_s is None else max(0.0, t - sources.truth_t_s),
             )
         )
 

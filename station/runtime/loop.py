@@ -49,7 +49,7 @@ from firmware_protocol.messages import (
     Setpoint,
     Telemetry,
 )
-from firmware_protocol.state import POSE
+from firmware_protocol.state import P_NED, POSE
 from station.common.lifecycle import SolveStats, StateEstimate
 from station.common.percentiles import summary
 from station.flight.catalogue import make_pair
@@ -69,9 +69,10 @@ from station.runtime.flight_state import (
 )
 from station.runtime.pose_sources import PoseSources, with_mocap_band
 from station.runtime.readiness import ReadinessRules, VehicleCheck
-from station.runtime.snapshot import SnapshotBox, StationSnapshot
+from station.runtime.snapshot import RECENT_TICKS, SnapshotBox, StationSnapshot, tick_row
 
-RECENT_EVENTS = 12
+RECENT_EVENTS = 50
+"""Events kept for the dashboard's event list (state changes, refusals, Nacks, vetoes)."""
 AUTO_TRIES = 3
 """`auto_fly` arms (and releases) at most this often when an Arm or Release fails."""
 LEAVE_S = 1.0
@@ -166,6 +167,7 @@ class StationRuntime:
         self.process_cpu_s = 0.0
         self._t0 = time.monotonic()
         self._recent: deque[str] = deque(maxlen=RECENT_EVENTS)
+        self._ticks: deque = deque(maxlen=RECENT_TICKS)
 
     # -- public ----------------------------------------------------------------------------------
     @property
@@ -276,6 +278,16 @@ class StationRuntime:
         self._mocap_problems: set[str] = set()
         self._last_abort_send = -math.inf
         self._last_rates: dict[str, float] = {}
+        # For the snapshot (the dashboard's plots, plan, timer and instruments).
+        self._telemetry_at: float | None = None
+        self._command_at: float | None = None
+        self._sent_now = False
+        self._solve_ms = math.nan
+        self._plan: tuple[tuple[float, float, float], ...] = ()
+        self._phase = ""
+        self._veto = ""
+        self._flight_start: float | None = None
+        self._flight_end: float | None = None
         next_tick = next_heartbeat = time.monotonic()
         while not self._stop.is_set():
             delay = next_tick - time.monotonic()
@@ -306,6 +318,7 @@ class StationRuntime:
 
     def _tick(self, now: float) -> None:
         t = now - self._t0
+        self._sent_now, self._solve_ms = False, math.nan
         self._receive_device(now, t)
         pose = self._sources.read_mocap(t)
         self._sources.read_truth(t)
@@ -390,7 +403,7 @@ class StationRuntime:
             m = frame.message
             if isinstance(m, Telemetry):
                 self._rates["telemetry"].add(now)
-                self._telemetry = m
+                self._telemetry, self._telemetry_at = m, now
                 self.machine.on_device_state(m.state, t)
             elif isinstance(m, Heartbeat):
                 self._rates["device heartbeat"].add(now)
@@ -504,6 +517,8 @@ class StationRuntime:
         if released:
             if self._released_at is None or self._released_at < 0:
                 self._released_at = now
+                self._flight_start, self._flight_end = now, None
+                self._phase = ""
                 self.core.release()
                 # A new flight: its own samples, never mixed with an earlier flight's.
                 self.track = []
@@ -537,11 +552,24 @@ class StationRuntime:
         t_flight = now - released_at if released_at is not None and released_at >= 0 else None
         if self.log is not None:
             self.log.write_tick(t, out, t_flight)
+        self._phase = out.phase
+        solve_ms = 0.0
         if out.estimate is not None:
             self._estimate = out.estimate
             self._note_solve("estimator", out.estimate.stats)
+            solve_ms += out.estimate.stats.solve_time_ms
         if out.control is not None:
             self._note_solve("controller", out.control.stats)
+            solve_ms += out.control.stats.solve_time_ms
+            self._plan = self._plan_in_force(out)
+        else:
+            self._plan = ()
+        if out.estimate is not None or out.control is not None:
+            self._solve_ms = solve_ms
+        veto = problem_kind(out.veto)  # said once per run of the same kind of veto
+        if veto and veto != self._veto:
+            self._event(f"veto: {out.veto}")
+        self._veto = veto
         p, est = self._input.pose_ned, out.estimate or self._estimate
         if t_flight is not None and p is not None and est is not None:
             x = np.array(est.x, dtype=float)
@@ -572,12 +600,21 @@ class StationRuntime:
         if self.flight_ends and not self.flight_ends[-1] and self._released_at is not None:
             self.flight_ends[-1] = how
 
+    def _plan_in_force(self, out: TickOutput) -> tuple[tuple[float, float, float], ...]:
+        """The controller's predicted positions; after a failed solve the MPC flies on the last
+        good plan's inputs (station/control/mpc.py), so that plan, one step shorter a tick."""
+        predicted = None if out.control is None else out.control.predicted_x
+        if predicted is not None:
+            return tuple((float(x), float(y), float(z)) for x, y, z in predicted[:, P_NED])
+        return self._plan[1:] if len(self._plan) > 2 else ()
+
     def _send_setpoint(self, u: np.ndarray) -> None:
         thrust_gf, dx_mm, dy_mm = arm_command_wire(u)
         self._session.send_setpoint(
             Setpoint(thrust_gf, dx_mm, dy_mm, valid_for_ms=self.config.setpoint_valid_ms)
         )
         self._command = u
+        self._command_at, self._sent_now = time.monotonic(), True
         self.counters["setpoints sent"] += 1
 
     def _note_solve(self, which: str, stats: SolveStats) -> None:
@@ -620,7 +657,30 @@ class StationRuntime:
                 self._link_dict = self._session.link.stats.snapshot().to_dict()
             self.counters["ticks"] += 1
         tel, est, identity = self._telemetry, self._estimate, self._session.identity
-        pose, truth = self._input.pose_ned, self._sources.truth_state
+        pose, truth, sources = self._input.pose_ned, self._sources.truth_state, self._sources
+        applied = None if tel is None else (tel.thrust_gf, tel.delta_x_mm, tel.delta_y_mm)
+        flying = m.state in (FlightState.ARMED, FlightState.FLYING)
+        in_force = self._sent_now and flying
+        over = m.state is not FlightState.FLYING or self._phase in ("ended", "aborted")
+        if self._flight_start is not None and self._flight_end is None and over:
+            self._flight_end = now
+        model = self.core.actuators.state
+        self._ticks.append(
+            tick_row(
+                t,
+                pose_ned=pose,
+                command=None
+                if self._command is None or not in_force
+                else arm_command_wire(self._command),
+                applied=applied,
+                model=None if model is None or not flying else arm_command_wire(model),
+                wind_hat_ned_mps=None if est is None else est.wind_ned_mps,
+                wind_true_ned_mps=None if truth is None else truth["wind_ned_mps"],
+                solve_ms=self._solve_ms,
+                late_ms=self.jitter_ms[-1] if self.jitter_ms else math.nan,
+                link=self._link_dict,
+            )
+        )
         counters = station_counters(
             self.core,
             {
@@ -652,7 +712,7 @@ class StationRuntime:
                 wind_true_ned_mps=None if truth is None else truth["wind_ned_mps"],
                 truth_p_ned_m=None if truth is None else truth["p_ned_m"],
                 command=None if self._command is None else arm_command_wire(self._command),
-                applied=None if tel is None else (tel.thrust_gf, tel.delta_x_mm, tel.delta_y_mm),
+                applied=applied,
                 rates_hz={k: round(v, 1) for k, v in rates.items()},
                 link=self._link_dict,
                 counters=counters,
@@ -660,6 +720,19 @@ class StationRuntime:
                 events=tuple(self._recent),
                 battery_v=None if tel is None else round(tel.battery_v, 3),
                 refusals=self._refusals(),
+                trail_count=sources.trail_count,
+                recent_ticks=tuple(self._ticks),
+                plan_ned_m=self._plan if flying and self._phase == "control" else (),
+                phase=self._phase,
+                flight_t_s=self._flight_time(now),
+                flight_over=self._flight_end is not None,
+                command_in_force=in_force,
+                command_age_s=None if self._command_at is None else now - self._command_at,
+                link_age_s=_age(now, self._session.last_rx_s),
+                telemetry_age_s=_age(now, self._telemetry_at),
+                mocap_age_s=_finite(self._input.age_s(now)),
+                truth_age_s=_age(t, sources.truth_t_s),
+                lateral_limit_m=self.config.limits.lateral_limit_m,
             )
         )
 
@@ -672,6 +745,12 @@ class StationRuntime:
                 f"arm refused: controller {self._building[0]} is still being set up"
             )
         return out
+
+    def _flight_time(self, now: float) -> float | None:
+        """Seconds since the release, stopped at the flight's end; None before any release."""
+        if self._flight_start is None:
+            return None
+        return (self._flight_end or now) - self._flight_start
 
     # -- shutdown --------------------------------------------------------------------------------
     def _leave(self) -> None:
@@ -715,3 +794,11 @@ class StationRuntime:
                 part.close()
         if self.log is not None:
             self.log.close()
+
+
+def _age(now: float, then: float | None) -> float | None:
+    return None if then is None else max(0.0, now - then)
+
+
+def _finite(value: float) -> float | None:
+    return value if math.isfinite(value) else None

@@ -48,8 +48,12 @@ class PoseSources:
         self.input = MocapInput()
         self.rate = RateWindow()
         self.trail: deque[tuple[float, float, float]] = deque(maxlen=TRAIL_POINTS)
+        self.trail_count = 0
+        """Positions ever added to `trail` (it keeps counting once the trail scrolls)."""
         self.frames = 0
         self.truth_state: dict[str, tuple[float, float, float]] | None = None
+        self.truth_t_s: float | None = None
+        """The station time `truth_state` was received at."""
         self.truth_malformed = 0
 
     @property
@@ -67,6 +71,7 @@ class PoseSources:
             self._write("/mocap", mocap_record(t_s, sample, pose))
         if pose is not None:
             self.trail.append((float(pose[0]), float(pose[1]), float(pose[2])))
+            self.trail_count += 1
         return pose
 
     def problems(self, t_s: float) -> list[str]:
@@ -86,6 +91,7 @@ class PoseSources:
                     "p_ned_m": _vec3(record["p_ned_m"]),
                     "wind_ned_mps": _vec3(record["wind_ned_mps"]),
                 }
+                self.truth_t_s = t_s
             except (ValueError, KeyError, TypeError):
                 self.truth_malformed += 1
                 continue
