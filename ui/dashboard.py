@@ -9,8 +9,10 @@
 Threads: viser runs its own server thread; button and dropdown callbacks run on it and only
 enqueue an `Intent` with `station.submit` (never any work). The operator's controls, one browser
 in control at a time, are ui/controls.py's. The "dashboard-update" thread reads
-`station.runtime.snapshot()` at `update_hz` and moves the scene (ui/scene.py) and the GUI texts; it
-sends a text only when it changed, so an idle dashboard costs little.
+`station.runtime.snapshot()` at `update_hz` and moves the scene (ui/scene.py), the instruments
+(ui/instruments.py), the time plots (ui/plots.py, redrawn at `plot_hz`) and the GUI texts; it
+sends a text only when it changed, so an idle dashboard costs little. Its CPU time is counted
+(`cpu_percent`) for `rgblimp bench-dashboard` (docs/experiments.md, Dashboard cost).
 """
 
 from __future__ import annotations
@@ -26,16 +28,22 @@ import viser
 
 from firmware_protocol.state import P_NED
 from station.common.errors import UserError
+from station.flight.safety import SafetyLimits
 from station.params.arena import Arena, paper_arena
 from station.runtime.flight_state import Intent
 from station.runtime.snapshot import StationSnapshot
 from ui.controls import Controls, Simulation
-from ui.scene import ArenaScene
+from ui.instruments import Instruments
+from ui.plots import TimePlots
+from ui.scene import LEGEND, ArenaScene
 
 FAST_PERIOD_S = 0.005
 FAST_FOR_S = 0.3
 """After an intent, how often and how long the update thread redraws the controls (a tick is
 25 ms; the device's answer comes within a few ticks); the rest keeps `update_hz`."""
+DETAILS_EVERY = 5
+"""The figures text changes every update and the page compiles each markdown it gets (MDX): it
+is sent every this many full updates (3 Hz)."""
 
 
 class Station(Protocol):
@@ -57,8 +65,6 @@ def status_markdown(s: StationSnapshot) -> str:
         lines.append("Readiness: every check passes (rates, pose on the releaser, battery)")
     if s.notice:
         lines.append(f"**Last notice:** {s.notice}")
-    lines.append(f"Device {s.device_id} boot {s.boot_id}: {s.device_state or '?'}"
-                 f" (watchdog {s.watchdog or '?'})")  # fmt: skip
     return "\n\n".join(lines)
 
 
@@ -69,11 +75,9 @@ def _fmt(values: Sequence[float] | None, unit: str, digits: int = 2) -> str:
 
 
 def telemetry_markdown(s: StationSnapshot) -> str:
-    link = s.link or {}
     rates = ", ".join(f"{k} {v:.0f} Hz" for k, v in s.rates_hz.items())
     c = s.counters or {}
     pose = None if s.pose_ned is None else s.pose_ned[P_NED]
-    rtt = link.get("rtt_last_ms")
     solver = "; ".join(
         f"{name} {v['status'][:48]} ({v['solve_time_ms']:.1f} ms)" for name, v in s.solver.items()
     )
@@ -82,10 +86,7 @@ def telemetry_markdown(s: StationSnapshot) -> str:
         f"Pose NED {_fmt(pose, 'm')}",
         f"Wind estimate {_fmt(s.wind_hat_ned_mps, 'm/s')};"
         f" truth {_fmt(s.wind_true_ned_mps, 'm/s')}",
-        f"Command {_fmt(s.command, '(gf, mm, mm)', 1)}; applied {_fmt(s.applied, '', 1)}",
         f"Rates: {rates}",
-        f"Link: sent {link.get('frames_sent', 0)}, received {link.get('frames_received', 0)},"
-        f" lost {link.get('lost', 0)}, RTT {'–' if rtt is None else f'{rtt:.1f} ms'}",
         f"Rejected {c.get('rejected', {})}; Nacks {c.get('nacks', {})};"
         f" vetoes {c.get('vetoes', {})}; solver failures"
         f" {c.get('estimator failures', 0) + c.get('controller failures', 0)};"
@@ -108,6 +109,7 @@ class Dashboard:
         arena: Arena | None = None,
         update_hz: float = 15.0,
         simulation: Simulation | None = None,
+        plot_hz: float = 15.0,
     ) -> None:
         self.station = station
         self.arena = arena or paper_arena()
@@ -115,6 +117,12 @@ class Dashboard:
         self.controllers = tuple(controllers)
         self.wind = wind
         self.update_hz = update_hz
+        self.plot_hz = plot_hz
+        self.cpu_s = 0.0
+        """CPU time the update thread has used (its own work and the messages it queues)."""
+        self.wall_s = 0.0
+        self.updates = 0
+        """Full updates made (the texts, instruments, plots and scene)."""
         self.simulation = simulation
         self.server: viser.ViserServer | None = None
         self._stop = threading.Event()
@@ -140,7 +148,7 @@ class Dashboard:
         self.server = server
         self.port = server.get_port()
         self._build_gui(server)
-        self.scene = ArenaScene(server, self.wind, self.arena)
+        self._build_views(server)
         self._thread = threading.Thread(target=self._update_loop, name="dashboard-update",
                                         daemon=True)  # fmt: skip
         self._thread.start()
@@ -154,11 +162,30 @@ class Dashboard:
         )  # fmt: skip
         self.details = gui.add_markdown("", order=100)
 
+    def _build_views(self, server: viser.ViserServer) -> None:
+        """The instruments, the time plots and the 3D scene with its legend (after the
+        controls), for the station's vehicle and limits where it has them."""
+        params = getattr(self.station, "params", None)
+        limits = getattr(getattr(self.station, "config", None), "limits", None)
+        server.gui.configure_theme(control_width="large")  # room for the plots and panels
+        self.instruments = Instruments(
+            server, limits if isinstance(limits, SafetyLimits) else None, order=110
+        )
+        self.plots = TimePlots(server, self.arena, plot_hz=self.plot_hz, order=200)
+        server.gui.add_markdown(LEGEND, order=300)
+        self.scene = ArenaScene(server, self.wind, self.arena, params)
+
+    def cpu_percent(self) -> float:
+        """The update thread's CPU time in % of one core since it started."""
+        return 100.0 * self.cpu_s / self.wall_s if self.wall_s > 0 else 0.0
+
     def _update_loop(self) -> None:
         shown: dict[int, str] = {}
         period = 1.0 / self.update_hz
         fast_until = next_full = 0.0
+        cpu0, wall0 = time.thread_time(), time.monotonic()
         while True:
+            self.cpu_s, self.wall_s = time.thread_time() - cpu0, time.monotonic() - wall0
             now = time.monotonic()
             if self._wake.wait(FAST_PERIOD_S if now < fast_until else period):
                 self._wake.clear()
@@ -170,11 +197,16 @@ class Dashboard:
             try:
                 if full:  # the fast redraws are the controls' only (their own cache)
                     next_full = time.monotonic() + period
-                    for handle, text in ((self.status, status_markdown(snap)),
-                                         (self.details, telemetry_markdown(snap))):  # fmt: skip
+                    texts = [(self.status, status_markdown(snap))]
+                    if self.updates % DETAILS_EVERY == 0:
+                        texts.append((self.details, telemetry_markdown(snap)))
+                    self.updates += 1
+                    for handle, text in texts:
                         if shown.get(id(handle)) != text:
                             handle.content = text
                             shown[id(handle)] = text
+                    self.instruments.update(snap)
+                    self.plots.update(snap, time.monotonic())
                     self.scene.update(snap)
                 self.controls.update(snap)
             except Exception as exc:  # a display problem must not end the updates; count it

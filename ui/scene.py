@@ -1,8 +1,27 @@
-"""The dashboard's 3D scene: the arena, the fan, the blimp, its trail and the wind arrows.
+"""The dashboard's 3D scene: the arena, the vehicle, its trail, the MPC's plan and the wind met.
 
 The viewer shows the mocap-like z-up world (x along the arena, y left, z up) because that is how
 people look at the room; the station's NED values are converted here, for display only
 (`zup_from_ned`, `wxyz_from_euler_ned`), the one place in ui that converts frames.
+
+What is drawn:
+- the floor, the |y| = lateral limit walls (translucent red: the abort rule), the arena's end,
+  the y = 0 reference line at the release altitude (the target);
+- the fan of a headwind-* or crosswind-* run where the arena file puts it, with its jet region
+  (the plane jet's half-width: outlet half-width + spread × distance, station's wind model);
+- the vehicle once the first pose has come (nothing before, not even the ground truth's
+  marker, an orange dot where the simulation has the vehicle): the envelope, the arm's base and
+  backbone, the moving mass where the device's reported δx, δy put it (the controller model's
+  r̄(δ), station/model/dynamics.py), the propeller, and its body axes;
+- the trail (the last 20 s of mocap positions), redrawn whenever a pose is added, also once its
+  buffer is full and it scrolls (the snapshot's `trail_count`);
+- the controller's predicted path for its horizon (magenta, a dot at its end; 0.5 s ahead, so
+  it starts inside the envelope, drawn translucent to show it) and its shadow on the floor,
+  hidden when no plan is in force;
+- the wind met: every `WIND_SPACING_M` of the path flown, the estimate (blue) and, in
+  simulation, the true wind (orange) beside it, `ARROW_M_PER_MPS` metres of arrow per m/s,
+  horizontal components only (the vertical one is in the plots); the legend says so.
+
 Threads: `ArenaScene.update` runs on the dashboard's update thread.
 """
 
@@ -15,10 +34,22 @@ import viser
 import viser.transforms as tf
 
 from firmware_protocol.state import EULER, P_NED
-from station.params.arena import Arena
+from station.params.arena import Arena, Fan
+from station.params.vehicle import VehicleParams
 from station.runtime.snapshot import StationSnapshot
 
 _C = np.diag([1.0, -1.0, -1.0])
+WIND_SPACING_M = 0.3
+"""Path flown between two wind samples on the map."""
+ARROW_M_PER_MPS = 0.5
+WIND_SAMPLES = 200
+ESTIMATE, TRUTH, PLAN, TRAIL = (40, 110, 235), (240, 120, 0), (200, 0, 200), (60, 60, 60)
+LEGEND = (
+    "**Scene**: 🟪 MPC plan (its horizon) · ⬛ trail (20 s) · 🟦 wind estimate ·"
+    f" 🟧 true wind (simulation) · arrows {ARROW_M_PER_MPS:g} m per m/s, horizontal part,"
+    f" every {WIND_SPACING_M:g} m flown · red walls: |y| limit · dashed: y = 0 at the target"
+    " altitude · body axes: x red, y green, z blue"
+)
 
 
 def zup_from_ned(v: tuple[float, ...] | np.ndarray) -> np.ndarray:
@@ -31,73 +62,242 @@ def wxyz_from_euler_ned(phi: float, theta: float, psi: float) -> np.ndarray:
     return tf.SO3.from_matrix(_C @ r_ned.as_matrix() @ _C).wxyz
 
 
+def mass_position_frd_m(params: VehicleParams | None, dx_mm: float, dy_mm: float) -> np.ndarray:
+    """Where the moving mass sits (body FRD, m) for δx, δy: the continuum arm's r̄(δ) of the
+    controller model (a backbone of length L bent by γ = |δ|/d under its base at depth h)."""
+    arm = None if params is None else params.arm
+    if arm is None:
+        return np.array([0.0, 0.0, 0.45])
+    dx, dy = dx_mm / 1000.0, dy_mm / 1000.0
+    d, length = arm.cable_distance_m, arm.backbone_length_m
+    gamma = math.hypot(dx, dy) / d
+    f1 = 0.5 if gamma < 1e-6 else (1.0 - math.cos(gamma)) / gamma**2
+    f2 = 1.0 if gamma < 1e-6 else math.sin(gamma) / gamma
+    return np.array([length * dx * f1 / d, length * dy * f1 / d, arm.base_depth_m + length * f2])
+
+
 class ArenaScene:
     """Scene nodes of one viser server; `update(snapshot)` moves them."""
 
-    def __init__(self, server: viser.ViserServer, wind: str | None, arena: Arena) -> None:
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        wind: str | None,
+        arena: Arena,
+        params: VehicleParams | None = None,
+    ) -> None:
         scene = server.scene
+        self.arena, self.params = arena, params
+        self._mass_shown: tuple[float, float] | None = None
         length, half_width = arena.limits.length_m, arena.limits.lateral_limit_m
         scene.set_up_direction("+z")
-        # Behind and above the releaser, looking down the arena.
-        server.initial_camera.position = (-2.5, -4.5, 3.5)
-        server.initial_camera.look_at = (3.0, 0.0, 0.8)
+        # Behind and above the releaser, looking down the arena between the limit walls (not
+        # through one: a translucent wall tints what is behind it).
+        server.initial_camera.position = (-3.0, 0.0, 3.2)
+        server.initial_camera.look_at = (3.0, 0.0, 0.9)
         server.initial_camera.up = (0.0, 0.0, 1.0)
         scene.add_grid(
             "/arena/floor", width=length, height=2 * half_width, cell_size=0.5,
             position=(length / 2, 0.0, 0.0), plane_color=(235, 235, 225),
             plane_opacity=0.6, cell_color=(150, 150, 150), section_color=(90, 90, 90),
         )  # fmt: skip
-        self._add_boundaries(scene, length, half_width)
+        self._add_limits(scene, length, half_width, arena.limits.ceiling_m)
+        self._add_reference(scene, length, arena.release.altitude_m)
         fans = {"headwind": arena.fans.headwind, "crosswind": arena.fans.crosswind}
         kind = (wind or "").split("-", 1)[0]
         if kind in fans:
-            scene.add_box(
-                "/arena/fan", color=(90, 90, 200), dimensions=(0.25, 0.25, 1.0),
-                position=tuple(zup_from_ned(fans[kind].position_ned_m)),
-            )  # fmt: skip
-            scene.add_label("/arena/fan/label", f"fan ({wind})", position=(0.0, 0.0, 0.6))
-        self.blimp = scene.add_frame("/blimp", axes_length=0.3, axes_radius=0.01)
-        scene.add_icosphere(
-            "/blimp/hull", radius=1.0, scale=(0.35, 0.2, 0.2), color=(120, 160, 230),
-            opacity=0.9,
-        )  # fmt: skip
-        self.truth = scene.add_icosphere("/truth", radius=0.04, color=(0, 160, 0), visible=False)
+            self._add_fan(scene, fans[kind], wind or kind, length, half_width)
+        self._add_vehicle(scene)
+        self.truth = scene.add_icosphere("/truth", radius=0.04, color=TRUTH, visible=False)
         self.trail = scene.add_line_segments(
-            "/trail", points=np.zeros((1, 2, 3)), colors=(255, 140, 0), thickness=0.02
+            "/trail", points=np.zeros((1, 2, 3)), colors=TRAIL, thickness=0.015, visible=False
+        )
+        self.plan = scene.add_line_segments(
+            "/plan", points=np.zeros((1, 2, 3)), colors=PLAN, thickness=0.05, visible=False
+        )
+        self.plan_end = scene.add_icosphere("/plan_end", radius=0.04, color=PLAN, visible=False)
+        self.plan_floor = scene.add_line_segments(
+            "/plan_floor", points=np.zeros((1, 2, 3)), colors=PLAN, thickness=0.03, visible=False
         )
         self.wind_hat = scene.add_arrows(
-            "/wind/estimate", points=np.zeros((1, 2, 3)), colors=(220, 30, 30), visible=False
-        )
+            "/wind/estimate", points=np.zeros((1, 2, 3)), colors=ESTIMATE, shaft_radius=0.012,
+            head_radius=0.03, head_length=0.06, visible=False,
+        )  # fmt: skip
         self.wind_true = scene.add_arrows(
-            "/wind/truth", points=np.zeros((1, 2, 3)), colors=(30, 160, 30), visible=False
-        )
-        self._trail_len = -1
+            "/wind/truth", points=np.zeros((1, 2, 3)), colors=TRUTH, shaft_radius=0.012,
+            head_radius=0.03, head_length=0.06, visible=False,
+        )  # fmt: skip
+        self._trail_count = -1
+        self._plan_shown: tuple = ()
+        self._wind_at: list[np.ndarray] = []
+        self._wind_hat: list[np.ndarray] = []
+        self._wind_true: list[np.ndarray | None] = []
+        self._flight_t = math.inf
+        self.wind_samples = 0
+
+    # -- static parts ----------------------------------------------------------------------------
+    @staticmethod
+    def _add_limits(scene: viser.SceneApi, length: float, y: float, ceiling: float) -> None:
+        """The lateral limits |y| (the abort rule) as translucent walls, the end as a line."""
+        height = min(ceiling, 3.0)
+        for side, sign in (("left", 1.0), ("right", -1.0)):
+            scene.add_box(
+                f"/arena/limit_{side}", color=(220, 60, 60), dimensions=(length, 0.01, height),
+                position=(length / 2, sign * y, height / 2), opacity=0.15, side="double",
+                cast_shadow=False, receive_shadow=False,
+            )  # fmt: skip
+        end = np.array([[[length, -y, 0.0], [length, y, 0.0]]])
+        scene.add_line_segments("/arena/end", end, colors=(200, 40, 40), thickness=0.02)
+        scene.add_label("/arena/limit_left/label", f"|y| = {y:g} m", position=(0, 0, height / 2))
 
     @staticmethod
-    def _add_boundaries(scene: viser.SceneApi, length: float, y: float) -> None:
-        """The lateral limits |y| (the abort rule) and the arena's end, as red lines."""
-        corners = [(0, -y, 0), (length, -y, 0), (length, y, 0), (0, y, 0)]
-        segments = np.array([[corners[i], corners[(i + 1) % 4]] for i in range(3)], dtype=float)
-        scene.add_line_segments("/arena/limits", segments, colors=(200, 40, 40), thickness=0.02)
+    def _add_reference(scene: viser.SceneApi, length: float, altitude: float) -> None:
+        """y = 0 at the target altitude, dashed (0.2 m on, 0.1 m off), and its floor shadow."""
+        starts = np.arange(0.0, length, 0.3)
+        dashes = np.array([[[x, 0.0, altitude], [min(x + 0.2, length), 0.0, altitude]]
+                           for x in starts])  # fmt: skip
+        scene.add_line_segments("/arena/reference", dashes, colors=(20, 20, 20), thickness=0.012)
+        floor = np.array([[[0.0, 0.0, 0.002], [length, 0.0, 0.002]]])
+        scene.add_line_segments("/arena/reference_floor", floor, colors=(90, 90, 90),
+                                thickness=0.01)  # fmt: skip
 
+    @staticmethod
+    def _add_fan(
+        scene: viser.SceneApi, fan: Fan, label: str, length: float, half_width: float
+    ) -> None:
+        """The fan and the outline of its jet region: the plane jet's half-width widening
+        downstream (the emulator's model: 0.15 m at the outlet, +0.11 m per m), its 1 m slot
+        height, up to the arena's far side."""
+        p = zup_from_ned(fan.position_ned_m)
+        d = zup_from_ned((*fan.direction, 0.0))
+        d /= np.linalg.norm(d) or 1.0
+        scene.add_box("/arena/fan", color=(90, 90, 200), dimensions=(0.25, 0.25, 1.0),
+                      position=tuple(p))  # fmt: skip
+        scene.add_label("/arena/fan/label", f"fan ({label})", position=(0.0, 0.0, 0.6))
+        reach = length if abs(d[0]) > 0.5 else 2 * half_width
+        side = np.array([-d[1], d[0], 0.0])
+        up = np.array([0.0, 0.0, 0.5])
+        ribs = np.arange(0.0, reach + 1e-9, 0.5)
+        corners = [  # (n, 4, 3): each rib's four corners
+            [p + d * a + sign * side * (0.15 + 0.11 * a) + vert * up
+             for sign, vert in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
+            for a in ribs
+        ]  # fmt: skip
+        c = np.array(corners)
+        edges = [np.stack([c[i, k], c[i, (k + 1) % 4]]) for i in range(len(ribs)) for k in range(4)]
+        edges += [np.stack([c[i, k], c[i + 1, k]]) for i in range(len(ribs) - 1) for k in range(4)]
+        # Outlines, not translucent boxes: a translucent box hides the lines inside it (the trail
+        # and the plan fly through the jet) where the browser draws it first.
+        scene.add_line_segments("/arena/jet", np.array(edges), colors=(120, 150, 230),
+                                thickness=0.008)  # fmt: skip
+
+    def _add_vehicle(self, scene: viser.SceneApi) -> None:
+        """Hidden until the first pose. Body FLU under /blimp (display frame)."""
+        arm = None if self.params is None else self.params.arm
+        depth = 0.28 if arm is None else arm.base_depth_m
+        self.blimp = scene.add_frame("/blimp", axes_length=0.3, axes_radius=0.008, visible=False)
+        scene.add_icosphere(
+            "/blimp/envelope", radius=1.0, scale=(0.42, 0.24, 0.22), color=(150, 170, 200),
+            opacity=0.4, subdivisions=3,
+        )  # fmt: skip
+        scene.add_box("/blimp/gondola", color=(70, 70, 80), dimensions=(0.10, 0.05, 0.03),
+                      position=(0.0, 0.0, -depth))  # fmt: skip
+        scene.add_cylinder(
+            "/blimp/propeller", radius=0.05, height=0.005, color=(40, 40, 40),
+            position=(0.06, 0.0, -depth),
+            wxyz=tuple(tf.SO3.from_y_radians(math.pi / 2).wxyz),
+        )  # fmt: skip
+        self.backbone = scene.add_line_segments(
+            "/blimp/backbone", points=np.zeros((1, 2, 3)), colors=(90, 90, 90), thickness=0.008
+        )
+        self.mass = scene.add_icosphere("/blimp/mass", radius=0.025, color=(240, 200, 0))
+        self._place_mass(0.0, 0.0)
+
+    def _place_mass(self, dx_mm: float, dy_mm: float) -> None:
+        if self._mass_shown == (round(dx_mm, 1), round(dy_mm, 1)):
+            return
+        self._mass_shown = (round(dx_mm, 1), round(dy_mm, 1))
+        arm = None if self.params is None else self.params.arm
+        base = np.array([0.0, 0.0, 0.28 if arm is None else arm.base_depth_m])
+        tip = mass_position_frd_m(self.params, dx_mm, dy_mm)
+        self.backbone.points = np.array([[_C @ base, _C @ tip]])
+        self.mass.position = tuple(_C @ tip)
+
+    # -- each update -----------------------------------------------------------------------------
     def update(self, snap: StationSnapshot) -> None:
         if snap.pose_ned is not None:
             p = snap.pose_ned
             self.blimp.position = tuple(zup_from_ned(p[P_NED]))
             self.blimp.wxyz = tuple(wxyz_from_euler_ned(*p[EULER]))
-        if snap.truth_p_ned_m is not None:
+            self.blimp.visible = True
+        if snap.applied is not None:
+            self._place_mass(snap.applied[1], snap.applied[2])
+        if snap.truth_p_ned_m is not None and snap.pose_ned is not None:
             self.truth.position = tuple(zup_from_ned(snap.truth_p_ned_m))
             self.truth.visible = True
         trail = snap.trail_ned_m
-        if len(trail) >= 2 and len(trail) != self._trail_len:
+        if len(trail) >= 2 and snap.trail_count != self._trail_count:
             pts = (_C @ np.asarray(trail, dtype=float).T).T
             self.trail.points = np.stack([pts[:-1], pts[1:]], axis=1)
-            self._trail_len = len(trail)
-        origin = self.blimp.position
-        for handle, wind in ((self.wind_hat, snap.wind_hat_ned_mps),
-                             (self.wind_true, snap.wind_true_ned_mps)):  # fmt: skip
-            if wind is None or not all(math.isfinite(v) for v in wind):
-                continue
-            tip = np.asarray(origin) + zup_from_ned(wind)  # 1 m of arrow per m/s
-            handle.points = np.array([[origin, tip]], dtype=float)
-            handle.visible = True
+            self.trail.visible = True
+            self._trail_count = snap.trail_count
+        self._update_plan(snap)
+        self._update_wind_map(snap)
+
+    def _update_plan(self, snap: StationSnapshot) -> None:
+        plan = snap.plan_ned_m
+        if plan == self._plan_shown:
+            return
+        self._plan_shown = plan
+        if len(plan) < 2:
+            self.plan.visible = self.plan_floor.visible = self.plan_end.visible = False
+            return
+        pts = (_C @ np.asarray(plan, dtype=float).T).T
+        self.plan.points = np.stack([pts[:-1], pts[1:]], axis=1)
+        self.plan_end.position = tuple(pts[-1])
+        pts[:, 2] = 0.004  # its shadow on the floor: the path ahead starts inside the envelope
+        self.plan_floor.points = np.stack([pts[:-1], pts[1:]], axis=1)
+        self.plan.visible = self.plan_floor.visible = self.plan_end.visible = True
+
+    def _update_wind_map(self, snap: StationSnapshot) -> None:
+        """A sample every WIND_SPACING_M flown while FLYING; a new flight starts a new map."""
+        flight_t = snap.flight_t_s
+        if flight_t is not None and flight_t < self._flight_t - 1e-6 and self._wind_at:
+            self._wind_at, self._wind_hat, self._wind_true = [], [], []
+            self.wind_hat.visible = self.wind_true.visible = False
+        self._flight_t = math.inf if flight_t is None else flight_t
+        wind = snap.wind_hat_ned_mps
+        if snap.state != "FLYING" or snap.pose_ned is None or wind is None:
+            return
+        if not all(math.isfinite(v) for v in wind):
+            return
+        here = zup_from_ned(snap.pose_ned[P_NED])
+        if self._wind_at and np.linalg.norm(here - self._wind_at[-1]) < WIND_SPACING_M:
+            return
+        truth = snap.wind_true_ned_mps
+        self._wind_at.append(here)
+        self._wind_hat.append(_horizontal(wind))
+        self._wind_true.append(None if truth is None else _horizontal(truth))
+        del self._wind_at[:-WIND_SAMPLES], self._wind_hat[:-WIND_SAMPLES]
+        del self._wind_true[:-WIND_SAMPLES]
+        self.wind_samples += 1
+        at = np.array(self._wind_at)
+        self.wind_hat.points = _arrows(at, np.array(self._wind_hat))
+        self.wind_hat.visible = True
+        known = [i for i, w in enumerate(self._wind_true) if w is not None]
+        if known:
+            # Beside the estimate: 5 cm under it, so the two arrows can be told apart.
+            side = at[known] + np.array([0.0, 0.0, -0.05])
+            self.wind_true.points = _arrows(side, np.array([self._wind_true[i] for i in known]))
+            self.wind_true.visible = True
+
+
+def _horizontal(wind_ned: tuple[float, float, float]) -> np.ndarray:
+    v = zup_from_ned(wind_ned)
+    v[2] = 0.0
+    return v
+
+
+def _arrows(at: np.ndarray, wind: np.ndarray) -> np.ndarray:
+    """(n, 2, 3) arrows from each point along its wind, ARROW_M_PER_MPS m per m/s."""
+    return np.stack([at, at + ARROW_M_PER_MPS * wind], axis=1)
