@@ -1,7 +1,7 @@
 """The dashboard's live time plots (viser's uPlot): a scrolling window of the last `WINDOW_S`.
 
     plots = TimePlots(server, arena)   # builds the charts in a "Plots" folder
-    plots.update(snapshot)             # each dashboard tick; redraws at most at `plot_hz`
+    plots.update(snapshot, now_s)      # each dashboard update; redraws at most at `plot_hz`
 
 What is drawn: y and ψ with their targets (y = 0, ψ = 0), altitude and its target (the arena's
 release altitude: the MPC's x_des), F, δx, δy as commanded, as the device reports applying and as
@@ -13,7 +13,8 @@ The rows come from the snapshot's `recent_ticks` (every control tick, station/ru
 so nothing is lost between two dashboard reads; `PlotHistory` keeps `WINDOW_S` of them. What is
 sent to the browsers is binned to `BIN_S` (10 points a second, the last value of each bin, the
 largest for the solver time and lateness so that a spike is not averaged away): 200 points a
-series, about 40 kB a redraw for the eight charts, instead of 800 at the 40 Hz tick.
+series, about 55 kB a redraw for the eight charts (34 float64 arrays), instead of 800 points
+a series at the 40 Hz tick.
 
 A value the station does not have (no pose yet, no command sent, no ground truth) is NaN: viser
 sends the data as float64 arrays, so uPlot's gaps (null) cannot be sent. uPlot draws no line
@@ -192,7 +193,7 @@ class TimePlots:
         server: viser.ViserServer,
         arena: Arena,
         *,
-        plot_hz: float = 10.0,
+        plot_hz: float = 15.0,
         expanded: bool = True,
         order: float | None = None,
     ) -> None:
@@ -223,7 +224,8 @@ class TimePlots:
         """Take the snapshot's new ticks; redraw if `period_s` has passed (`now_s`: the caller's
         monotonic clock). Returns whether it redrew."""
         self.history.add(snap.recent_ticks)
-        if now_s - self._last_draw < self.period_s or len(self.history) < 2:
+        # 0.9: a draw due between two of the caller's updates is made at the earlier one.
+        if now_s - self._last_draw < 0.9 * self.period_s or len(self.history) < 2:
             return False
         self._last_draw = now_s
         win = self.history.window()

@@ -13,8 +13,8 @@ What is drawn:
   marker, an orange dot where the simulation has the vehicle): the envelope, the arm's base and
   backbone, the moving mass where the device's reported δx, δy put it (the controller model's
   r̄(δ), station/model/dynamics.py), the propeller, and its body axes;
-- the trail (the last 20 s of mocap positions), redrawn whenever a pose is added, also once its
-  buffer is full and it scrolls (the snapshot's `trail_count`);
+- the trail (the last 20 s of mocap positions), redrawn at 5 Hz while poses are added, also
+  once its buffer is full and it scrolls (the snapshot's `trail_count`);
 - the controller's predicted path for its horizon (magenta, a dot at its end; 0.5 s ahead, so
   it starts inside the envelope, drawn translucent to show it) and its shadow on the floor,
   hidden when no plan is in force;
@@ -43,6 +43,8 @@ WIND_SPACING_M = 0.3
 """Path flown between two wind samples on the map."""
 ARROW_M_PER_MPS = 0.5
 WIND_SAMPLES = 200
+TRAIL_EVERY = 3
+"""The trail is redrawn every this many updates (5 Hz at the dashboard's 15 Hz)."""
 ESTIMATE, TRUTH, PLAN, TRAIL = (40, 110, 235), (240, 120, 0), (200, 0, 200), (60, 60, 60)
 LEGEND = (
     "**Scene**: 🟪 MPC plan (its horizon) · ⬛ trail (20 s) · 🟦 wind estimate ·"
@@ -128,6 +130,7 @@ class ArenaScene:
             head_radius=0.03, head_length=0.06, visible=False,
         )  # fmt: skip
         self._trail_count = -1
+        self._updates = 0
         self._plan_shown: tuple = ()
         self._wind_at: list[np.ndarray] = []
         self._wind_hat: list[np.ndarray] = []
@@ -236,7 +239,11 @@ class ArenaScene:
             self.truth.position = tuple(zup_from_ned(snap.truth_p_ned_m))
             self.truth.visible = True
         trail = snap.trail_ned_m
-        if len(trail) >= 2 and snap.trail_count != self._trail_count:
+        # At most every TRAIL_EVERY-th update: 800 points a redraw are the page's heaviest
+        # geometry, and the trail needs no 15 Hz (the vehicle itself moves every update).
+        self._updates += 1
+        due = self._updates % TRAIL_EVERY == 0 or self._trail_count < 0
+        if len(trail) >= 2 and snap.trail_count != self._trail_count and due:
             pts = (_C @ np.asarray(trail, dtype=float).T).T
             self.trail.points = np.stack([pts[:-1], pts[1:]], axis=1)
             self.trail.visible = True

@@ -18,7 +18,7 @@ from station.runtime.flight_state import Intent, IntentKind
 from station.runtime.pose_sources import TRAIL_POINTS
 from station.runtime.snapshot import StationSnapshot
 from tests.integration.station_fixtures import live_station, wait_for
-from ui.scene import ArenaScene
+from ui.scene import TRAIL_EVERY, ArenaScene
 
 
 @contextlib.contextmanager
@@ -48,7 +48,7 @@ def test_the_trail_keeps_moving_once_its_buffer_is_full():
                 at_full = np.array(scene.trail.points)
         newest = np.array(scene.trail.points)
     assert len(newest) == TRAIL_POINTS - 1  # segments: scrolled, not grown without bound
-    assert np.isclose(newest[-1, 1, 0], 0.01 * (TRAIL_POINTS + 99))
+    assert newest[-1, 1, 0] >= 0.01 * (TRAIL_POINTS + 99 - TRAIL_EVERY)  # redrawn at 1 in 3
     assert newest[-1, 1, 0] > at_full[-1, 1, 0] + 0.5
 
 
