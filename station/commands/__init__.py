@@ -10,6 +10,7 @@ from station.commands import (
     bench,
     bench_abort,
     bench_campaign,
+    bench_dashboard,
     bench_emulator,
     bench_link,
     bound,
@@ -45,5 +46,6 @@ COMMANDS: list = [
     bench_emulator,
     bench_campaign,
     bench_abort,
+    bench_dashboard,
     station,
 ]
