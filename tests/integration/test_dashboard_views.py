@@ -148,12 +148,15 @@ def test_no_vehicle_drawn_before_the_first_pose():
                     page.wait_for_timeout(1500)
                     _shot(page, "before-pose")
                     mass = _yellow(page)
+                    hidden = not dashboard.scene.blimp.visible  # the node the page was sent
                     text = page.locator("body").inner_text()
                 finally:
                     browser.close()
         finally:
             dashboard.stop()
     assert runtime.snapshot().pose_ned is None
-    assert mass == 0, f"{mass} pixels of the vehicle's moving mass before any pose"
+    # The pixels see the release pose and the arena; a vehicle drawn at the origin would be out
+    # of the initial view, hence also the node's visibility as sent to the page.
+    assert hidden and mass == 0, f"{mass} pixels of the vehicle before any pose"
     assert "Mocap: last pose never" in text and "LOST" in text
     assert dashboard.update_errors == 0, dashboard.last_update_error
