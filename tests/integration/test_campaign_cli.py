@@ -80,10 +80,11 @@ def _dask_command() -> str:
     return found
 
 
-@pytest.fixture
-def dask_cluster(tmp_path):
+@pytest.fixture(scope="module")
+def dask_cluster(tmp_path_factory):
     """A real local Dask cluster: `dask scheduler` and `dask worker` (2 processes, 1 thread each)
-    on 127.0.0.1; yields the scheduler's address; both stopped after the test."""
+    on 127.0.0.1; yields the scheduler's address; both stopped after this module's tests."""
+    tmp_path = tmp_path_factory.mktemp("dask")
     dask = _dask_command()
     info = tmp_path / "scheduler.json"
     logs = [open(tmp_path / name, "w") for name in ("scheduler.log", "worker.log")]  # noqa: SIM115
