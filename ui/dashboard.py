@@ -168,9 +168,11 @@ class Dashboard:
         params = getattr(self.station, "params", None)
         limits = getattr(getattr(self.station, "config", None), "limits", None)
         server.gui.configure_theme(control_width="large")  # room for the plots and panels
+        battery = getattr(params, "battery", None)
         self.instruments = Instruments(
-            server, limits if isinstance(limits, SafetyLimits) else None, order=110
-        )
+            server, limits if isinstance(limits, SafetyLimits) else None, order=110,
+            battery_min_v=getattr(battery, "min_ready_v", None),
+        )  # fmt: skip
         self.plots = TimePlots(server, self.arena, plot_hz=self.plot_hz, order=200)
         server.gui.add_markdown(LEGEND, order=300)
         self.scene = ArenaScene(server, self.wind, self.arena, params)

@@ -110,7 +110,21 @@ def device_line(s: StationSnapshot, limits: SafetyLimits) -> str:
     return f"{light(word)} {who}: {said}, telemetry {_age(age)}"
 
 
-def health_html(s: StationSnapshot, limits: SafetyLimits) -> str:
+def battery_line(s: StationSnapshot, limits: SafetyLimits, min_ready_v: float | None) -> str:
+    """The battery against the vehicle file's readiness threshold ([battery] min_ready_v): OK at
+    or above it, LOW (red) below it, grey while unknown or without a threshold."""
+    if s.battery_v is None:
+        return f"{light(NONE)} Battery: not reported yet"
+    stale = s.telemetry_age_s is not None and s.telemetry_age_s >= limits.link_timeout_s
+    text = f"Battery: <b>{s.battery_v:.2f} V</b>" + (" (last reported)" if stale else "")
+    if min_ready_v is None:
+        return f"{light(NONE)} {text}"
+    if s.battery_v < min_ready_v:
+        return f"{light('LOW', LOST)} {text}, below the {min_ready_v:.2f} V a flight needs"
+    return f"{light(OK)} {text} (flies at ≥ {min_ready_v:.2f} V)"
+
+
+def health_html(s: StationSnapshot, limits: SafetyLimits, min_ready_v: float | None = None) -> str:
     link = s.link or {}
     rtt = link.get("rtt_last_ms")
     rows = [device_line(s, limits)]
@@ -131,11 +145,7 @@ def health_html(s: StationSnapshot, limits: SafetyLimits) -> str:
     if s.truth_age_s is not None:
         word = health_light(s.truth_age_s, 0.2, 1.0)
         rows.append(f"{light(word)} Ground truth (simulation): {_age(s.truth_age_s)}")
-    if s.battery_v is None:
-        rows.append(f"{light(NONE)} Battery: not reported yet")
-    else:
-        stale = s.telemetry_age_s is not None and s.telemetry_age_s >= limits.link_timeout_s
-        rows.append(f"Battery: <b>{s.battery_v:.2f} V</b>" + (" (last reported)" if stale else ""))
+    rows.append(battery_line(s, limits, min_ready_v))
     return _p(*rows)
 
 
@@ -184,9 +194,12 @@ class Instruments:
         limits: SafetyLimits | None = None,
         *,
         order: float | None = None,
+        battery_min_v: float | None = None,
     ) -> None:
         gui = server.gui
         self.limits = limits or SafetyLimits()
+        self.battery_min_v = battery_min_v
+        """The vehicle file's readiness threshold, V (None: the battery is shown uncoloured)."""
         at = (lambda i: None) if order is None else (lambda i: order + i)
         self.flight = gui.add_html("", order=at(0))
         self.health = gui.add_html("", order=at(1))
@@ -198,7 +211,7 @@ class Instruments:
     def update(self, s: StationSnapshot) -> None:
         for handle, text in (
             (self.flight, flight_html(s)),
-            (self.health, health_html(s, self.limits)),
+            (self.health, health_html(s, self.limits, self.battery_min_v)),
             (self.command, command_html(s)),
             (self.events, events_html(s.events)),
         ):

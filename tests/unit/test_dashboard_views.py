@@ -12,6 +12,11 @@ from station.params.arena import paper_arena
 from station.params.vehicle import load_vehicle
 from station.runtime.snapshot import StationSnapshot, TickRow, tick_row
 from ui.instruments import (
+    _COLOURS,
+    LOST,
+    NONE,
+    OK,
+    battery_line,
     collapse_repeats,
     command_html,
     device_line,
@@ -144,3 +149,15 @@ def test_moving_mass_where_the_arm_puts_it():
     right = mass_position_frd_m(params, 0.0, -30.0)
     assert forward[0] > 0.02 and abs(forward[1]) < 1e-12 and forward[2] < centre[2]
     assert right[1] < -0.02 and abs(right[0]) < 1e-12
+
+
+def test_the_battery_is_judged_against_the_vehicle_files_threshold():
+    limits = SafetyLimits()
+    low = battery_line(_snap(battery_v=3.30, telemetry_age_s=0.02), limits, 3.6)
+    assert "LOW" in low and "3.30 V" in low and "below the 3.60 V a flight needs" in low
+    assert _COLOURS[LOST] in low
+    fine = battery_line(_snap(battery_v=3.95, telemetry_age_s=0.02), limits, 3.6)
+    assert _COLOURS[OK] in fine and "LOW" not in fine and "3.95 V" in fine
+    unknown = battery_line(_snap(battery_v=3.30, telemetry_age_s=0.02), limits, None)
+    assert "LOW" not in unknown and _COLOURS[NONE] in unknown
+    assert "not reported yet" in battery_line(_snap(), limits, 3.6)
