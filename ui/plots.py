@@ -137,6 +137,15 @@ class Chart:
     """A second y scale on the right: series whose label ends with its unit in brackets."""
 
 
+def _actuator(title: str, symbol: str, stem: str, unit: str) -> Chart:
+    """One actuator as commanded, as the device applies it and as the actuator model has it."""
+    return Chart(title, f"{symbol} ({unit})", (
+        (f"commanded ({unit})", f"{stem}_cmd_{unit}", COMMAND, False),
+        (f"device ({unit})", f"{stem}_applied_{unit}", DEVICE, False),
+        (f"model ({unit})", f"{stem}_model_{unit}", MODEL, True),
+    ))  # fmt: skip
+
+
 def charts(arena: Arena) -> tuple[Chart, ...]:
     altitude = arena.release.altitude_m
     return (
@@ -150,21 +159,9 @@ def charts(arena: Arena) -> tuple[Chart, ...]:
             ("altitude (m)", "altitude_m", NORTH, False),
             ("target (m)", altitude, TARGET, True),
         )),
-        Chart("Thrust F", "F (gf)", (
-            ("commanded (gf)", "thrust_cmd_gf", COMMAND, False),
-            ("device (gf)", "thrust_applied_gf", DEVICE, False),
-            ("model (gf)", "thrust_model_gf", MODEL, True),
-        )),
-        Chart("Moving mass δx", "δx (mm)", (
-            ("commanded (mm)", "delta_x_cmd_mm", COMMAND, False),
-            ("device (mm)", "delta_x_applied_mm", DEVICE, False),
-            ("model (mm)", "delta_x_model_mm", MODEL, True),
-        )),
-        Chart("Moving mass δy", "δy (mm)", (
-            ("commanded (mm)", "delta_y_cmd_mm", COMMAND, False),
-            ("device (mm)", "delta_y_applied_mm", DEVICE, False),
-            ("model (mm)", "delta_y_model_mm", MODEL, True),
-        )),
+        _actuator("Thrust F", "F", "thrust", "gf"),
+        _actuator("Moving mass δx", "δx", "delta_x", "mm"),
+        _actuator("Moving mass δy", "δy", "delta_y", "mm"),
         Chart("Wind, NED (estimate solid, truth dashed)", "wind (m/s)", (
             ("north (m/s)", "wind_hat_n_mps", NORTH, False),
             ("east (m/s)", "wind_hat_e_mps", EAST, False),
