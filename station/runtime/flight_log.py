@@ -13,12 +13,15 @@ The real-time and the lockstep shell write the same records (`write_tick`, `moca
 reading half (`read_log`, TOPICS) sits in station/common/log_reader.py, below the replay mocap
 source that streams a log's /mocap records back (station/mocap/replay.py), and is re-exported here.
 
-Records go into zstd-compressed chunks, about fourfold smaller (docs/experiments.md, Flight log
-size), and a chunk is finished and written once its oldest record is FLUSH_S old (log
-time: checked at every write and at every control tick, `flush_if_due`), so an abort, a crash or a
-killed process loses at most the last FLUSH_S plus a tick: a log cut short still reads front to
-back (`read_log` here, or any streaming MCAP reader); the summary at the end, which indexed
-readers want, is written by `close`, which the runtime calls on every exit path.
+Numbers are written to SIGNIFICANT_DIGITS significant digits, times (keys ending `_s`) to the
+microsecond: every float32 the device or a mocap system sends reads back exactly, every float64
+to 5 parts in 10^9, and the log shrinks by about a quarter (docs/experiments.md, Flight log size).
+Records go into zstd-compressed chunks, about fourfold smaller, and a chunk is finished and written
+once its oldest record is FLUSH_S old (log time: checked at every write and at every control tick,
+`flush_if_due`), so an abort, a crash or a killed process loses at most the last FLUSH_S plus a
+tick: a log cut short still reads front to back (`read_log` here, or any streaming MCAP reader);
+the summary at the end, which indexed readers want, is written by `close`, which the runtime calls
+on every exit path.
 Log times are station wall-clock nanoseconds (time.time_ns) so a log lines up with other
 recordings of the same day; a lockstep flight passes its simulated clock instead.
 
@@ -39,6 +42,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -64,6 +68,13 @@ FLUSH_S = 0.5
 """A chunk is written once its oldest record is this old: a killed station loses at most this
 (plus a tick), well inside the second the station promises; 0.5 s chunks still compress almost
 as well as 1 s ones (docs/experiments.md, Flight log size)."""
+SIGNIFICANT_DIGITS = 9
+"""Enough for any float32 to read back exactly (telemetry, NatNet and the motioncapture library
+send float32), and for a float64 to 5 parts in 10^9 (1.5 m to 8 nm): far below any
+sensor's noise. The digits beyond, which zstd cannot shrink, were a quarter of the log."""
+TIME_DECIMALS = 6
+"""Times (keys ending `_s`, seconds since the log's start or a clock's epoch): to the microsecond,
+the resolution of the device's and the mocap's clocks."""
 CHUNK_BYTES = 4 * 1024 * 1024
 """Far above half a second of records: chunks are cut by time, not size."""
 
@@ -191,7 +202,7 @@ class FlightLog:
             self._flush_if_due(now_ns)
 
     def _add(self, topic: str, record: dict[str, Any], now_ns: int) -> None:
-        data = json.dumps(jsonable(record), separators=(",", ":")).encode()
+        data = json.dumps(rounded(jsonable(record)), separators=(",", ":")).encode()
         try:
             self._writer.add_message(
                 self._channels[topic],
@@ -222,6 +233,20 @@ class FlightLog:
         self._pending.clear()
         if self.failure is None:
             self.failure = _why(exc)
+
+
+def rounded(value: Any, key: str = "") -> Any:
+    """A JSON-ready `value` with its floats as the log writes them: keys ending `_s` to
+    TIME_DECIMALS decimals, every other float to SIGNIFICANT_DIGITS significant digits."""
+    if isinstance(value, float):
+        if key.endswith("_s"):
+            return round(value, TIME_DECIMALS)
+        return float(f"{value:.{SIGNIFICANT_DIGITS}g}") if math.isfinite(value) else value
+    if isinstance(value, dict):
+        return {k: rounded(v, k) for k, v in value.items()}
+    if isinstance(value, list):
+        return [rounded(v, key) for v in value]
+    return value
 
 
 def _why(exc: OSError) -> str:

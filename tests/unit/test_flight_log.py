@@ -131,3 +131,29 @@ def test_an_open_log_is_on_disk_up_to_half_a_second_behind_its_last_record(tmp_p
     assert len(on_disk) < 200, "the last chunk is still in memory: compressed as a whole"
     log.close()
     assert len(read_log(tmp_path / "open.mcap")["/events"]) == 200
+
+
+def test_numbers_are_logged_to_nine_digits_and_times_to_the_microsecond(tmp_path):
+    rng = np.random.default_rng(3)
+    float32s = rng.normal(size=200).astype(np.float32)
+    float64s = rng.normal(scale=3.0, size=200)
+    path = tmp_path / "f.mcap"
+    log = FlightLog(path)
+    log.write("/events", {"t_s": 23749.572457676, "text": "x"})
+    log.write(
+        "/truth",
+        {"t_s": 1 / 3, "received_t_s": 2 / 3, "wind_ned_mps": float64s.tolist(),
+         "output": [float(v) for v in float32s], "thrust_gf": float("nan")},
+    )  # fmt: skip
+    log.close()
+    records = read_log(path)
+    assert records["/events"][0]["t_s"] == 23749.572458
+    truth = records["/truth"][0]
+    assert truth["t_s"] == 0.333333 and truth["received_t_s"] == 0.666667
+    # Every float32 (what the device and a mocap system send) reads back exactly ...
+    np.testing.assert_array_equal(np.asarray(truth["output"], dtype=np.float32), float32s)
+    # ... and a float64 to 5 parts in 10^9 (half the ninth digit), not its last digits.
+    back = np.asarray(truth["wind_ned_mps"])
+    np.testing.assert_allclose(back, float64s, rtol=5e-9, atol=0)
+    assert np.any(back != float64s)
+    assert truth["thrust_gf"] is None, "NaN is written as null"
