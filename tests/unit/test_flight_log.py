@@ -157,3 +157,27 @@ def test_numbers_are_logged_to_nine_digits_and_times_to_the_microsecond(tmp_path
     np.testing.assert_allclose(back, float64s, rtol=5e-9, atol=0)
     assert np.any(back != float64s)
     assert truth["thrust_gf"] is None, "NaN is written as null"
+
+
+def test_log_size_prints_an_hours_bytes_as_read_and_as_written(tmp_path):
+    from station.experiments.log_size import chunk_bytes, log_size, main
+
+    rng = np.random.default_rng(1)
+    clock = iter(range(0, 10**10, 10**7))  # 10 ms apart: 3 s of log
+    path = tmp_path / "f.mcap"
+    log = FlightLog(path, clock_ns=lambda: next(clock))
+    for k in range(100):
+        log.write("/truth", {"t_s": k / 100, "wind_ned_mps": rng.normal(size=3).tolist()})
+        log.write("/events", {"t_s": k / 100, "text": "tick"})
+    log.close()
+    figures = log_size(str(path))
+    assert figures["messages"] >= 200 and figures["span_s"] == pytest.approx(1.99, abs=0.02)
+    every = figures["mb_per_hour"]
+    assert 0 < every["as_written"] == every["as_read"], "the log was written rounded"
+    assert figures["mb_per_hour_without_truth"]["as_read"] < every["as_read"] / 2
+    raw = [("/truth", 10**7 * k, {"wind_ned_mps": rng.normal(size=3).tolist()}) for k in range(99)]
+    assert 0 < chunk_bytes(raw, as_written=True) < 0.9 * chunk_bytes(raw, as_written=False)
+    assert set(figures["topics_mb_per_hour"]) >= {"/truth", "/events"}
+    not_a_log = tmp_path / "x.mcap"
+    not_a_log.write_text("hello")
+    assert main([str(not_a_log)]) == 2
