@@ -21,6 +21,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--transport", choices=("udp", "zenoh"), default="udp", help="device link (default udp)"
     )
     p.add_argument("--chromium", metavar="PATH", help="the Chromium to drive (default: on PATH)")
+    p.add_argument(
+        "--rt-priority", type=int, default=None, metavar="N",
+        help="run the station and the emulator under SCHED_FIFO at priority N (the browser"
+        " stays ordinary; needs root, CAP_SYS_NICE or `ulimit -r N`)",
+    )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.set_defaults(run=run)
 
@@ -36,7 +41,9 @@ def run(args: argparse.Namespace) -> int:
         board.start()
         return board
 
-    figures = abort_bench(dashboard, args.trials, args.transport, args.chromium)
+    figures = abort_bench(
+        dashboard, args.trials, args.transport, args.chromium, rt_priority=args.rt_priority
+    )
     if args.json:
         print(json.dumps(figures))
     else:

@@ -25,6 +25,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--browser-nice", type=int, default=0,
         help="run the browsers at this niceness, 0..19 (default 0: as an operator would)",
     )  # fmt: skip
+    p.add_argument(
+        "--rt-priority", type=int, default=None, metavar="N",
+        help="fly the station and the emulator under SCHED_FIFO at priority N, as"
+        " `rgblimp fly --rt-priority N` does (needs root, CAP_SYS_NICE or `ulimit -r N`)",
+    )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.set_defaults(run=run)
 
@@ -46,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
     figures = dashboard_bench(
         _dashboard, rounds=args.rounds, duration_s=args.duration, browsers=args.browsers,
         wind=args.wind, controller=args.controller, browser_nice=args.browser_nice,
+        rt_priority=args.rt_priority,
     )  # fmt: skip
     if args.json:
         print(json.dumps(figures))

@@ -48,6 +48,7 @@ from station.common.errors import UserError
 from station.common.settings import load_toml
 from station.params.arena import load_arena
 from station.params.vehicle import load_vehicle
+from station.runtime.priority import use_realtime_priority
 from station.simulation.winds import wind_field
 
 _LINK_FLAGS = {
@@ -129,6 +130,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             help=f"device link {name.replace('_', ' ')}, both directions",
         )
     p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=None,
+        metavar="N",
+        help="run the emulator under SCHED_FIFO at priority N, as the device runs on its own"
+        " processor (Linux; needs root, CAP_SYS_NICE or `ulimit -r N`)",
+    )
+    p.add_argument(
         "--mocap-dropout-percent", type=float, default=None, help="share of mocap frames lost"
     )
     p.add_argument(
@@ -191,6 +200,8 @@ def _key(args: argparse.Namespace) -> bytes:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.rt_priority is not None:
+        use_realtime_priority(args.rt_priority)  # before any thread starts: they inherit it
     key = _key(args)
     params = load_vehicle(args.vehicle)
     arena = load_arena(args.arena)

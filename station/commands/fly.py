@@ -156,6 +156,7 @@ def run(args: argparse.Namespace) -> int:
             ("--manual", args.manual),
             ("--transport", args.transport != "udp"),
             ("--faults", args.faults is not None),
+            ("--rt-priority", args.rt_priority is not None),
         ):
             if given:
                 raise UserError(f"{option} needs the real-time flight (without --lockstep)")
@@ -246,9 +247,12 @@ def _lockstep_summary(args: argparse.Namespace, result: FlightResult) -> dict:
 
 
 def _vehicle(args: argparse.Namespace, wind: str) -> EmulatedVehicle:
+    extra = ("--faults", args.faults) if args.faults else ()
+    if args.rt_priority is not None:  # the emulator stands in for the device's own processor
+        extra = (*extra, "--rt-priority", str(args.rt_priority))
     return EmulatedVehicle(
         wind=wind, seed=args.seed, vehicle=args.vehicle, transport=args.transport,
-        arena=args.arena, extra_args=("--faults", args.faults) if args.faults else (),
+        arena=args.arena, extra_args=extra,
     )  # fmt: skip
 
 
@@ -260,6 +264,7 @@ def _config(args: argparse.Namespace, vehicle: EmulatedVehicle) -> StationConfig
         max_flight_s=args.duration, auto_fly=not args.manual, limits=SafetyLimits.of(arena),
         takeoff_s=arena.release.takeoff_s, takeoff_thrust_gf=arena.release.takeoff_thrust_gf,
         readiness=ReadinessRules.of(arena, load_vehicle(args.vehicle).battery), arena=arena,
+        rt_priority=args.rt_priority,
     )  # fmt: skip
 
 

@@ -44,6 +44,7 @@ from station.params.vehicle import load_vehicle
 from station.runtime.estimate_only import EstimateOnlyConfig, EstimateOnlyRuntime
 from station.runtime.flight_log import FlightLogError
 from station.runtime.loop import StationConfig, StationRuntime
+from station.runtime.priority import current_policy, use_realtime_priority
 from station.runtime.readiness import ReadinessRules
 
 
@@ -68,6 +69,15 @@ def add_live_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--no-dashboard", action="store_true", help="run without the dashboard")
     p.add_argument("--stats", action="store_true", help="add control-loop timing and CPU figures")
+    p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=None,
+        metavar="N",
+        help="run the station's threads under SCHED_FIFO at priority N (Linux; needs root,"
+        " CAP_SYS_NICE or `ulimit -r N`), so a browser on the same machine cannot starve the"
+        " control loop (station/runtime/priority.py)",
+    )
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -232,7 +242,7 @@ def summary(runtime: StationRuntime, stats: bool) -> dict[str, Any]:
         "problem": None if runtime.session is None else runtime.session.silence(snap.t_s),
     }
     if stats:
-        out["loop"] = runtime.tick_stats()
+        out["loop"] = {**runtime.tick_stats(), "scheduling": current_policy()}
     return out
 
 
@@ -250,7 +260,7 @@ def run(args: argparse.Namespace) -> int:
         device_uri=args.device, mocap_uri=args.mocap, key=key, truth_uri=args.truth,
         controller=args.controller, log_path=args.log, limits=SafetyLimits.of(arena),
         takeoff_s=arena.release.takeoff_s, takeoff_thrust_gf=arena.release.takeoff_thrust_gf,
-        auto_fly=args.auto, arena=arena,
+        auto_fly=args.auto, arena=arena, rt_priority=args.rt_priority,
         readiness=ReadinessRules.of(arena, load_vehicle(args.vehicle).battery),
     )  # fmt: skip
     runtime, dashboard = start_live(config, args)
@@ -293,6 +303,8 @@ def run_estimate_only(args: argparse.Namespace) -> int:
     if not 0 <= args.dashboard_port <= 65535:
         raise UserError(f"--dashboard-port {args.dashboard_port}: expected 0..65535")
     params = load_vehicle(args.vehicle)
+    if args.rt_priority is not None:
+        use_realtime_priority(args.rt_priority)
     config = EstimateOnlyConfig(
         mocap_uri=args.mocap,
         controller=args.controller,

@@ -94,11 +94,13 @@ def _acked_after(before: str) -> Callable[[Any], bool]:
 
 
 @contextlib.contextmanager
-def _station(transport: str) -> Iterator[StationRuntime]:
-    with EmulatedVehicle(transport=transport) as vehicle:
+def _station(transport: str, rt_priority: int | None) -> Iterator[StationRuntime]:
+    extra = () if rt_priority is None else ("--rt-priority", str(rt_priority))
+    with EmulatedVehicle(transport=transport, extra_args=extra) as vehicle:
         runtime = StationRuntime(
             StationConfig(device_uri=vehicle.device_uri, mocap_uri=vehicle.mocap_uri,
-                          key=vehicle.key, truth_uri=vehicle.truth_uri, controller="pid"),
+                          key=vehicle.key, truth_uri=vehicle.truth_uri, controller="pid",
+                          rt_priority=rt_priority),
             load_vehicle("rgblimp-q"),
         )  # fmt: skip
         runtime.start()
@@ -108,11 +110,57 @@ def _station(transport: str) -> Iterator[StationRuntime]:
             runtime.stop()
 
 
+def _clicked(
+    runtime: StationRuntime, make_dashboard: Callable[[StationRuntime], Any], browser: Any,
+    trials: int, ack_ms: list[float], drawn_ms: list[float],
+) -> dict[str, float]:  # fmt: skip
+    """Abort clicked in the page `trials` times: click → Ack and → drawn appended; the station's
+    tick statistics meanwhile."""
+    dashboard = make_dashboard(runtime)
+    try:
+        _wait(runtime, lambda s: s.state == "READY", 30, "READY")
+        page = browser.new_page(viewport={"width": 800, "height": 600})
+        page.set_default_timeout(60_000)
+        page.goto(dashboard.url)
+        page.get_by_text("you hold control").wait_for()
+        page.evaluate(WATCH_JS)
+        for _ in range(trials):
+            _wait(runtime, lambda s: s.state == "READY", 30, "READY")
+            page.wait_for_function(READY_JS)  # the last trial's ABORTED is gone
+            before = _last_ack(runtime.snapshot())
+            clicked = page.evaluate(CLICK_JS, ABORT_BUTTON) / 1000
+            _wait(runtime, _acked_after(before), 5, "Abort Ack")
+            ack_ms.append((time.time() - clicked) * 1000)
+            page.wait_for_function("() => window.__abortedAt !== null")
+            drawn_ms.append(page.evaluate("() => window.__abortedAt") - clicked * 1000)
+            runtime.submit(Intent(IntentKind.RESET_ABORT))
+            _wait(runtime, lambda s: s.state != "ABORTED", 10, "reset")
+        ticks = runtime.tick_stats()
+        page.close()
+        return ticks
+    finally:
+        dashboard.stop()
+
+
+def _submitted(runtime: StationRuntime, trials: int, submit_ms: list[float]) -> None:
+    """The same path without the browser and viser (the station's part): submit → Ack."""
+    for _ in range(trials):
+        _wait(runtime, lambda s: s.state == "READY", 30, "READY")
+        before = _last_ack(runtime.snapshot())
+        submitted = time.time()
+        runtime.submit(Intent(IntentKind.ABORT))
+        _wait(runtime, _acked_after(before), 5, "Abort Ack")
+        submit_ms.append((time.time() - submitted) * 1000)
+        runtime.submit(Intent(IntentKind.RESET_ABORT))
+        _wait(runtime, lambda s: s.state != "ABORTED", 10, "reset")
+
+
 def abort_bench(
     make_dashboard: Callable[[StationRuntime], Any],
     trials: int = 50,
     transport: str = "udp",
     chromium: str | None = None,
+    rt_priority: int | None = None,
 ) -> dict[str, Any]:
     """Click → Ack and click → drawn percentiles (ms) over `trials` aborts; see the module
     docstring. `make_dashboard(runtime)` returns a started dashboard (with `.url`, `.stop()`)."""
@@ -127,44 +175,15 @@ def abort_bench(
     drawn_ms: list[float] = []
     submit_ms: list[float] = []
     load_before = os.getloadavg()
-    with _station(transport) as runtime:
-        dashboard = make_dashboard(runtime)
-        ticks: dict[str, float] = {}
+    # The browser starts first: an ordinary process even when the station goes real-time.
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
         try:
-            _wait(runtime, lambda s: s.state == "READY", 30, "READY")
-            with sync_playwright() as pw:
-                browser = pw.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
-                try:
-                    page = browser.new_page(viewport={"width": 800, "height": 600})
-                    page.set_default_timeout(60_000)
-                    page.goto(dashboard.url)
-                    page.get_by_text("you hold control").wait_for()
-                    page.evaluate(WATCH_JS)
-                    for _ in range(trials):
-                        _wait(runtime, lambda s: s.state == "READY", 30, "READY")
-                        page.wait_for_function(READY_JS)  # the last trial's ABORTED is gone
-                        before = _last_ack(runtime.snapshot())
-                        clicked = page.evaluate(CLICK_JS, ABORT_BUTTON) / 1000
-                        _wait(runtime, _acked_after(before), 5, "Abort Ack")
-                        ack_ms.append((time.time() - clicked) * 1000)
-                        page.wait_for_function("() => window.__abortedAt !== null")
-                        drawn_ms.append(page.evaluate("() => window.__abortedAt") - clicked * 1000)
-                        runtime.submit(Intent(IntentKind.RESET_ABORT))
-                        _wait(runtime, lambda s: s.state != "ABORTED", 10, "reset")
-                    ticks = runtime.tick_stats()
-                finally:
-                    browser.close()
+            with _station(transport, rt_priority) as runtime:
+                ticks = _clicked(runtime, make_dashboard, browser, trials, ack_ms, drawn_ms)
+                _submitted(runtime, trials, submit_ms)
         finally:
-            dashboard.stop()
-        for _ in range(trials):  # the same path without the browser and viser: the station's part
-            _wait(runtime, lambda s: s.state == "READY", 30, "READY")
-            before = _last_ack(runtime.snapshot())
-            submitted = time.time()
-            runtime.submit(Intent(IntentKind.ABORT))
-            _wait(runtime, _acked_after(before), 5, "Abort Ack")
-            submit_ms.append((time.time() - submitted) * 1000)
-            runtime.submit(Intent(IntentKind.RESET_ABORT))
-            _wait(runtime, lambda s: s.state != "ABORTED", 10, "reset")
+            browser.close()
     ack, drawn = summary(ack_ms, (0.5, 0.99)), summary(drawn_ms, (0.5, 0.99))
     return {
         "trials": trials,
@@ -180,6 +199,7 @@ def abort_bench(
         "station_tick_late_ms": {
             k: round(ticks.get(f"late_{k}_ms", math.nan), 1) for k in ("p50", "p99", "max")
         },  # fmt: skip
+        "rt_priority": rt_priority,
         "load_average_before": [round(v, 2) for v in load_before],
         "load_average_after": [round(v, 2) for v in os.getloadavg()],
     }

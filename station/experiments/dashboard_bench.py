@@ -24,6 +24,8 @@ Figures (`--json`: one object, the shape scripts rely on):
     browsers_cpu_percent     the Chromium processes' CPU over the flight, % of one core
     browser_nice             the niceness the browsers ran at (`--browser-nice`: an operator's
                              browser on the station's own machine yielding to it)
+    rt_priority              the SCHED_FIFO priority the station and the emulator ran at
+                             (`--rt-priority`, station/runtime/priority.py), else null
     load_average             the machine's at the end (a shared machine's other load)
     browsers, rounds, duration_s, controller, wind
 """
@@ -50,6 +52,7 @@ from station.flight.safety import SafetyLimits
 from station.params.arena import load_arena
 from station.params.vehicle import load_vehicle
 from station.runtime.loop import StationConfig, StationRuntime
+from station.runtime.priority import ordinary_priority
 from station.simulation.emulated_vehicle import EmulatedVehicle
 
 CHROMIUM_ARGS = [
@@ -105,7 +108,7 @@ def _viser_threads() -> list[int]:
 
 def _flight(
     seed: int, wind: str, controller: str, duration_s: float, browsers: int, nice: int,
-    make_dashboard: Callable[[StationRuntime], Any] | None,
+    make_dashboard: Callable[[StationRuntime], Any] | None, rt_priority: int | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     arena = load_arena("paper")
     limits = SafetyLimits(
@@ -113,12 +116,13 @@ def _flight(
         altitude_min_m=arena.limits.below_floor_m, altitude_max_m=arena.limits.ceiling_m,
         floor_m=arena.limits.landed_m,
     )  # fmt: skip
-    with EmulatedVehicle(wind=wind, seed=seed) as vehicle:
+    extra = () if rt_priority is None else ("--rt-priority", str(rt_priority))
+    with EmulatedVehicle(wind=wind, seed=seed, extra_args=extra) as vehicle:
         runtime = StationRuntime(
             StationConfig(
                 device_uri=vehicle.device_uri, mocap_uri=vehicle.mocap_uri, key=vehicle.key,
                 truth_uri=vehicle.truth_uri, controller=controller, max_flight_s=duration_s,
-                limits=limits,
+                limits=limits, rt_priority=rt_priority,
             ),
             load_vehicle("rgblimp-q"),
         )  # fmt: skip
@@ -189,7 +193,9 @@ def _open_pages(url: str, browsers: int) -> subprocess.Popen | None:
 
 
 def _pages_main(url: str, browsers: int) -> None:
-    """The child's part: open the pages, say "ready", keep them open until stdin ends."""
+    """The child's part: open the pages, say "ready", keep them open until stdin ends. The
+    browsers are ordinary programs even when the station that started this is real-time."""
+    ordinary_priority()
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:
@@ -249,15 +255,17 @@ def dashboard_bench(
     controller: str = "mhe-mpc",
     seed: int = 0,
     browser_nice: int = 0,
+    rt_priority: int | None = None,
 ) -> dict[str, Any]:
-    """The figures of the module docstring."""
+    """The figures of the module docstring. `rt_priority`: this process (the station and the
+    dashboard run in it) goes real-time at the first flight's start, for good."""
     plain: list[dict[str, Any]] = []
     shown: list[dict[str, Any]] = []
     for r in range(rounds):
         order = (False, True) if r % 2 == 0 else (True, False)
         for with_dashboard in order:
             f = _flight(seed, wind, controller, duration_s, browsers, browser_nice,
-                        make_dashboard if with_dashboard else None)  # fmt: skip
+                        make_dashboard if with_dashboard else None, rt_priority)  # fmt: skip
             (shown if with_dashboard else plain).append(f)
     a, b = _pooled(plain), _pooled(shown)
 
@@ -276,6 +284,7 @@ def dashboard_bench(
         "load_average": [round(v, 2) for v in os.getloadavg()],
         "browsers": browsers,
         "browser_nice": browser_nice,
+        "rt_priority": rt_priority,
         "rounds": rounds,
         "duration_s": duration_s,
         "controller": controller,

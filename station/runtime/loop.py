@@ -68,6 +68,7 @@ from station.runtime.flight_state import (
     RateWindow,
 )
 from station.runtime.pose_sources import PoseSources, with_mocap_band
+from station.runtime.priority import use_realtime_priority
 from station.runtime.readiness import ReadinessRules, VehicleCheck
 from station.runtime.snapshot import RECENT_TICKS, SnapshotBox, StationSnapshot, tick_row
 
@@ -104,6 +105,9 @@ class StationConfig:
     readiness: ReadinessRules | None = None
     """The vehicle's readiness (station/runtime/readiness.py): release pose and tolerances,
     battery threshold; None: the paper arena's and this vehicle file's."""
+    rt_priority: int | None = None
+    """SCHED_FIFO priority for the station's threads (station/runtime/priority.py), taken by
+    `start` for the calling thread and every thread started after it; None: as the OS gives."""
 
 
 @dataclass(frozen=True)
@@ -180,6 +184,8 @@ class StationRuntime:
         for part in self.pair:
             part.setup()
         c = self.config
+        if c.rt_priority is not None:  # after the solvers' compilers ran; before any thread
+            use_realtime_priority(c.rt_priority)
         try:
             self.session = DeviceSession(c.device_uri, c.key)
             self.sources = PoseSources(c.mocap_uri, c.truth_uri, self._write)

@@ -68,6 +68,19 @@ def test_fly_in_real_time_with_mhe_mpc_and_the_dashboard(tmp_path):
     assert verdict["metrics"]["final_x_m"] == pytest.approx(track[-1]["x_m"], abs=0.1)
 
 
+def test_fly_with_an_rt_priority_flies_its_loop_under_sched_fifo():
+    result = _rgblimp("fly", "--controller", "pid", "--duration", "2", "--linger", "0",
+                      "--no-dashboard", "--rt-priority", "10", "--json", "--stats")  # fmt: skip
+    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
+    if subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode != 0:
+        assert result.returncode == 2 and "refused real-time scheduling" in result.stderr
+        return
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["exit_reason"] == "time-limit", report["station"]
+    assert report["station"]["loop"]["scheduling"] == "SCHED_FIFO 10"
+
+
 def test_fly_over_zenoh_flies_the_same_flight_through_a_zenoh_session():
     result = _rgblimp(
         "fly", "--transport", "zenoh", "--controller", "pid", "--duration", "3", "--linger", "0",
