@@ -13,6 +13,11 @@ in control at a time, are ui/controls.py's. The "dashboard-update" thread reads
 (ui/instruments.py), the time plots (ui/plots.py, redrawn at `plot_hz`) and the GUI texts; it
 sends a text only when it changed, so an idle dashboard costs little. Its CPU time is counted
 (`cpu_percent`) for `rgblimp bench-dashboard` (docs/experiments.md, Dashboard cost).
+
+Given a `replay` (`rgblimp replay`: station/runtime/replay.py's LogReplay, which is then also
+the `station`), the same views show a flight log: ui/replay.py's play, pause, time slider and
+speed take the operator's controls' place, which are not built (nothing is commanded), and the
+status says that readiness is not in the log.
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ from station.runtime.snapshot import StationSnapshot
 from ui.controls import Controls, Simulation
 from ui.instruments import Instruments
 from ui.plots import TimePlots
+from ui.replay import Replay, ReplayPanel
 from ui.scene import LEGEND, ArenaScene
 
 FAST_PERIOD_S = 0.005
@@ -52,8 +58,8 @@ class Station(Protocol):
     def snapshot(self) -> StationSnapshot: ...
 
 
-def status_markdown(s: StationSnapshot) -> str:
-    lines = [f"## State: {s.state}"]
+def status_markdown(s: StationSnapshot, replay: bool = False) -> str:
+    lines = [f"## State: {s.state}" + (" (replay)" if replay else "")]
     if s.abort_reason:
         lines.append(f"**Abort latched:** {s.abort_reason}")
     if s.end_reason:
@@ -61,7 +67,7 @@ def status_markdown(s: StationSnapshot) -> str:
     if s.readiness_reasons:
         lines.append("**Not ready:**")
         lines += [f"- {r}" for r in s.readiness_reasons]
-    else:
+    elif not replay:
         lines.append("Readiness: every check passes (rates, pose on the releaser, battery)")
     if s.notice:
         lines.append(f"**Last notice:** {s.notice}")
@@ -110,6 +116,7 @@ class Dashboard:
         update_hz: float = 15.0,
         simulation: Simulation | None = None,
         plot_hz: float = 15.0,
+        replay: Replay | None = None,
     ) -> None:
         self.station = station
         self.arena = arena or paper_arena()
@@ -124,6 +131,9 @@ class Dashboard:
         self.updates = 0
         """Full updates made (the texts, instruments, plots and scene)."""
         self.simulation = simulation
+        self.replay = replay
+        self.controls: Controls | None = None
+        self.replay_panel: ReplayPanel | None = None
         self.server: viser.ViserServer | None = None
         self._stop = threading.Event()
         self._wake = threading.Event()
@@ -156,10 +166,13 @@ class Dashboard:
     def _build_gui(self, server: viser.ViserServer) -> None:
         gui = server.gui
         self.status = gui.add_markdown("## State: –", order=0)
-        self.controls = Controls(
-            server, self.station, controllers=self.controllers, simulation=self.simulation,
-            on_intent=self._wake.set,
-        )  # fmt: skip
+        if self.replay is not None:
+            self.replay_panel = ReplayPanel(server, self.replay, on_change=self._wake.set)
+        else:
+            self.controls = Controls(
+                server, self.station, controllers=self.controllers,
+                simulation=self.simulation, on_intent=self._wake.set,
+            )  # fmt: skip
         self.details = gui.add_markdown("", order=100)
 
     def _build_views(self, server: viser.ViserServer) -> None:
@@ -199,7 +212,7 @@ class Dashboard:
             try:
                 if full:  # the fast redraws are the controls' only (their own cache)
                     next_full = time.monotonic() + period
-                    texts = [(self.status, status_markdown(snap))]
+                    texts = [(self.status, status_markdown(snap, self.replay is not None))]
                     if self.updates % DETAILS_EVERY == 0:
                         texts.append((self.details, telemetry_markdown(snap)))
                     self.updates += 1
@@ -210,7 +223,10 @@ class Dashboard:
                     self.instruments.update(snap)
                     self.plots.update(snap, time.monotonic())
                     self.scene.update(snap)
-                self.controls.update(snap)
+                    if self.replay_panel is not None:
+                        self.replay_panel.update(snap)
+                if self.controls is not None:
+                    self.controls.update(snap)
             except Exception as exc:  # a display problem must not end the updates; count it
                 self.update_errors += 1
                 self.last_update_error = repr(exc)

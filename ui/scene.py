@@ -233,6 +233,8 @@ class ArenaScene:
             self.blimp.position = tuple(zup_from_ned(p[P_NED]))
             self.blimp.wxyz = tuple(wxyz_from_euler_ned(*p[EULER]))
             self.blimp.visible = True
+        elif snap.trail_count == 0:  # before the first pose (a replay seeking back there)
+            self.blimp.visible = self.truth.visible = False
         if snap.applied is not None:
             self._place_mass(snap.applied[1], snap.applied[2])
         if snap.truth_p_ned_m is not None and snap.pose_ned is not None:

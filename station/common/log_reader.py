@@ -8,8 +8,11 @@ station.runtime.flight_log re-exports both names.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
+
+from station.common.errors import UserError
 
 TOPICS = ("/mocap", "/estimate", "/command", "/telemetry", "/truth", "/events")
 
@@ -20,11 +23,46 @@ def read_log(path: str | Path) -> dict[str, list[dict[str, Any]]]:
     Reads the file front to back, so a log cut short by a crash (no summary, maybe a partial
     last record) gives every complete record before the cut.
     """
+    records: dict[str, list[dict[str, Any]]] = {topic: [] for topic in TOPICS}
+    for topic, _log_time_ns, record in messages(path):
+        records.setdefault(topic, []).append(record)
+    return records
+
+
+def read_log_timed(path: str | Path) -> dict[str, list[tuple[int, dict[str, Any]]]]:
+    """As `read_log`, each record with its MCAP log time (ns): the Foxglove channels' records
+    carry no station time `t_s` (the dashboard's replay places them by it)."""
+    records: dict[str, list[tuple[int, dict[str, Any]]]] = {topic: [] for topic in TOPICS}
+    for topic, log_time_ns, record in messages(path):
+        records.setdefault(topic, []).append((log_time_ns, record))
+    return records
+
+
+def read_flight_log(path: str | Path) -> dict[str, list[tuple[int, dict[str, Any]]]]:
+    """`read_log_timed` of a file a command was given: UserError, worded, when it is missing,
+    unreadable or not an MCAP log at all (no record could be read)."""
+    p = Path(path)
+    if not p.is_file():
+        raise UserError(f"{p}: no such flight log" if not p.exists() else f"{p}: not a file")
+    try:
+        records = read_log_timed(p)
+    except OSError as exc:
+        raise UserError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    if not any(records.values()):
+        raise UserError(
+            f"{p}: not an MCAP flight log (no records could be read; `rgblimp fly --log FILE`"
+            " and `rgblimp station --log FILE` write one)"
+        )
+    return records
+
+
+def messages(path: str | Path) -> Iterator[tuple[str, int, dict[str, Any]]]:
+    """(topic, log time ns, record) of every message, in file order, up to a cut (see
+    `read_log`); OSError if the file cannot be opened."""
     from mcap.exceptions import McapError
     from mcap.records import Channel, Message
     from mcap.stream_reader import StreamReader
 
-    records: dict[str, list[dict[str, Any]]] = {topic: [] for topic in TOPICS}
     topics: dict[int, str] = {}
     with open(path, "rb") as handle:
         try:
@@ -33,7 +71,6 @@ def read_log(path: str | Path) -> dict[str, list[dict[str, Any]]]:
                     topics[record.id] = record.topic
                 elif isinstance(record, Message):
                     topic = topics[record.channel_id]
-                    records.setdefault(topic, []).append(json.loads(record.data))
+                    yield topic, record.log_time, json.loads(record.data)
         except (McapError, EOFError, ValueError):
-            pass  # the cut: keep what came before it
-    return records
+            return  # the cut: keep what came before it

@@ -169,18 +169,10 @@ def series_of_log(records: dict[str, list[dict[str, Any]]], source_name: str) ->
 
 
 def series_of_log_file(path: str | Path) -> FlightSeries:
-    from station.runtime.flight_log import read_log
+    from station.common.log_reader import read_flight_log
 
-    p = Path(path)
-    if not p.is_file():
-        raise UserError(f"{p}: no such flight log")
-    try:
-        records = read_log(p)
-    except OSError as exc:
-        raise UserError(f"{p}: cannot read: {exc}") from None
-    if not any(records.values()):
-        raise UserError(f"{p}: not an MCAP flight log (no records could be read)")
-    return series_of_log(records, str(p))
+    records = {topic: [r for _, r in rows] for topic, rows in read_flight_log(path).items()}
+    return series_of_log(records, str(path))
 
 
 def _end_of(text: str) -> str | None:
