@@ -142,6 +142,8 @@ class Recording:
     lateral_limit_m: float | None
     ticks: tuple[TickRow, ...]
     """One row every TICK_S from start_s to end_s (`tick_rows`)."""
+    tick_t_s: np.ndarray
+    """The rows' times."""
 
 
 def load_recording(path: str | Path) -> Recording:
@@ -203,8 +205,11 @@ def _recording(path: str, timed: dict[str, list[tuple[int, dict[str, Any]]]]) ->
         device=device, identity=identity, truth=truth, events=events, transitions=transitions,
         flights=flights, plan_t_s=plan_t, plans=plans,
         lateral_limit_m=_lateral_limit(rec.get("/foxglove/arena", [])), ticks=(),
+        tick_t_s=np.zeros(0),
     )  # fmt: skip
-    return Recording(**{**recording.__dict__, "ticks": tick_rows(recording)})
+    ticks = tick_rows(recording)
+    times = np.array([row.t_s for row in ticks])
+    return Recording(**{**recording.__dict__, "ticks": ticks, "tick_t_s": times})
 
 
 def _transitions(events: Sequence[tuple[float, str]]) -> tuple[Transition, ...]:
@@ -303,7 +308,7 @@ def _column(series: Series, cols: slice | int, grid: np.ndarray, stale_s: float)
 
 def tick_rows(rec: Recording) -> tuple[TickRow, ...]:
     """The plots' rows over the whole log, one every TICK_S (the module docstring)."""
-    grid = np.arange(rec.start_s, rec.end_s + TICK_S / 2, TICK_S)
+    grid = rec.start_s + TICK_S * np.arange(int((rec.end_s - rec.start_s) / TICK_S + 1e-6) + 1)
     n = len(grid)
     pose = _column(rec.mocap, slice(0, 6), grid, POSE_STALE_S)
     flying = np.zeros(n, dtype=bool)
@@ -464,7 +469,7 @@ class LogReplay:
         i_id = rec.identity.index(t)
         flying = state in ("ARMED", "FLYING")
         in_force = cmd is not None and flying and t - rec.command.t_s[i_cmd] < SENT_NOW_S
-        ticks = _window(rec.ticks, rec.start_s, t)
+        ticks = _window(rec.ticks, rec.tick_t_s, t)
         events = [f"{te:7.2f} s  {text}" for te, text in rec.events if te <= t]
         solver: dict[str, Any] = {}
         if est is not None:
@@ -516,10 +521,10 @@ class LogReplay:
         return rec.plans[i]
 
 
-def _window(ticks: Sequence[TickRow], start_s: float, t: float) -> tuple[TickRow, ...]:
-    """The rows of the REFILL_S up to t (rows are every TICK_S from start_s)."""
-    last = min(len(ticks), int(math.floor((t - start_s) / TICK_S + 1e-9)) + 1)
-    first = max(0, last - int(round(REFILL_S / TICK_S)))
+def _window(ticks: Sequence[TickRow], times: np.ndarray, t: float) -> tuple[TickRow, ...]:
+    """The rows of the REFILL_S up to t: none after it."""
+    last = int(np.searchsorted(times, t, side="right"))
+    first = int(np.searchsorted(times, t - REFILL_S, side="right"))
     return tuple(ticks[first:last])
 
 
