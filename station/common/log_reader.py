@@ -8,6 +8,7 @@ station.runtime.flight_log re-exports both names.
 from __future__ import annotations
 
 import json
+import struct
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -72,5 +73,5 @@ def messages(path: str | Path) -> Iterator[tuple[str, int, dict[str, Any]]]:
                 elif isinstance(record, Message):
                     topic = topics[record.channel_id]
                     yield topic, record.log_time, json.loads(record.data)
-        except (McapError, EOFError, ValueError):
-            return  # the cut: keep what came before it
+        except (McapError, EOFError, ValueError, struct.error):
+            return  # the cut (or a file too short for a header): keep what came before it

@@ -188,7 +188,7 @@ def test_files_that_are_no_flight_log_are_refused_in_words(tmp_path):
     with pytest.raises(UserError, match="no such flight log"):
         load_recording(tmp_path / "missing.mcap")
     text = tmp_path / "notes.mcap"
-    text.write_text("not a log\n")
+    text.write_text("hi\n")  # shorter than an MCAP header
     with pytest.raises(UserError, match="not an MCAP flight log"):
         load_recording(text)
     clock = _Clock()
