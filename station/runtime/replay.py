@@ -208,8 +208,8 @@ def _recording(path: str, timed: dict[str, list[tuple[int, dict[str, Any]]]]) ->
         tick_t_s=np.zeros(0),
     )  # fmt: skip
     ticks = tick_rows(recording)
-    times = np.array([row.t_s for row in ticks])
-    return Recording(**{**recording.__dict__, "ticks": ticks, "tick_t_s": times})
+    tick_t = np.array([row.t_s for row in ticks])
+    return Recording(**{**recording.__dict__, "ticks": ticks, "tick_t_s": tick_t})
 
 
 def _transitions(events: Sequence[tuple[float, str]]) -> tuple[Transition, ...]:
