@@ -36,7 +36,7 @@ import viser.transforms as tf
 from firmware_protocol.state import EULER, P_NED
 from station.params.arena import Arena, Fan
 from station.params.vehicle import VehicleParams
-from station.runtime.snapshot import StationSnapshot
+from station.runtime.snapshot import StationSnapshot, WindSample
 
 _C = np.diag([1.0, -1.0, -1.0])
 WIND_SPACING_M = 0.3
@@ -136,6 +136,8 @@ class ArenaScene:
         self._wind_hat: list[np.ndarray] = []
         self._wind_true: list[np.ndarray | None] = []
         self._flight_t = math.inf
+        self._track: tuple[int, WindSample | None] = (0, None)
+        """The replay's wind track taken so far: its length and its first sample."""
         self.wind_samples = 0
 
     # -- static parts ----------------------------------------------------------------------------
@@ -270,26 +272,60 @@ class ArenaScene:
 
     def _update_wind_map(self, snap: StationSnapshot) -> None:
         """A sample every WIND_SPACING_M flown while FLYING; a new flight starts a new map."""
+        if snap.wind_track is not None:
+            self._wind_from_track(snap.wind_track)
+            return
         flight_t = snap.flight_t_s
         if flight_t is not None and flight_t < self._flight_t - 1e-6 and self._wind_at:
-            self._wind_at, self._wind_hat, self._wind_true = [], [], []
-            self.wind_hat.visible = self.wind_true.visible = False
+            self._clear_wind_map()
         self._flight_t = math.inf if flight_t is None else flight_t
         wind = snap.wind_hat_ned_mps
         if snap.state != "FLYING" or snap.pose_ned is None or wind is None:
             return
         if not all(math.isfinite(v) for v in wind):
             return
-        here = zup_from_ned(snap.pose_ned[P_NED])
+        if self._add_wind(snap.pose_ned[P_NED], wind, snap.wind_true_ned_mps):
+            self._draw_wind_map()
+
+    def _wind_from_track(self, track: tuple[WindSample, ...]) -> None:
+        """The map of a track given whole (a replay): the samples new since the last update
+        (playing on), or all of them again when it is another track or a shorter one (a seek
+        back, another flight), through the same spacing as the live map."""
+        taken, first = self._track
+        if len(track) < taken or (track and taken and track[0] != first):
+            taken = 0
+        if taken == 0 and self._wind_at:
+            self._clear_wind_map()
+        added = False
+        for sample in track[taken:]:
+            wind = sample.wind_hat_ned_mps
+            if all(math.isfinite(v) for v in (*wind, *sample.p_ned_m)):
+                added = self._add_wind(sample.p_ned_m, wind, sample.wind_true_ned_mps) or added
+        self._track = (len(track), track[0] if track else None)
+        if added:
+            self._draw_wind_map()
+
+    def _clear_wind_map(self) -> None:
+        self._wind_at, self._wind_hat, self._wind_true = [], [], []
+        self.wind_hat.visible = self.wind_true.visible = False
+
+    def _add_wind(
+        self, p_ned: tuple[float, ...], wind: tuple[float, float, float],
+        truth: tuple[float, float, float] | None,
+    ) -> bool:  # fmt: skip
+        """Take a sample WIND_SPACING_M from the last one; whether it was taken."""
+        here = zup_from_ned(p_ned)
         if self._wind_at and np.linalg.norm(here - self._wind_at[-1]) < WIND_SPACING_M:
-            return
-        truth = snap.wind_true_ned_mps
+            return False
         self._wind_at.append(here)
         self._wind_hat.append(_horizontal(wind))
         self._wind_true.append(None if truth is None else _horizontal(truth))
         del self._wind_at[:-WIND_SAMPLES], self._wind_hat[:-WIND_SAMPLES]
         del self._wind_true[:-WIND_SAMPLES]
         self.wind_samples += 1
+        return True
+
+    def _draw_wind_map(self) -> None:
         at = np.array(self._wind_at)
         self.wind_hat.points = _arrows(at, np.array(self._wind_hat))
         self.wind_hat.visible = True

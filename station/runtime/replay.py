@@ -41,7 +41,7 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -51,7 +51,7 @@ from firmware_protocol.messages import DeviceState, WatchdogState
 from station.common.errors import UserError
 from station.common.log_reader import read_flight_log
 from station.runtime.flight_state import Intent
-from station.runtime.snapshot import StationSnapshot, TickRow
+from station.runtime.snapshot import StationSnapshot, TickRow, WindSample
 
 TICK_S = 0.025
 """The rows' spacing: the station's control period."""
@@ -109,6 +109,10 @@ class Transition:
 class Flight:
     release_t_s: float
     end_t_s: float
+    wind_track: tuple[WindSample, ...] = ()
+    """Each estimate of the flight where the vehicle was (the last pose at its time)."""
+    wind_t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """The estimates' times."""
 
 
 @dataclass(frozen=True)
@@ -196,7 +200,8 @@ def _recording(path: str, timed: dict[str, list[tuple[int, dict[str, Any]]]]) ->
     times += [s.t_s[i] for s in (estimate, command) if len(s.t_s) for i in (0, -1)]
     start, end = float(min(times)), float(max(times))
     transitions = _transitions(events)
-    flights = _flights(command, events, transitions)
+    flights = tuple(_with_wind(f, estimate, mocap, truth)
+                    for f in _flights(command, events, transitions))  # fmt: skip
     plan_t, plans = _plans(timed)
     recording = Recording(
         path=path, start_s=start, end_s=end, mocap=mocap, estimate=estimate,
@@ -255,6 +260,32 @@ def _flights(
         leaving = [tr.t_s for tr in transitions if tr.before == "FLYING" and tr.t_s >= release]
         flights.append(Flight(release, min(leaving) if leaving else last))
     return tuple(flights)
+
+
+def _with_wind(flight: Flight, estimate: Series, mocap: Series, truth: Series) -> Flight:
+    """The flight with its wind track: each estimate in it, at the pose the station had then,
+    with the true wind it had then (if any)."""
+    t = estimate.t_s
+    inside = np.flatnonzero((t >= flight.release_t_s) & (t <= flight.end_t_s))
+    if not len(inside):
+        return flight
+    at, posed = _at(mocap, t[inside], POSE_STALE_S)
+    where, known = _at(truth, t[inside], POSE_STALE_S)
+    track = []
+    for k, i in enumerate(inside):
+        if not posed[k]:
+            continue
+        true = _three(truth.values[where[k], :3]) if known[k] and len(truth.t_s) else None
+        track.append(
+            (
+                float(t[i]),
+                WindSample(
+                    _three(mocap.values[at[k], :3]), _three(estimate.values[i, 12:15]), true
+                ),
+            )
+        )
+    return replace(flight, wind_track=tuple(s for _, s in track),
+                   wind_t_s=np.array([ts for ts, _ in track]))  # fmt: skip
 
 
 def _plans(
@@ -511,6 +542,7 @@ class LogReplay:
             mocap_age_s=_age(rec.mocap, t),
             truth_age_s=_age(rec.truth, t),
             lateral_limit_m=rec.lateral_limit_m,
+            wind_track=() if flight is None else _until(flight, t),
         )
 
     def _plan_at(self, t: float) -> tuple[tuple[float, float, float], ...]:
@@ -519,6 +551,10 @@ class LogReplay:
         if i < 0 or t - rec.plan_t_s[i] >= PLAN_STALE_S:
             return ()
         return rec.plans[i]
+
+
+def _until(flight: Flight, t: float) -> tuple[WindSample, ...]:
+    return flight.wind_track[: int(np.searchsorted(flight.wind_t_s, t, side="right"))]
 
 
 def _window(ticks: Sequence[TickRow], times: np.ndarray, t: float) -> tuple[TickRow, ...]:

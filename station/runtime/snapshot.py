@@ -21,6 +21,14 @@ RECENT_TICKS = 40
 snapshot at 10-15 Hz (or pausing for a slow frame) misses none of them."""
 
 
+class WindSample(NamedTuple):
+    """The wind where the vehicle was, for the scene's map of the wind met (NED)."""
+
+    p_ned_m: tuple[float, float, float]
+    wind_hat_ned_mps: tuple[float, float, float]
+    wind_true_ned_mps: tuple[float, float, float] | None
+
+
 class TickRow(NamedTuple):
     """One control tick's figures for the dashboard's time plots; NaN where there is none (no
     pose yet, no telemetry, no command sent this tick, no ground truth)."""
@@ -138,6 +146,10 @@ class StationSnapshot:
     """Since the newest ground-truth record (None: none, e.g. a real vehicle)."""
     lateral_limit_m: float | None = None
     """The |y| at which the safety supervisor aborts."""
+    wind_track: tuple[WindSample, ...] | None = None
+    """Every estimate of the flight at `flight_t_s` so far, where the vehicle was, oldest first,
+    when the source has them all at once (a replay: after a seek the scene's wind map is
+    rebuilt from them); None: the scene samples the snapshots it sees (the live station)."""
 
 
 class SnapshotBox:

@@ -117,10 +117,12 @@ def test_the_slider_seeks_the_pose_plots_and_scene_of_a_real_log(flight_log):
                     page.wait_for_timeout(800)  # a few dashboard updates after the seek
                     _shot(page, f"replay-{name}")
                     snap = replay.snapshot()
-                    seen[name] = (t, expected, snap, tuple(dashboard.scene.blimp.position),
+                    scene = dashboard.scene
+                    seen[name] = (t, expected, snap, tuple(scene.blimp.position),
                                   dashboard.plots.history.last_t_s,
                                   dashboard.plots.history.columns()[:, 0].min(),
-                                  page.locator("body").inner_text())  # fmt: skip
+                                  page.locator("body").inner_text(),
+                                  np.array(scene.wind_hat.points)[:, 0])  # fmt: skip
             finally:
                 browser.close()
     finally:
@@ -134,7 +136,8 @@ def test_the_slider_seeks_the_pose_plots_and_scene_of_a_real_log(flight_log):
     assert still == paused_at, "Pause did not stop the replay"
     (t_late, *_), (t_early, *_) = seen["late"], seen["early"]
     assert t_late > t_early + 1.0
-    for t, expected, snap, node, last_row, first_row, text in seen.values():
+    first_estimate = next(r for r in records["/estimate"] if r["t_s"] >= 0.0)
+    for t, expected, snap, node, last_row, first_row, text, arrows in seen.values():
         assert snap.t_s == pytest.approx(t)
         assert snap.pose_ned == pytest.approx(expected, abs=1e-9)
         x, y, down = expected[:3]
@@ -142,6 +145,11 @@ def test_the_slider_seeks_the_pose_plots_and_scene_of_a_real_log(flight_log):
         assert np.allclose(node, zup_from_ned(expected), atol=1e-6), "the 3D vehicle is elsewhere"
         assert t - 0.03 < last_row <= t + 1e-9, "the plots do not end at the slider's time"
         assert first_row == pytest.approx(replay.recording.start_s, abs=0.03)
+        # The wind map: from the release (no gap after a seek forward) to the pose (nothing
+        # beyond it after a seek back), an arrow every 0.3 m flown.
+        assert np.allclose(arrows[0], zup_from_ned(first_estimate["p_ned_m"]), atol=0.05)
+        assert arrows[:, 0].max() <= x + 1e-6 and arrows[:, 0].max() > x - 0.35
+        assert len(arrows) >= int(x / 0.35)
     # The early seek came after the late one: the plots started afresh, no row after it.
     assert seen["early"][4] < t_late
 
