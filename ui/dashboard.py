@@ -41,7 +41,7 @@ from ui.controls import Controls, Simulation
 from ui.instruments import Instruments
 from ui.plots import TimePlots
 from ui.replay import Replay, ReplayPanel
-from ui.scene import LEGEND, ArenaScene
+from ui.scene import LEGEND, ArenaScene, fans_markdown
 
 FAST_PERIOD_S = 0.005
 FAST_FOR_S = 0.3
@@ -189,6 +189,7 @@ class Dashboard:
         self.plots = TimePlots(server, self.arena, plot_hz=self.plot_hz, order=200)
         server.gui.add_markdown(LEGEND, order=300)
         self.scene = ArenaScene(server, self.wind, self.arena, params)
+        self.fans_text = server.gui.add_markdown(fans_markdown(self.scene.fans), order=301)
 
     def cpu_percent(self) -> float:
         """The update thread's CPU time in % of one core since it started."""
@@ -223,6 +224,9 @@ class Dashboard:
                     self.instruments.update(snap)
                     self.plots.update(snap, time.monotonic())
                     self.scene.update(snap)
+                    fans = fans_markdown(self.scene.fans)
+                    if shown.get(id(self.fans_text)) != fans:
+                        self.fans_text.content = shown[id(self.fans_text)] = fans
                     if self.replay_panel is not None:
                         self.replay_panel.update(snap)
                 if self.controls is not None:

@@ -7,8 +7,11 @@ people look at the room; the station's NED values are converted here, for displa
 What is drawn:
 - the floor, the |y| = lateral limit walls (translucent red: the abort rule), the arena's end,
   the y = 0 reference line at the release altitude (the target);
-- the fan of a headwind-* or crosswind-* run where the arena file puts it, with its jet region
-  (the plane jet's half-width: outlet half-width + spread × distance, station's wind model);
+- the fans of the wind flown, with their jet regions (the plane jet's half-width: outlet
+  half-width + spread × distance, the emulator's wind model): the snapshot's `fans` where the
+  station knows them (simulation: the emulated vehicle's wind, a wind file's fans included;
+  redrawn when they change, as after "Fly again" in another wind), else the fan the dashboard's
+  `wind` names (a headwind-* or crosswind-* run, where the arena file puts it);
 - the vehicle once the first pose has come (nothing before, not even the ground truth's
   marker, an orange dot where the simulation has the vehicle): the envelope, the arm's base and
   backbone, the moving mass where the device's reported δx, δy put it (the controller model's
@@ -34,9 +37,9 @@ import viser
 import viser.transforms as tf
 
 from firmware_protocol.state import EULER, P_NED
-from station.params.arena import Arena, Fan
+from station.params.arena import Arena
 from station.params.vehicle import VehicleParams
-from station.runtime.snapshot import StationSnapshot, WindSample
+from station.runtime.snapshot import DrawnFan, StationSnapshot, WindSample
 
 _C = np.diag([1.0, -1.0, -1.0])
 WIND_SPACING_M = 0.3
@@ -105,10 +108,11 @@ class ArenaScene:
         )  # fmt: skip
         self._add_limits(scene, length, half_width, arena.limits.ceiling_m)
         self._add_reference(scene, length, arena.release.altitude_m)
-        fans = {"headwind": arena.fans.headwind, "crosswind": arena.fans.crosswind}
-        kind = (wind or "").split("-", 1)[0]
-        if kind in fans:
-            self._add_fan(scene, fans[kind], wind or kind, length, half_width)
+        self._scene = scene
+        self._fan_nodes: list = []
+        self.fans: tuple[DrawnFan, ...] = ()
+        """The fans drawn."""
+        self._draw_fans(named_fans(wind, arena))
         self._add_vehicle(scene)
         self.truth = scene.add_icosphere("/truth", radius=0.04, color=TRUTH, visible=False)
         self.trail = scene.add_line_segments(
@@ -166,25 +170,37 @@ class ArenaScene:
         scene.add_line_segments("/arena/reference_floor", floor, colors=(90, 90, 90),
                                 thickness=0.01)  # fmt: skip
 
-    @staticmethod
-    def _add_fan(
-        scene: viser.SceneApi, fan: Fan, label: str, length: float, half_width: float
-    ) -> None:
+    def _draw_fans(self, fans: tuple[DrawnFan, ...]) -> None:
+        """Each fan and the outline of its jet region, in place of those drawn before."""
+        for node in self._fan_nodes:
+            node.remove()
+        self._fan_nodes = []
+        self.fans = fans
+        limits = self.arena.limits
+        for i, fan in enumerate(fans):
+            self._add_fan(f"/arena/fan{i}", fan, limits.length_m, limits.lateral_limit_m)
+
+    def _add_fan(self, name: str, fan: DrawnFan, length: float, half_width: float) -> None:
         """The fan and the outline of its jet region: the plane jet's half-width widening
-        downstream (the emulator's model: 0.15 m at the outlet, +0.11 m per m), its 1 m slot
-        height, up to the arena's far side."""
+        downstream (the emulator's model: `outlet_half_width_m` at the outlet, `spread_rate`
+        m per m), its slot height, up to the arena's far side."""
+        scene = self._scene
         p = zup_from_ned(fan.position_ned_m)
-        d = zup_from_ned((*fan.direction, 0.0))
+        d = zup_from_ned((*fan.direction_ned, 0.0))
         d /= np.linalg.norm(d) or 1.0
-        scene.add_box("/arena/fan", color=(90, 90, 200), dimensions=(0.25, 0.25, 1.0),
-                      position=tuple(p))  # fmt: skip
-        scene.add_label("/arena/fan/label", f"fan ({label})", position=(0.0, 0.0, 0.6))
+        height = fan.slot_height_m
+        self._fan_nodes.append(scene.add_box(
+            name, color=(90, 90, 200), dimensions=(0.25, 0.25, height), position=tuple(p),
+        ))  # fmt: skip
+        # The label is the box's child: removed with it.
+        scene.add_label(f"{name}/label", f"fan ({fan.label})", position=(0.0, 0.0, 0.6 * height))
         reach = length if abs(d[0]) > 0.5 else 2 * half_width
         side = np.array([-d[1], d[0], 0.0])
-        up = np.array([0.0, 0.0, 0.5])
+        up = np.array([0.0, 0.0, height / 2])
         ribs = np.arange(0.0, reach + 1e-9, 0.5)
+        w0, spread = fan.outlet_half_width_m, fan.spread_rate
         corners = [  # (n, 4, 3): each rib's four corners
-            [p + d * a + sign * side * (0.15 + 0.11 * a) + vert * up
+            [p + d * a + sign * side * (w0 + spread * a) + vert * up
              for sign, vert in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
             for a in ribs
         ]  # fmt: skip
@@ -193,8 +209,11 @@ class ArenaScene:
         edges += [np.stack([c[i, k], c[i + 1, k]]) for i in range(len(ribs) - 1) for k in range(4)]
         # Outlines, not translucent boxes: a translucent box hides the lines inside it (the trail
         # and the plan fly through the jet) where the browser draws it first.
-        scene.add_line_segments("/arena/jet", np.array(edges), colors=(120, 150, 230),
-                                thickness=0.008)  # fmt: skip
+        self._fan_nodes.append(
+            scene.add_line_segments(
+                f"{name}_jet", np.array(edges), colors=(120, 150, 230), thickness=0.008
+            )  # fmt: skip
+        )
 
     def _add_vehicle(self, scene: viser.SceneApi) -> None:
         """Hidden until the first pose. Body FLU under /blimp (display frame)."""
@@ -230,6 +249,8 @@ class ArenaScene:
 
     # -- each update -----------------------------------------------------------------------------
     def update(self, snap: StationSnapshot) -> None:
+        if snap.fans is not None and snap.fans != self.fans:
+            self._draw_fans(snap.fans)
         if snap.pose_ned is not None:
             p = snap.pose_ned
             self.blimp.position = tuple(zup_from_ned(p[P_NED]))
@@ -335,6 +356,26 @@ class ArenaScene:
             side = at[known] + np.array([0.0, 0.0, -0.05])
             self.wind_true.points = _arrows(side, np.array([self._wind_true[i] for i in known]))
             self.wind_true.visible = True
+
+
+def fans_markdown(fans: tuple[DrawnFan, ...]) -> str:
+    """The fans drawn, in words (under the scene's legend)."""
+    if not fans:
+        return "**Fans:** none in this wind"
+    where = [f"{f.label} at x {f.position_ned_m[0]:.1f} m, y {f.position_ned_m[1]:+.1f} m"
+             for f in fans]  # fmt: skip
+    return "**Fans:** " + "; ".join(where)
+
+
+def named_fans(wind: str | None, arena: Arena) -> tuple[DrawnFan, ...]:
+    """The fan a headwind-* or crosswind-* scenario blows from, where the arena puts it (the
+    scene's fans until a snapshot names them)."""
+    sites = {"headwind": arena.fans.headwind, "crosswind": arena.fans.crosswind}
+    kind = (wind or "").split("-", 1)[0]
+    if kind not in sites:
+        return ()
+    fan = sites[kind]
+    return (DrawnFan(fan.position_ned_m, fan.direction, wind or kind),)
 
 
 def _horizontal(wind_ned: tuple[float, float, float]) -> np.ndarray:

@@ -46,7 +46,7 @@ from station.commands.station import (
     summary,
     wait_live,
 )
-from station.commands.winds import FILE_HELP, check_wind
+from station.commands.winds import FILE_HELP, check_wind, drawn_fans
 from station.commands.winds import HELP as WIND_HELP
 from station.common.errors import UserError
 from station.common.settings import SettingsError, load_toml
@@ -264,7 +264,7 @@ def _config(args: argparse.Namespace, vehicle: EmulatedVehicle) -> StationConfig
         max_flight_s=args.duration, auto_fly=not args.manual, limits=SafetyLimits.of(arena),
         takeoff_s=arena.release.takeoff_s, takeoff_thrust_gf=arena.release.takeoff_thrust_gf,
         readiness=ReadinessRules.of(arena, load_vehicle(args.vehicle).battery), arena=arena,
-        rt_priority=args.rt_priority,
+        rt_priority=args.rt_priority, fans=drawn_fans(vehicle.wind, arena),
     )  # fmt: skip
 
 

@@ -11,9 +11,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from sim_device.wind import SCENARIOS, WindScenarioError
+from sim_device.wind import SCENARIOS, FanJet, WindField, WindScenarioError, WindSum
 from station.common.errors import UserError
-from station.simulation.winds import is_wind_file, wind_field
+from station.params.arena import Arena
+from station.runtime.snapshot import DrawnFan
+from station.simulation.winds import is_wind_file, scenario_label, wind_field
 
 HELP = "wind scenario: " + ", ".join(SCENARIOS) + ", or a wind file F.toml"
 FILE_HELP = "a wind file (TOML: uniform winds, fans, gusts; station/simulation/winds.py)"
@@ -33,6 +35,31 @@ def check_wind(option: str, name: str) -> str:
     except WindScenarioError as exc:
         raise UserError(f"{option}: {exc}") from None
     return name
+
+
+def drawn_fans(wind: str, arena: Arena) -> tuple[DrawnFan, ...]:
+    """The fans of a checked wind (a scenario or a wind file) in `arena`, as the dashboard
+    draws them: the wind field's own jets, so a file's fans are where they blow."""
+    jets = _jets(wind_field(wind, arena=arena))
+    label = scenario_label(wind)
+    return tuple(
+        DrawnFan(
+            (float(jet.position_ned_m[0]), float(jet.position_ned_m[1]),
+             float(jet.position_ned_m[2])),
+            (float(jet.direction_ned[0]), float(jet.direction_ned[1])),
+            label if len(jets) == 1 else f"{label} #{i + 1}",
+            jet.outlet_half_width_m, jet.spread_rate, jet.slot_height_m,
+        )
+        for i, jet in enumerate(jets)
+    )  # fmt: skip
+
+
+def _jets(field: WindField) -> list[FanJet]:
+    if isinstance(field, FanJet):
+        return [field]
+    if isinstance(field, WindSum):
+        return [jet for part in field.parts for jet in _jets(part)]
+    return []
 
 
 def selected_winds(winds_text: str, wind_files: list[str]) -> list[str]:

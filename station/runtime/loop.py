@@ -70,7 +70,13 @@ from station.runtime.flight_state import (
 from station.runtime.pose_sources import PoseSources, with_mocap_band
 from station.runtime.priority import use_realtime_priority
 from station.runtime.readiness import ReadinessRules, VehicleCheck
-from station.runtime.snapshot import RECENT_TICKS, SnapshotBox, StationSnapshot, tick_row
+from station.runtime.snapshot import (
+    RECENT_TICKS,
+    DrawnFan,
+    SnapshotBox,
+    StationSnapshot,
+    tick_row,
+)
 
 RECENT_EVENTS = 50
 """Events kept for the dashboard's event list (state changes, refusals, Nacks, vetoes)."""
@@ -102,6 +108,9 @@ class StationConfig:
     limits: SafetyLimits = field(default_factory=SafetyLimits)
     arena: Arena = field(default_factory=paper_arena)
     """What the flight log draws for Foxglove (the limits above are the ones flown)."""
+    fans: tuple[DrawnFan, ...] | None = None
+    """The fans of the wind flown, for the dashboard (the simulation knows them: the snapshot's
+    `fans`); None: not known (a real vehicle)."""
     readiness: ReadinessRules | None = None
     """The vehicle's readiness (station/runtime/readiness.py): release pose and tolerances,
     battery threshold; None: the paper arena's and this vehicle file's."""
@@ -739,6 +748,7 @@ class StationRuntime:
                 mocap_age_s=_finite(self._input.age_s(now)),
                 truth_age_s=_age(t, sources.truth_t_s),
                 lateral_limit_m=self.config.limits.lateral_limit_m,
+                fans=self.config.fans,
             )
         )
 

@@ -21,6 +21,19 @@ RECENT_TICKS = 40
 snapshot at 10-15 Hz (or pausing for a slow frame) misses none of them."""
 
 
+@dataclass(frozen=True)
+class DrawnFan:
+    """A fan of the wind being flown, as the dashboard's scene draws it (NED, m): where it
+    stands, where it blows, and its plane jet's widening (sim_device/wind.py's FanJet)."""
+
+    position_ned_m: tuple[float, float, float]
+    direction_ned: tuple[float, float]
+    label: str
+    outlet_half_width_m: float = 0.15
+    spread_rate: float = 0.11
+    slot_height_m: float = 1.0
+
+
 class WindSample(NamedTuple):
     """The wind where the vehicle was, for the scene's map of the wind met (NED)."""
 
@@ -146,6 +159,10 @@ class StationSnapshot:
     """Since the newest ground-truth record (None: none, e.g. a real vehicle)."""
     lateral_limit_m: float | None = None
     """The |y| at which the safety supervisor aborts."""
+    fans: tuple[DrawnFan, ...] | None = None
+    """The fans of the wind the vehicle flies (simulation: the emulator's wind; () none, e.g.
+    calm); None where the station does not know its wind (a real vehicle): the dashboard then
+    draws the fan its `wind` names, if any."""
     wind_track: tuple[WindSample, ...] | None = None
     """Every estimate of the flight at `flight_t_s` so far, where the vehicle was, oldest first,
     when the source has them all at once (a replay: after a seek the scene's wind map is

@@ -55,6 +55,8 @@ class EmulatedVehicle:
         if transport not in ("udp", "zenoh"):
             raise ValueError(f"transport {transport!r}; expected udp or zenoh")
         self.transport = transport
+        self.wind = wind
+        """The wind the emulator flies (a scenario name or a wind file's path)."""
         self.key = generate_key()
         self.mocap_port = free_udp_port()
         self.truth_port = free_udp_port()

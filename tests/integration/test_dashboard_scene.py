@@ -9,6 +9,7 @@ from collections import deque
 from dataclasses import replace
 
 import numpy as np
+import pytest
 import viser
 
 from station.flight.safety import SafetyLimits
@@ -103,3 +104,26 @@ def test_the_snapshot_in_flight_and_after_an_abort():
     assert all(math.isnan(r.thrust_cmd_gf) for r in later.recent_ticks)
     assert any("FLYING -> ABORTED" in e for e in later.events)
     assert later.trail_count > TRAIL_POINTS or later.trail_count == len(later.trail_ned_m)
+
+
+def test_the_fans_follow_the_snapshot_a_wind_files_and_another_flights():
+    from station.runtime.snapshot import DrawnFan
+    from ui.scene import zup_from_ned
+
+    moved = DrawnFan((2.0, -2.0, -1.2), (0.0, 1.0), "two-fans #1", spread_rate=0.2)
+    head = DrawnFan((6.0, 0.0, -1.5), (-1.0, 0.0), "two-fans #2")
+    with _scene("crosswind-1.0") as scene:
+        (named,) = scene.fans  # the dashboard's wind until a snapshot says otherwise
+        assert named.position_ned_m == paper_arena().fans.crosswind.position_ned_m
+        scene.update(StationSnapshot())  # fans None: a station that does not know its wind
+        assert scene.fans == (named,)
+        scene.update(StationSnapshot(fans=(moved, head)))  # a wind file's two fans
+        assert scene.fans == (moved, head) and len(scene._fan_nodes) == 4
+        boxes = [n for n in scene._fan_nodes if n.name.endswith(("fan0", "fan1"))]
+        assert np.allclose(boxes[0].position, zup_from_ned(moved.position_ned_m))
+        assert np.allclose(boxes[1].position, zup_from_ned(head.position_ned_m))
+        jet = np.array(next(n for n in scene._fan_nodes if n.name.endswith("fan0_jet")).points)
+        widest = np.abs(jet[:, :, 1] - 2.0).max()  # the jet blows along +y from y = -2
+        assert widest == pytest.approx(4.0)
+        scene.update(StationSnapshot(fans=()))  # fly again, calm
+        assert scene.fans == () and scene._fan_nodes == []

@@ -75,12 +75,14 @@ def test_fly_again_in_another_wind_without_restarting_and_each_flight_reported()
                 page.goto(url)
                 page.get_by_text("you hold control").wait_for()
                 _fly_once(page)
+                fans_before = page.locator("p").filter(has_text="Fans:").first.inner_text()
                 again = page.get_by_role("button", name="Fly again", exact=True)
                 expect(again).to_be_enabled()
                 page.get_by_label("Wind (next flight)").click()
                 page.get_by_role("option", name="crosswind-0.5", exact=True).click()
                 again.click()
                 _fly_once(page)
+                fans_after = page.locator("p").filter(has_text="Fans:").first.inner_text()
             finally:
                 browser.close()
         proc.send_signal(signal.SIGTERM)
@@ -100,3 +102,6 @@ def test_fly_again_in_another_wind_without_restarting_and_each_flight_reported()
     assert report["track"] == flights[-1]["track"] and report["wind"] == "crosswind-0.5"
     assert report["manual_end"] == "stopped by SIGTERM"
     assert "fly again: the emulated vehicle restarted in wind crosswind-0.5" in err
+    # The scene draws the new wind's fan (it kept the first wind's before).
+    assert fans_before == "Fans: none in this wind", fans_before
+    assert fans_after == "Fans: crosswind-0.5 at x 3.0 m, y -2.0 m", fans_after

@@ -89,3 +89,24 @@ def test_check_wind_names_a_missing_file_and_makes_a_found_one_absolute(tmp_path
     monkeypatch.chdir(tmp_path)
     assert check_wind("--wind", "here.toml") == str(tmp_path / "here.toml")
     assert check_wind("--wind", "calm") == "calm"
+
+
+def test_the_dashboard_draws_a_wind_files_fans_where_they_blow(tmp_path):
+    from station.commands.winds import drawn_fans
+    from station.params.arena import paper_arena
+
+    arena = paper_arena()
+    path = check_wind("--wind", _write(tmp_path, (
+        'name = "two-fans"\n[[fan]]\nspeed_mps = 1.0\nposition_ned_m = [2.0, -2.0, -1.2]\n'
+        'direction_ned = [0.0, 1.0]\nspread_rate = 0.2\n[[fan]]\nspeed_mps = 0.5\n'
+        'site = "headwind"\n[[uniform]]\nvelocity_ned_mps = [0.1, 0.0, 0.0]\n'
+    )))  # fmt: skip
+    moved, head = drawn_fans(path, arena)
+    assert moved.position_ned_m == (2.0, -2.0, -1.2) and moved.direction_ned == (0.0, 1.0)
+    assert moved.spread_rate == 0.2 and moved.label == "two-fans #1"
+    assert head.position_ned_m == arena.fans.headwind.position_ned_m
+    assert head.direction_ned == arena.fans.headwind.direction and head.spread_rate == 0.11
+    (cross,) = drawn_fans("crosswind-0.5", arena)
+    assert cross.position_ned_m == arena.fans.crosswind.position_ned_m
+    assert cross.label == "crosswind-0.5"
+    assert drawn_fans("calm", arena) == () == drawn_fans("uniform:0.2,0,0", arena)
