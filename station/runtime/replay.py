@@ -51,7 +51,7 @@ from firmware_protocol.messages import DeviceState, WatchdogState
 from station.common.errors import UserError
 from station.common.log_reader import read_flight_log
 from station.runtime.flight_state import Intent
-from station.runtime.snapshot import StationSnapshot, TickRow, WindSample
+from station.runtime.snapshot import DrawnFan, StationSnapshot, TickRow, WindSample
 
 TICK_S = 0.025
 """The rows' spacing: the station's control period."""
@@ -437,9 +437,11 @@ class LogReplay:
 
     def __init__(
         self, recording: Recording, *, speed: float = 1.0, params: Any = None,
-        clock: Callable[[], float] = time.monotonic,
+        clock: Callable[[], float] = time.monotonic, fans: tuple[DrawnFan, ...] | None = None,
     ) -> None:  # fmt: skip
         self.recording = recording
+        self.fans = fans
+        """The fans of the wind flown, when told (a log does not record its wind)."""
         self.params = params
         """The vehicle drawn (its arm places the moving mass), like a runtime's."""
         self.clock = ReplayClock(recording.start_s, recording.end_s, speed=speed, clock=clock)
@@ -543,6 +545,7 @@ class LogReplay:
             truth_age_s=_age(rec.truth, t),
             lateral_limit_m=rec.lateral_limit_m,
             wind_track=() if flight is None else _until(flight, t),
+            fans=self.fans,
         )
 
     def _plan_at(self, t: float) -> tuple[tuple[float, float, float], ...]:

@@ -163,10 +163,13 @@ def test_the_command_serves_until_ctrl_c_and_refuses_what_is_no_flight_log(fligh
     assert junk.returncode == 2 and "not an MCAP flight log" in junk.stderr
     speed = _rgblimp("replay", str(flight_log), "--speed", "0", timeout=60)
     assert speed.returncode == 2 and "--speed" in speed.stderr
-    for result in (missing, junk, speed):
+    wind = _rgblimp("replay", str(flight_log), "--wind", "hurricane", timeout=60)
+    assert wind.returncode == 2 and "--wind" in wind.stderr and "hurricane" in wind.stderr
+    for result in (missing, junk, speed, wind):
         assert "Traceback" not in result.stderr
     child = subprocess.Popen(
-        [sys.executable, "-m", "station.cli", "replay", str(flight_log), "--dashboard-port", "0"],
+        [sys.executable, "-m", "station.cli", "replay", str(flight_log), "--dashboard-port", "0",
+         "--wind", "crosswind-1.0"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:

@@ -202,3 +202,13 @@ def test_files_that_are_no_flight_log_are_refused_in_words(tmp_path):
     cut.write_bytes(cut.read_bytes()[:200])  # the header and no chunk
     with pytest.raises(UserError):
         load_recording(cut)
+
+
+def test_the_fans_of_the_wind_named_are_in_every_snapshot(station_log):
+    from station.runtime.snapshot import DrawnFan
+
+    replay, _ = station_log
+    assert replay.snapshot_at(2.0).fans is None  # the log does not say its wind
+    fan = DrawnFan((3.0, -2.0, -1.5), (0.0, 1.0), "crosswind-1.0")
+    told = LogReplay(replay.recording, fans=(fan,))
+    assert told.snapshot_at(0.0).fans == told.snapshot_at(END_S).fans == (fan,)
