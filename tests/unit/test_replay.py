@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from station.common.errors import UserError
-from station.runtime.flight_log import FlightLog
+from station.runtime.flight_log import FlightLog, read_log
 from station.runtime.flight_state import Intent, IntentKind
 from station.runtime.replay import REFILL_S, LogReplay, ReplayClock, load_recording
 from ui.plots import PlotHistory
@@ -81,28 +81,31 @@ def _write_log(path, *, transitions: bool = True) -> list[float]:
 @pytest.fixture(scope="module")
 def station_log(tmp_path_factory):
     path = tmp_path_factory.mktemp("replay") / "flight.mcap"
-    times = _write_log(path)
-    return LogReplay(load_recording(path)), np.array(times)
+    _write_log(path)
+    # The times and poses as logged (the log rounds them: microseconds, nine digits).
+    logged = read_log(path)["/mocap"]
+    return LogReplay(load_recording(path)), np.array([r["t_s"] for r in logged]), logged
 
 
 def test_a_seek_shows_the_last_pose_recorded_at_or_before_that_time(station_log):
-    replay, times = station_log
+    replay, times, logged = station_log
     rng = np.random.default_rng(1)
     for t in [*rng.uniform(FIRST_POSE_S, END_S, 40), times[10], times[-1]]:
         replay.seek(t)
         snap = replay.snapshot()
-        recorded = times[times <= t + 1e-12][-1]
+        recorded = logged[int(np.flatnonzero(times <= t)[-1])]["pose_ned"]
         assert snap.t_s == pytest.approx(t)
-        assert snap.pose_ned == pytest.approx(_pose(recorded), abs=1e-12), t
-        assert snap.trail_ned_m[-1] == pytest.approx(_pose(recorded)[:3])
-        assert snap.trail_count == int(np.sum(times <= t + 1e-12))
+        assert snap.pose_ned == tuple(recorded), t
+        assert snap.pose_ned == pytest.approx(_pose(t), abs=1.1 / MOCAP_HZ)  # within a frame of t
+        assert snap.trail_ned_m[-1] == tuple(recorded[:3])
+        assert snap.trail_count == int(np.sum(times <= t))
     replay.seek(0.1)
     before = replay.snapshot()
     assert before.pose_ned is None and before.trail_count == 0 and before.trail_ned_m == ()
 
 
 def test_the_state_flight_timer_and_command_follow_the_log(station_log):
-    replay, _ = station_log
+    replay, *_ = station_log
     at = {t: replay.snapshot_at(t) for t in (0.3, 0.9, 2.5, END_S)}
     assert [at[t].state for t in at] == ["CONNECTED", "ARMED", "FLYING", "ENDED"]
     assert at[0.3].flight_t_s is None and at[0.9].command is None
@@ -116,14 +119,14 @@ def test_the_state_flight_timer_and_command_follow_the_log(station_log):
 
 
 def test_the_plot_rows_fill_the_window_before_the_time_and_a_seek_back_refills_them(station_log):
-    replay, times = station_log
+    replay, times, logged = station_log
     rows = replay.snapshot_at(3.0).recent_ticks
     assert rows[-1].t_s <= 3.0 and rows[-1].t_s > 3.0 - 0.03
     assert rows[0].t_s == pytest.approx(replay.recording.start_s)  # the whole log: < REFILL_S
     for row in rows[::7]:
-        recorded = times[times <= row.t_s + 1e-12]
+        recorded = np.flatnonzero(times <= row.t_s)
         if len(recorded):
-            assert row.y_m == pytest.approx(_pose(recorded[-1])[1])
+            assert row.y_m == logged[int(recorded[-1])]["pose_ned"][1]
     history = PlotHistory()
     history.add(replay.snapshot_at(3.5).recent_ticks)
     history.add(replay.snapshot_at(1.2).recent_ticks)  # a seek back
@@ -169,7 +172,7 @@ def test_pause_stops_the_clock_and_the_speed_scales_it():
 
 
 def test_a_replay_commands_nothing(station_log):
-    replay, _ = station_log
+    replay, *_ = station_log
     before = replay.snapshot_at(2.0)
     replay.submit(Intent(IntentKind.ABORT))
     assert replay.refused["abort"] == 1
@@ -207,7 +210,7 @@ def test_files_that_are_no_flight_log_are_refused_in_words(tmp_path):
 def test_the_fans_of_the_wind_named_are_in_every_snapshot(station_log):
     from station.runtime.snapshot import DrawnFan
 
-    replay, _ = station_log
+    replay, *_ = station_log
     assert replay.snapshot_at(2.0).fans is None  # the log does not say its wind
     fan = DrawnFan((3.0, -2.0, -1.5), (0.0, 1.0), "crosswind-1.0")
     told = LogReplay(replay.recording, fans=(fan,))
