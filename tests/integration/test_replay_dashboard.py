@@ -57,16 +57,17 @@ def _shot(page, name: str) -> None:
 
 
 def _seek(page, panel, fraction: float) -> float:
-    """Click the slider's track at `fraction` of its length; the time the server took."""
-    seeks = panel.seeks
+    """Click the slider's track at `fraction` of its length; the time the server took (the
+    page may also send the old value on the click: wait for the new one)."""
+    seeks, before = panel.seeks, float(panel.slider.value)
     box = page.locator(".mantine-Slider-root").first.bounding_box()
     page.mouse.click(box["x"] + fraction * box["width"], box["y"] + box["height"] / 2)
-    page.wait_for_function("() => true")  # a round trip
     for _ in range(100):
-        if panel.seeks > seeks:
+        if panel.seeks > seeks and abs(float(panel.slider.value) - before) > 0.05:
             break
         page.wait_for_timeout(100)
     assert panel.seeks > seeks, "the slider's move never reached the server"
+    page.wait_for_timeout(300)  # any later message of the same click
     return float(panel.slider.value)
 
 
