@@ -197,7 +197,7 @@ def test_bad_campaign_input_is_refused_before_any_flight(args, words):
     assert words in result.stderr and "Traceback" not in result.stderr
 
 
-def test_report_judges_a_lockstep_log_exactly_as_the_campaign_judges_the_flight(tmp_path):
+def test_report_judges_a_lockstep_log_as_the_campaign_judges_the_flight(tmp_path):
     log = tmp_path / "flight.mcap"
     fly = _rgblimp("fly", "--lockstep", "--wind", "crosswind-1.0", "--log", str(log), "--json")
     assert fly.returncode == 0, fly.stderr
@@ -205,9 +205,10 @@ def test_report_judges_a_lockstep_log_exactly_as_the_campaign_judges_the_flight(
     report = _json("report", str(log), "--wind", "crosswind-1.0", "--figures", str(tmp_path / "f"))
     m = report["metrics"]
     assert report["source"] == "truth" and report["exit_reason"] == flown["exit_reason"]
-    assert m["final_y_m"] == pytest.approx(flown["metrics"]["final_y_m"], abs=1e-12)
-    assert m["rmse_y_m"] == pytest.approx(flown["metrics"]["rmse_y_m"], abs=1e-12)
-    assert m["crmse_y_m"] == pytest.approx(flown["metrics"]["crmse_y_m"], abs=1e-9)
+    # The same judge on the same samples, to the nine digits the log keeps (flight_log.py).
+    assert m["final_y_m"] == pytest.approx(flown["metrics"]["final_y_m"], rel=1e-8, abs=1e-12)
+    assert m["rmse_y_m"] == pytest.approx(flown["metrics"]["rmse_y_m"], rel=1e-8, abs=1e-12)
+    assert m["crmse_y_m"] == pytest.approx(flown["metrics"]["crmse_y_m"], rel=1e-8, abs=1e-9)
     assert m["wind_est_err_mps"] is not None and m["wind_probe_x_m"] == 3.0
     assert len(report["figures"]) == 3 and all(
         Path(p).stat().st_size > 0 for p in report["figures"]
