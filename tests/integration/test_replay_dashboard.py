@@ -21,11 +21,10 @@ import numpy as np
 import pytest
 
 from station.runtime.flight_log import read_log
+from tests.integration.test_dashboard_browser import ARGS, CHROMIUM, TIMEOUT_MS
 
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
-        "--disable-background-networking", "--disable-component-update"]  # fmt: skip
-TIMEOUT_MS = 60_000
+# Software-rendered Chromium or real-time fault checks: one such file at a time (tests/conftest.py).
+pytestmark = pytest.mark.xdist_group("one-at-a-time")
 
 
 def _rgblimp(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
