@@ -157,6 +157,7 @@ def run(args: argparse.Namespace) -> int:
             ("--transport", args.transport != "udp"),
             ("--faults", args.faults is not None),
             ("--rt-priority", args.rt_priority is not None),
+            ("--foxglove-port", args.foxglove_port is not None),
         ):
             if given:
                 raise UserError(f"{option} needs the real-time flight (without --lockstep)")
@@ -264,7 +265,8 @@ def _config(args: argparse.Namespace, vehicle: EmulatedVehicle) -> StationConfig
         max_flight_s=args.duration, auto_fly=not args.manual, limits=SafetyLimits.of(arena),
         takeoff_s=arena.release.takeoff_s, takeoff_thrust_gf=arena.release.takeoff_thrust_gf,
         readiness=ReadinessRules.of(arena, load_vehicle(args.vehicle).battery), arena=arena,
-        rt_priority=args.rt_priority, fans=drawn_fans(vehicle.wind, arena),
+        rt_priority=args.rt_priority, foxglove_port=args.foxglove_port,
+        foxglove_host=args.dashboard_host, fans=drawn_fans(vehicle.wind, arena),
     )  # fmt: skip
 
 

@@ -70,6 +70,14 @@ def add_live_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-dashboard", action="store_true", help="run without the dashboard")
     p.add_argument("--stats", action="store_true", help="add control-loop timing and CPU figures")
     p.add_argument(
+        "--foxglove-port",
+        type=int,
+        default=None,
+        metavar="N",
+        help="also serve the live flight to Foxglove's WebSocket connection on this port (on"
+        " --dashboard-host; 0 = any; the flight log's channels, live; pip install '.[foxglove]')",
+    )
+    p.add_argument(
         "--rt-priority",
         type=int,
         default=None,
@@ -160,6 +168,9 @@ def start_runtime(config: StationConfig, args: argparse.Namespace) -> StationRun
     except OSError as exc:
         runtime.stop()
         raise UserError(f"--log {config.log_path}: {exc}") from None
+    if runtime.live is not None:  # on stderr: stdout may be one JSON document
+        print(f"foxglove: {runtime.live.url} (Foxglove: Open connection, Foxglove WebSocket)",
+              file=sys.stderr, flush=True)  # fmt: skip
     return runtime
 
 
@@ -261,6 +272,7 @@ def run(args: argparse.Namespace) -> int:
         controller=args.controller, log_path=args.log, limits=SafetyLimits.of(arena),
         takeoff_s=arena.release.takeoff_s, takeoff_thrust_gf=arena.release.takeoff_thrust_gf,
         auto_fly=args.auto, arena=arena, rt_priority=args.rt_priority,
+        foxglove_port=args.foxglove_port, foxglove_host=args.dashboard_host,
         readiness=ReadinessRules.of(arena, load_vehicle(args.vehicle).battery),
     )  # fmt: skip
     runtime, dashboard = start_live(config, args)
@@ -300,6 +312,11 @@ def run_estimate_only(args: argparse.Namespace) -> int:
         )
     if args.auto:
         raise UserError("--auto: nothing is flown estimate-only (no --device); drop --auto")
+    if args.foxglove_port is not None:
+        raise UserError(
+            "--foxglove-port: estimate-only serves no Foxglove connection; give --log FILE and"
+            " open the log in Foxglove"
+        )
     if not 0 <= args.dashboard_port <= 65535:
         raise UserError(f"--dashboard-port {args.dashboard_port}: expected 0..65535")
     params = load_vehicle(args.vehicle)

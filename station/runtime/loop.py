@@ -28,6 +28,7 @@ Abort sent, latched by the state machine).
 from __future__ import annotations
 
 import math
+import os
 import queue
 import re
 import threading
@@ -59,7 +60,7 @@ from station.flight.safety import SafetyLimits
 from station.params.arena import Arena, paper_arena
 from station.params.vehicle import VehicleParams, arm_command_si, arm_command_wire
 from station.runtime.device_session import CommandOutcome, DeviceSession
-from station.runtime.flight_log import FlightLog
+from station.runtime.flight_log import FlightLog, channel_schemas
 from station.runtime.flight_state import (
     FlightState,
     FlightStateMachine,
@@ -67,6 +68,7 @@ from station.runtime.flight_state import (
     IntentKind,
     RateWindow,
 )
+from station.runtime.foxglove_live import FoxgloveLive
 from station.runtime.pose_sources import PoseSources, with_mocap_band
 from station.runtime.priority import use_realtime_priority
 from station.runtime.readiness import ReadinessRules, VehicleCheck
@@ -114,6 +116,10 @@ class StationConfig:
     readiness: ReadinessRules | None = None
     """The vehicle's readiness (station/runtime/readiness.py): release pose and tolerances,
     battery threshold; None: the paper arena's and this vehicle file's."""
+    foxglove_port: int | None = None
+    """Serve the live flight to Foxglove on this port (station/runtime/foxglove_live.py; 0: any
+    free port), else None."""
+    foxglove_host: str = "127.0.0.1"
     rt_priority: int | None = None
     """SCHED_FIFO priority for the station's threads (station/runtime/priority.py), taken by
     `start` for the calling thread and every thread started after it; None: as the OS gives."""
@@ -164,6 +170,8 @@ class StationRuntime:
         self.session: DeviceSession | None = None
         self.sources: PoseSources | None = None
         self.log: FlightLog | None = None
+        self.live: FoxgloveLive | None = None
+        """The live Foxglove server (`foxglove_port`), else None."""
         self._building: tuple[str, threading.Thread, list] | None = None
         self.counters: Counter[str] = Counter()
         self.jitter_ms: deque[float] = deque(maxlen=20_000)
@@ -201,7 +209,12 @@ class StationRuntime:
             # Readiness judges the mocap rate against what this source streams (Motive: 120+ Hz).
             m = self.machine
             m.bands = with_mocap_band(m.bands, self.sources.mocap_rate_hz)
-            self.log = FlightLog(c.log_path, arena=c.arena) if c.log_path else None
+            if c.foxglove_port is not None:
+                self.live = FoxgloveLive(c.foxglove_port, channel_schemas(), c.foxglove_host)
+            sink = None if self.live is None else self.live.publish
+            if c.log_path or sink is not None:  # Foxglove alone: the same records, no file kept
+                path = c.log_path or os.devnull
+                self.log = FlightLog(path, arena=c.arena, sink=sink)
             if self.session.notice:
                 self._event(self.session.notice)
         except BaseException:
@@ -810,6 +823,9 @@ class StationRuntime:
                 part.close()
         if self.log is not None:
             self.log.close()
+        if self.live is not None:
+            self.live.stop()
+            self.live = None
 
 
 def _age(now: float, then: float | None) -> float | None:
