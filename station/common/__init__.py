@@ -6,7 +6,14 @@ from __future__ import annotations
 
 from station.common.errors import UserError
 from station.common.flight_csv import Flight, flight_files, load_flight
-from station.common.lifecycle import Controller, ControlOutput, Estimator, SolveStats, StateEstimate
+from station.common.lifecycle import (
+    Controller,
+    ControlOutput,
+    Estimator,
+    SolveStats,
+    StateEstimate,
+    WindField,
+)
 from station.common.percentiles import percentile, summary
 from station.common.settings import SettingsError, from_mapping, load_toml
 
@@ -19,6 +26,7 @@ __all__ = [
     "SolveStats",
     "StateEstimate",
     "UserError",
+    "WindField",
     "flight_files",
     "from_mapping",
     "load_flight",

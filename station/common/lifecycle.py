@@ -43,6 +43,21 @@ class ControlOutput:
     """The predicted state trajectory (M+1, 12), for the dashboard; None where not applicable."""
 
 
+class WindField(Protocol):
+    """A map of the arena's wind: what the vehicle will meet where (station/estimation/wind_map.py
+    learns one from flights; the MPC of `mhe-mpc-map` predicts with one).
+
+    Steady in time: the map holds the mean wind of a place, the estimator the wind now."""
+
+    def wind_at(self, p_ned_m: np.ndarray) -> np.ndarray:
+        """Positions (n, 3) NED m -> the wind there (n, 3) NED m/s; zero where unknown."""
+        ...
+
+    def confidence_at(self, p_ned_m: np.ndarray) -> np.ndarray:
+        """Positions (n, 3) NED m -> how far to trust `wind_at` there (n,), 0 (unknown) to 1."""
+        ...
+
+
 class Estimator(Protocol):
     def setup(self) -> None: ...
 

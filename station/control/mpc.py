@@ -14,6 +14,14 @@ Delay compensation (`settings.input_delay_s`, D samples): the actuators lag the 
 and moving mass, τ ≈ 0.1 s), so a command acts about τ later. The plan then starts from x̂
 predicted D samples ahead with the last D commands (already sent, still to take effect), and
 its first input is the one that will act then. The OCP itself is unchanged (both back ends).
+
+With a wind map (`wind_map`, a `WindField`): the wind of stage k is the map's at the stage's
+predicted position p_k plus the MHE's residual r = v̂_w − map(p̂ now) (what the map misses here:
+its error, a gust, the fan switched off), faded where the map is confident
+(`settings.map_residual_decay_s`). The predicted path is the previous plan's positions shifted
+one sample (the last held); on the first tick, after a failure or a reset, the straight line at
+x̂'s ground velocity. Where the map knows nothing (zero wind, zero confidence) every stage gets
+v̂_w: the constant-wind MPC.
 """
 
 from __future__ import annotations
@@ -21,11 +29,13 @@ from __future__ import annotations
 import time
 from collections import deque
 
+import casadi as ca
 import numpy as np
 
-from station.common.lifecycle import ControlOutput, SolveStats, StateEstimate
+from firmware_protocol.state import EULER, P_NED, V_BODY
+from station.common.lifecycle import ControlOutput, SolveStats, StateEstimate, WindField
 from station.model import codegen
-from station.model.dynamics import NU, NW, NX
+from station.model.dynamics import NU, NW, NX, rotation_body_to_ned
 from station.params.vehicle import GF_TO_N, VehicleParams
 from station.problems import ocp
 from station.problems.backends.types import MpcBackend
@@ -33,9 +43,15 @@ from station.problems.ocp import MpcSettings
 
 
 class Mpc:
-    def __init__(self, params: VehicleParams, settings: MpcSettings | None = None):
+    def __init__(
+        self,
+        params: VehicleParams,
+        settings: MpcSettings | None = None,
+        wind_map: WindField | None = None,
+    ):
         self.params = params
         self.settings = settings or MpcSettings()
+        self.wind_map = wind_map
         self.backend: MpcBackend | None = None
         lo, hi = (np.array(b, dtype=float) for b in params.input_bounds_si())
         self.u_lo, self.u_hi = lo, hi
@@ -77,6 +93,8 @@ class Mpc:
         self._u_prev = self.default_command() if u_prev is None else np.asarray(u_prev, float)
         self._plan: np.ndarray | None = None
         self._plan_index = 0
+        self._path: np.ndarray | None = None  # the last plan's states (M+1, 12)
+        self._path_t_s = 0.0  # when it was planned
         # The commands sent but not yet acting (delay compensation), oldest first.
         self._pending = deque([self._u_prev.copy()] * self.delay_steps, maxlen=self.delay_steps)
         if self.backend is not None:
@@ -92,6 +110,7 @@ class Mpc:
             or not (np.all(np.isfinite(x)) and np.all(np.isfinite(wind)))
         ):
             return self._fallback(start, 0, "non-finite estimate")
+        p_here = x[P_NED].copy()
         x = self._predict_ahead(x.copy(), wind)
         bounded = list(ocp.BOUNDED_STATES)
         x[bounded] = np.clip(x[bounded], self.x_lo, self.x_hi)
@@ -99,8 +118,9 @@ class Mpc:
         if backend is None:
             raise RuntimeError("Mpc.setup() was not called")
         try:
-            sol = backend.solve(x, wind, self._u_prev.copy())
-        except Exception as exc:  # a solver must never raise into the loop
+            winds = self._stage_winds(p_here, x, wind, t_s)
+            sol = backend.solve(x, winds, self._u_prev.copy())
+        except Exception as exc:  # a solver (or a map) must never raise into the loop
             backend.reset()
             return self._fallback(start, 0, f"solver error: {exc}")
         if not sol.success or not np.all(np.isfinite(sol.u)):
@@ -111,8 +131,41 @@ class Mpc:
         self._u_prev = u
         self._pending.append(u.copy())
         predicted = sol.x if np.all(np.isfinite(sol.x)) else None
+        self._path, self._path_t_s = predicted, t_s
         stats = SolveStats(self._elapsed_ms(start), sol.iterations, sol.status, True)
         return ControlOutput(u.copy(), stats, predicted)
+
+    def _stage_winds(
+        self, p_here: np.ndarray, x0: np.ndarray, wind: np.ndarray, t_s: float
+    ) -> np.ndarray:
+        """The wind of each stage (M, 3) of the plan from x0, or `wind` (3,) without a map;
+        `p_here`: the estimated position now, where the residual is taken."""
+        if self.wind_map is None:
+            return wind
+        st, m = self.settings, self.settings.horizon
+        # Stage k starts k samples from now: the last plan's path that far on (interpolated
+        # when the plan's sample is not the tick, held past its end).
+        shift = (t_s - self._path_t_s) / st.dt_s
+        if self._path is not None and len(self._path) == m + 1 and 0.0 < shift < m:
+            index = np.arange(m + 1)
+            at = np.arange(1, m) + shift
+            old = self._path[:, P_NED]
+            ahead = np.column_stack([np.interp(at, index, old[:, i]) for i in range(3)])
+            path = np.vstack([x0[P_NED], ahead])
+        else:
+            v_ned = np.array(rotation_body_to_ned(ca.DM(x0[EULER]))) @ x0[V_BODY]
+            path = x0[P_NED] + np.arange(m)[:, None] * st.dt_s * v_ned
+        points = np.vstack([p_here, path])
+        mapped = np.asarray(self.wind_map.wind_at(points), dtype=float).reshape(m + 1, NW)
+        confidence = np.asarray(self.wind_map.confidence_at(path), dtype=float).reshape(m)
+        residual = wind - mapped[0]
+        if st.map_residual_decay_s > 0:
+            faded = 1.0 - np.exp(-np.arange(m) * st.dt_s / st.map_residual_decay_s)
+            keep = 1.0 - np.clip(confidence, 0.0, 1.0) * faded
+        else:
+            keep = np.ones(m)
+        winds = mapped[1:] + keep[:, None] * residual
+        return winds if np.all(np.isfinite(winds)) else wind
 
     def _fallback(self, start: float, iterations: int, status: str) -> ControlOutput:
         if self._plan is not None and self._plan_index < len(self._plan):
@@ -121,6 +174,7 @@ class Mpc:
         else:
             u = self._u_prev
         u = np.clip(np.nan_to_num(u, nan=0.0), self.u_lo, self.u_hi)
+        self._path = None
         self._u_prev = u
         self._pending.append(u.copy())
         stats = SolveStats(self._elapsed_ms(start), iterations, status, False)

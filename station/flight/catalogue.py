@@ -9,6 +9,13 @@
 | `mhe-mpc-dompc` | MHE, do-mpc + IPOPT (the paper's setup) | MPC, the same back end |
 | `mhe-mpc-fast-lqr` | as mhe-mpc-fast | MPC with `station.problems.ocp.LQR_PRESET` |
 | `mhe-mpc-dompc-lqr` | as mhe-mpc-dompc | MPC with `station.problems.ocp.LQR_PRESET` |
+| `mhe-mpc-track` | as mhe-mpc-fast | MPC with `station.problems.ocp.TRACK_PRESET` (a) |
+| `mhe-mpc-map` | as mhe-mpc-fast | as mhe-mpc-track, with the wind map along its path (b) |
+
+(a) the "track" objective: holds the line y = 0 and the altitude, the heading crabbing into the
+wind (within `max_crab_deg`) under line-of-sight guidance, over a 1 s horizon.
+(b) the wind of each stage is the map's at the predicted position plus the MHE's residual
+(station/control/mpc.py); without a map it flies exactly as `mhe-mpc-track`.
 
 The baselines do not use the wind, so they get the pose filter (pose as measured, rates from a
 windowed fit, wind estimate zero) rather than the MHE. The MHE and MPC alone are built by their
@@ -16,6 +23,11 @@ back-end names (`make_estimator("mhe-fast")`, `make_controller("mpc-dompc", sett
 with settings from a TOML file of [mhe] and [mpc] tables (`load_control_settings`). Pairs are
 built but not set up: call `setup()` on both (that is where solvers are compiled or loaded from
 the cache; `needs_build` says whether that may take seconds).
+
+`make_pair(name, params, wind_map=...)` hands a map of the arena's wind (a
+`station.common.lifecycle.WindField`, e.g. station/estimation/wind_map.py's) to the MPC of
+`mhe-mpc-map`; the other pairs ignore it, and `mhe-mpc-map` without one (None) flies exactly as
+`mhe-mpc-track` (the MHE's wind held over the horizon).
 """
 
 from __future__ import annotations
@@ -25,7 +37,7 @@ from pathlib import Path
 from typing import Any, TypeGuard, get_args
 
 from station.common.errors import UserError
-from station.common.lifecycle import Controller, Estimator
+from station.common.lifecycle import Controller, Estimator, WindField
 from station.common.settings import load_toml
 from station.params.vehicle import VehicleParams
 from station.problems.ocp import Backend, MheSettings, MpcSettings, SolverSettings
@@ -38,7 +50,20 @@ PAIRS = (
     "mhe-mpc-dompc",
     "mhe-mpc-fast-lqr",
     "mhe-mpc-dompc-lqr",
+    "mhe-mpc-track",
+    "mhe-mpc-map",
 )
+_MPC_PAIRS = {
+    "mhe-mpc-fast": ("fast", ""),
+    "mhe-mpc-dompc": ("dompc", ""),
+    "mhe-mpc-fast-lqr": ("fast", "lqr"),
+    "mhe-mpc-dompc-lqr": ("dompc", "lqr"),
+    "mhe-mpc-track": ("fast", "track"),
+    "mhe-mpc-map": ("fast", "track"),
+}
+"""The MHE-MPC pairs: (solver back end, MPC preset)."""
+MAP_PAIRS = ("mhe-mpc-map",)
+"""The pairs whose MPC predicts with the wind map given to `make_pair`."""
 NAMES = (*ALIASES, *PAIRS)
 """Every controller name accepted anywhere."""
 OPERATOR_CHOICES = ("mhe-mpc", "pid", "open-loop")
@@ -87,11 +112,14 @@ def canonical(name: str) -> str:
 def needs_build(name: str) -> bool:
     """Whether setting the pair up compiles generated C (seconds on a first run)."""
     pair = canonical(name)
-    return pair.startswith("mhe-mpc-fast")
+    return _MPC_PAIRS.get(pair, ("", ""))[0] == "fast"
 
 
-def make_pair(name: str, params: VehicleParams) -> tuple[Estimator, Controller]:
-    """The estimator and controller called `name` (see the module docstring), not yet set up."""
+def make_pair(
+    name: str, params: VehicleParams, wind_map: WindField | None = None
+) -> tuple[Estimator, Controller]:
+    """The estimator and controller called `name` (see the module docstring), not yet set up;
+    `wind_map` is flown by the pairs of `MAP_PAIRS`, ignored by the others."""
     pair = canonical(name)
     if pair in ("open-loop", "pid"):
         from station.control.open_loop import OpenLoopController
@@ -102,13 +130,15 @@ def make_pair(name: str, params: VehicleParams) -> tuple[Estimator, Controller]:
             OpenLoopController(params) if pair == "open-loop" else PidController(params)
         )
         return PoseFilterEstimator(), controller
-    from station.problems.ocp import lqr_mpc_settings
+    from station.problems.ocp import lqr_mpc_settings, track_mpc_settings
 
-    backend, _, preset = pair.removeprefix("mhe-mpc-").partition("-")
-    settings = lqr_mpc_settings() if preset == "lqr" else None
+    backend, preset = _MPC_PAIRS[pair]
+    settings = {"lqr": lqr_mpc_settings, "track": track_mpc_settings}.get(preset, lambda: None)()
     return (
         make_estimator(f"mhe-{backend}", params),
-        make_controller(f"mpc-{backend}", params, settings),
+        make_controller(
+            f"mpc-{backend}", params, settings, wind_map if pair in MAP_PAIRS else None
+        ),
     )
 
 
@@ -135,15 +165,20 @@ def make_estimator(
 
 
 def make_controller(
-    name: str, params: VehicleParams, settings: MpcSettings | None = None
+    name: str,
+    params: VehicleParams,
+    settings: MpcSettings | None = None,
+    wind_map: WindField | None = None,
 ) -> Controller:
-    """A new MPC by back-end name (the name's back end overrides `settings.solver.backend`)."""
+    """A new MPC by back-end name (the name's back end overrides `settings.solver.backend`),
+    predicting with `wind_map` if given."""
     from station.control.mpc import Mpc
 
     if name not in CONTROLLERS:
         raise UserError(f"unknown controller {name!r} (known: {', '.join(CONTROLLERS)})")
     s = settings or MpcSettings()
-    return Mpc(params, replace(s, solver=_with_backend(s.solver, name.split("-", 1)[1])))
+    solver = _with_backend(s.solver, name.split("-", 1)[1])
+    return Mpc(params, replace(s, solver=solver), wind_map)
 
 
 def default_name() -> tuple[str, str]:

@@ -19,12 +19,12 @@ Conventions shared with do-mpc (so the reference is a faithful do-mpc configurat
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import casadi as ca
 import numpy as np
 
-from firmware_protocol.state import DOWN, HEAVE, PITCH, POSE, ROLL, SURGE, SWAY, YAW
+from firmware_protocol.state import DOWN, EAST, HEAVE, PITCH, POSE, ROLL, SURGE, SWAY, YAW
 from station.model.dynamics import NU, NX, POSE_SIZE, VehicleModel
 from station.params.arena import paper_arena
 from station.params.vehicle import GF_TO_N, VehicleParams
@@ -34,6 +34,7 @@ ThrustMode = Literal["paper", "speed", "thrust"]
 TerminalCost = Literal["stage", "lqr", "lqr-longitudinal"]
 WeightUnits = Literal["si", "gf-mm"]
 PoseWeightUnits = Literal["si", "milli"]
+Objective = Literal["heading", "track"]
 
 BOUNDED_STATES = (SURGE, SWAY, HEAVE, ROLL, PITCH, YAW)
 """Indices of the bounded states: forward, lateral, vertical speed and the three Euler angles."""
@@ -166,6 +167,30 @@ class MpcSettings:
     `LQR_PRESET` sets 0.1 s. With the "stage" terminal cost alone it narrows the heading's
     swings in the crosswind, but a long flight then sinks to the floor sooner
     (docs/experiments.md, MPC settings)."""
+    objective: Objective = "heading"
+    """"heading": the paper's regulation of ψ to 0 and p_y, p_z by `state_weights` (the
+    reference). "track": hold the line y = 0 and the altitude. The heading is steered by
+    line-of-sight guidance, `track_heading_weight`·(ψ − ψ_c + p_y/`track_lookahead_m`)² in
+    place of Qx's ψ term, ψ_c the crab angle that cancels the predicted wind's lateral part at
+    each stage (`track_velocity`, within ±`max_crab_deg`); p_y and p_z are weighted by
+    `track_lateral_weight` and `track_altitude_weight` instead of their `state_weights`
+    (docs/experiments.md, Track holding)."""
+    max_crab_deg: float = 45.0
+    """objective "track": the heading's reference never leaves ±this (a wind that needs more
+    crab drifts the vehicle instead of turning it across the arena)."""
+    track_heading_weight: float = 100.0
+    """objective "track": the weight of the line-of-sight term, per rad²."""
+    track_lookahead_m: float = 2.0
+    """objective "track": an offset of this much asks for 1 rad of heading towards the line."""
+    track_lateral_weight: float = 10.0
+    """objective "track": Qx on p_y, per m² (replaces state_weights[1])."""
+    track_altitude_weight: float = 10.0
+    """objective "track": Qx on p_z, per m² (replaces state_weights[2])."""
+    map_residual_decay_s: float = 0.0
+    """With a wind map: the MHE's residual (the estimate now minus the map here) is added to
+    the map along the horizon, fading where the map is confident with this time constant
+    (stage k: residual·(1 − c_k(1 − e^(−t_k/τ))), c_k the map's confidence there); 0 holds
+    the residual over the whole horizon (docs/experiments.md, Track holding)."""
     solver: SolverSettings = SolverSettings()
 
 
@@ -222,6 +247,22 @@ def lqr_mpc_settings(**overrides) -> MpcSettings:
     return MpcSettings(**{**LQR_PRESET, **overrides})
 
 
+TRACK_PRESET: dict[str, Any] = {
+    "objective": "track",
+    "dt_s": 0.05,
+    "track_altitude_weight": 100.0,
+}
+"""The track-holding MPC (pairs `mhe-mpc-track`, `mhe-mpc-map`): the line y = 0 and the
+altitude held, the heading crabbing into the wind, a 1 s horizon (20 samples of 50 ms: the
+same compute as the paper's 0.5 s; 40 samples of 25 ms cost twice the solve time and more)
+(docs/experiments.md, Track holding)."""
+
+
+def track_mpc_settings(**overrides) -> MpcSettings:
+    """`TRACK_PRESET` (and `overrides`) on top of the defaults."""
+    return MpcSettings(**{**TRACK_PRESET, **overrides})
+
+
 def paper_mpc_settings(**overrides) -> MpcSettings:
     """The paper's MPC as written (with a thrust-keeping choice): Qx on the last state, no
     delay compensation, no actuator-rate term; `overrides` as for MpcSettings."""
@@ -249,16 +290,101 @@ def mpc_state_weights(settings: MpcSettings) -> np.ndarray:
     if settings.thrust_mode == "speed":
         q = q.copy()
         q[SURGE] += settings.forward_speed_weight
+    if settings.objective == "track":
+        q = q.copy()
+        q[EAST] = settings.track_lateral_weight
+        q[DOWN] = settings.track_altitude_weight
+        q[YAW] = 0.0  # the line-of-sight term (`line_of_sight_cost`) steers the heading
     return q
 
 
+def track_velocity(
+    settings: MpcSettings, winds_ned_mps: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Winds (n, 3) NED -> (ψ (n,), U (n,)): the heading that holds y = 0 in each, and the
+    ground speed along +x to fly at there.
+
+    U is `forward_speed_ref_mps` (the paper's ground-speed reference), raised by a tailwind so
+    the air speed never falls below it (a tailwind would otherwise leave the vehicle too slow
+    through the air to steer). The air velocity (U − w_x, −w_y) sets the nose:
+    ψ = atan2(−w_y, U − w_x), clipped to ±`max_crab_deg`. For the "heading" objective ψ = 0
+    and U = the reference (the paper)."""
+    w = np.asarray(winds_ned_mps, dtype=float).reshape(-1, 3)
+    u_ref = np.full(len(w), settings.forward_speed_ref_mps)
+    if settings.objective != "track":
+        return np.zeros(len(w)), u_ref
+    ground = u_ref + np.maximum(w[:, 0], 0.0)
+    limit = np.radians(settings.max_crab_deg)
+    return np.clip(np.arctan2(-w[:, 1], ground - w[:, 0]), -limit, limit), ground
+
+
+def crab_heading_rad(settings: MpcSettings, winds_ned_mps: np.ndarray) -> np.ndarray:
+    """The heading references (n,) of `track_velocity`."""
+    return track_velocity(settings, winds_ned_mps)[0]
+
+
+def mpc_stage_references(settings: MpcSettings, winds_ned_mps: np.ndarray) -> np.ndarray:
+    """(M, 12): row k is the reference of x_{k+1}, which the wind of stage k leads to; for the
+    "track" objective its heading and forward speed (body frame, over the ground) are
+    `track_velocity`'s."""
+    w = np.asarray(winds_ned_mps, dtype=float).reshape(-1, 3)
+    refs = np.tile(mpc_reference(settings), (len(w), 1))
+    if settings.objective == "track":
+        psi, ground = track_velocity(settings, w)
+        refs[:, YAW] = psi
+        refs[:, SURGE] = ground
+    return refs
+
+
+def line_of_sight_terms(
+    settings: MpcSettings, psi_crab_rad: np.ndarray, y_guess_m: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The line-of-sight term of each stage is w·(ψ + c_k·p_y − t_k)²; returns (c, t) (n,).
+
+    Unsaturated, c = 1/lookahead and t = ψ_c: the heading asked for is ψ_c − p_y/lookahead.
+    Where that would pass ±`max_crab_deg` at the stage's guessed offset `y_guess_m` (the
+    current plan's), the stage asks for the limit itself (c = 0, t = ±limit): the heading's
+    reference never leaves the crab limit, and the cost stays quadratic."""
+    psi_c = np.asarray(psi_crab_rad, dtype=float)
+    limit = np.radians(settings.max_crab_deg)
+    wanted = psi_c - np.asarray(y_guess_m, dtype=float) / settings.track_lookahead_m
+    saturated = np.abs(wanted) > limit
+    coef = np.where(saturated, 0.0, 1.0 / settings.track_lookahead_m)
+    return coef, np.where(saturated, np.sign(wanted) * limit, psi_c)
+
+
+def line_of_sight_cost(x: ca.SX, settings: MpcSettings, track_ref: ca.SX) -> ca.SX:
+    """The "track" objective's heading term on x; `track_ref` = (t, v_x, c) of the stage
+    (`line_of_sight_terms`)."""
+    e = x[YAW] + track_ref[2] * x[EAST] - track_ref[0]
+    return settings.track_heading_weight * e**2
+
+
+def _reference_sx(x_ref: np.ndarray, track_ref: ca.SX | None) -> ca.SX | ca.DM:
+    """x_ref as CasADi, its heading and forward speed replaced by the symbols `track_ref`
+    (ψ, v_x, ...) of the "track" objective (`mpc_stage_references`)."""
+    if track_ref is None:
+        return ca.DM(x_ref)
+    swap = {YAW: track_ref[0], SURGE: track_ref[1]}
+    return ca.vertcat(*[swap.get(i, ca.DM(x_ref[i])) for i in range(NX)])
+
+
 def mpc_stage_cost(
-    x: ca.SX, u: ca.SX, u_prev: ca.SX, settings: MpcSettings, params: VehicleParams
+    x: ca.SX,
+    u: ca.SX,
+    u_prev: ca.SX,
+    settings: MpcSettings,
+    params: VehicleParams,
+    track_ref: ca.SX | None = None,
 ) -> ca.SX:
-    """‖x − x_des‖²_Qx + ‖u − u_prev‖²_Qu (+ the thrust-keeping term of `thrust_mode`)."""
-    dx = x - ca.DM(mpc_reference(settings))
+    """‖x − x_des‖²_Qx + ‖u − u_prev‖²_Qu (+ the thrust-keeping term of `thrust_mode`);
+    `track_ref` (symbols t, v_x, c: `line_of_sight_cost`) replaces x_des's heading and speed
+    and adds the line-of-sight term (objective "track")."""
+    dx = x - _reference_sx(mpc_reference(settings), track_ref)
     du = u - u_prev
     cost = ca.dot(ca.DM(mpc_state_weights(settings)) * dx, dx)
+    if track_ref is not None:
+        cost += line_of_sight_cost(x, settings, track_ref)
     cost += ca.dot(ca.DM(input_rate_weights_si(settings, params)) * du, du)
     return cost + mpc_input_cost(u, settings, params)
 
@@ -293,10 +419,13 @@ def mpc_input_cost(u: ca.SX, settings: MpcSettings, params: VehicleParams) -> ca
     return ca.dot(ca.DM(w) * du, du)
 
 
-def mpc_state_cost(x: ca.SX, settings: MpcSettings) -> ca.SX:
-    """‖x − x_des‖²_Qx (the state part of the stage cost)."""
-    dx = x - ca.DM(mpc_reference(settings))
-    return ca.dot(ca.DM(mpc_state_weights(settings)) * dx, dx)
+def mpc_state_cost(x: ca.SX, settings: MpcSettings, track_ref: ca.SX | None = None) -> ca.SX:
+    """‖x − x_des‖²_Qx (the state part of the stage cost; `track_ref` as in mpc_stage_cost)."""
+    dx = x - _reference_sx(mpc_reference(settings), track_ref)
+    cost = ca.dot(ca.DM(mpc_state_weights(settings)) * dx, dx)
+    if track_ref is not None:
+        cost += line_of_sight_cost(x, settings, track_ref)
+    return cost
 
 
 def mpc_terminal_weight(
@@ -333,11 +462,16 @@ def mpc_terminal_weight(
     return settings.terminal_scale * p, x_trim
 
 
-def mpc_terminal_cost(x: ca.SX, settings: MpcSettings, params: VehicleParams) -> ca.SX:
-    """The cost on x_M, from `mpc_terminal_weight`."""
+def mpc_terminal_cost(
+    x: ca.SX, settings: MpcSettings, params: VehicleParams, track_ref: ca.SX | None = None
+) -> ca.SX:
+    """The cost on x_M, from `mpc_terminal_weight` (`track_ref` as in mpc_stage_cost)."""
     p, x_ref = mpc_terminal_weight(settings, params)
-    dx = x - ca.DM(x_ref)
-    return ca.dot(dx, ca.mtimes(ca.DM(p), dx))
+    dx = x - _reference_sx(x_ref, track_ref)
+    cost = ca.dot(dx, ca.mtimes(ca.DM(p), dx))
+    if track_ref is not None:
+        cost += settings.terminal_scale * line_of_sight_cost(x, settings, track_ref)
+    return cost
 
 
 def discrete_step(

@@ -21,11 +21,11 @@ import warnings
 import casadi as ca
 import numpy as np
 
-from firmware_protocol.state import POSE
+from firmware_protocol.state import POSE, SURGE, YAW
 from station.model.dynamics import NU, NW, NX
 from station.params.vehicle import VehicleParams
 from station.problems import ocp
-from station.problems.backends.types import MheSolution, MheWindow, MpcSolution
+from station.problems.backends.types import MheSolution, MheWindow, MpcSolution, stage_winds
 from station.problems.ocp import BOUNDED_STATES, MheSettings, MpcSettings, SolverSettings
 
 
@@ -87,6 +87,8 @@ class DompcMpc:
         x = model.set_variable("_x", "x", (NX, 1))
         u = model.set_variable("_u", "u", (NU, 1))
         wind = model.set_variable("_tvp", "wind", (NW, 1))
+        # (t, v_x, c) of objective "track" (ocp.line_of_sight_cost; unsaturated here).
+        track_ref = model.set_variable("_tvp", "track_ref", (3, 1))
         model.set_rhs("x", step(x, u, wind))
         model.setup()
         mpc = do_mpc.controller.MPC(model)
@@ -94,8 +96,10 @@ class DompcMpc:
         mpc.settings.t_step = settings.dt_s
         mpc.settings.store_full_solution = False
         mpc.settings.nlpsol_opts = _ipopt_options(settings.solver)
-        lterm = ocp.mpc_state_cost(x, settings) + ocp.mpc_input_cost(u, settings, params)
-        mpc.set_objective(mterm=ocp.mpc_terminal_cost(x, settings, params), lterm=lterm)
+        track = track_ref if settings.objective == "track" else None
+        lterm = ocp.mpc_state_cost(x, settings, track) + ocp.mpc_input_cost(u, settings, params)
+        mterm = ocp.mpc_terminal_cost(x, settings, params, track)
+        mpc.set_objective(mterm=mterm, lterm=lterm)
         mpc.set_rterm(u=ocp.input_rate_weights_si(settings, params))
         lb, ub = _state_bound_vectors(params)
         mpc.bounds["lower", "_x", "x"] = lb
@@ -103,12 +107,19 @@ class DompcMpc:
         u_lo, u_hi = params.input_bounds_si()
         mpc.bounds["lower", "_u", "u"] = np.array(u_lo)
         mpc.bounds["upper", "_u", "u"] = np.array(u_hi)
-        self._wind = np.zeros(NW)
+        self._winds = np.zeros((settings.horizon, NW))
         template = mpc.get_tvp_template()
 
         def tvp_fun(_t: float):
+            # Stage k's wind leads x_k to x_{k+1}; its crab is the reference of x_{k+1} (the
+            # cost of x_k, k ≥ 1, and x_M's terminal cost take the previous stage's).
+            refs = ocp.mpc_stage_references(settings, self._winds)
+            refs = np.column_stack(
+                [refs[:, YAW], refs[:, SURGE], np.full(len(refs), 1.0 / settings.track_lookahead_m)]
+            )
             for k in range(settings.horizon + 1):
-                template["_tvp", k, "wind"] = self._wind
+                template["_tvp", k, "wind"] = self._winds[min(k, settings.horizon - 1)]
+                template["_tvp", k, "track_ref"] = refs[max(k - 1, 0)]
             return template
 
         mpc.set_tvp_fun(tvp_fun)
@@ -125,7 +136,7 @@ class DompcMpc:
     ) -> MpcSolution:
         m = self.settings.horizon
         mpc = self.mpc
-        self._wind = np.asarray(wind, float).copy()
+        self._winds = stage_winds(wind, m).T
         mpc.x0 = x0
         mpc.u0 = u_prev
         if self._fresh:

@@ -14,14 +14,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from firmware_protocol.state import POSE
+from firmware_protocol.state import EAST, POSE, SURGE, YAW
 from station.model.dynamics import NU, NW, NX
 from station.params.vehicle import VehicleParams
 from station.problems import ocp
 from station.problems.backends.condensed import mhe_trajectory, mpc_trajectory
 from station.problems.backends.shooting import box_qp
-from station.problems.backends.soft import mpc_soft_solver
-from station.problems.backends.types import MheSolution, MheWindow, MpcSolution
+from station.problems.backends.soft import mpc_soft_solver, soft_cost_params
+from station.problems.backends.types import MheSolution, MheWindow, MpcSolution, stage_winds
 from station.problems.ocp import BOUNDED_STATES, MheSettings, MpcSettings
 
 _BOUND_TOL = 1e-9
@@ -72,6 +72,12 @@ class FastMpc:
         self._p_term_rows = self.p_term[np.ix_(self._term, self._term)]
         self._term_rows = (m - 1) * NX + self._term
         self.trajectory = mpc_trajectory(step, m, use_codegen=settings.solver.codegen)
+        # Objective "track": the line-of-sight term of x_1..x_M (ocp.line_of_sight_terms), its
+        # weight, and (c, t) of the solve under way (set from the first rollout of the guess).
+        self._los = settings.objective == "track"
+        self._los_w = np.full(m, settings.track_heading_weight)
+        self._los_w[-1] *= settings.terminal_scale
+        self._los_ct: tuple[np.ndarray, np.ndarray] | None = None
         self._u: np.ndarray | None = None
         self._active: np.ndarray | None = None
 
@@ -87,26 +93,46 @@ class FastMpc:
         return self._u
 
     @np.errstate(over="ignore", invalid="ignore")  # non-finite results are checked by the caller
-    def qp(self, x0, u, winds, u_prev):
-        """X̄, H, f, G of the Gauss-Newton QP in δU around the guess U."""
+    def qp(self, x0, u, winds, u_prev, refs=None):
+        """X̄, H, f, G of the Gauss-Newton QP in δU around the guess U (`refs`: `_references`)."""
+        r_stage, r_term = refs or (self.r[:, None], self.r_term)
         xs, g = self.trajectory(x0, u, winds)
         gq = g[self._rows]
-        dev = (xs[:, 1:] - self.r[:, None]).T.ravel()[self._rows]
+        dev = (xs[:, 1:] - r_stage).T.ravel()[self._rows]
         u_flat = u.T.ravel()
         shift = np.zeros_like(u_flat)
         shift[:NU] = u_prev
         g_term = g[self._term_rows]
-        dev_term = xs[self._term, -1] - self.r_term[self._term]
+        dev_term = xs[self._term, -1] - r_term[self._term]
         p_g = self._p_term_rows @ g_term
         h = 2.0 * (gq.T @ (self._q_rows[:, None] * gq) + g_term.T @ p_g) + self.h_inputs
         f = 2.0 * (gq.T @ (self._q_rows * dev) + p_g.T @ dev_term)
         f += 2.0 * (self.diff.T @ (self.rate * (self.diff @ u_flat - shift)))
         f += 2.0 * self.thrust * (u_flat - self.u_ref)
+        if self._los:
+            if self._los_ct is None:
+                self._los_ct = ocp.line_of_sight_terms(self.settings, r_stage[YAW], xs[EAST, 1:])
+            coef, _ = self._los_ct
+            g3 = g.reshape(self.settings.horizon, NX, -1)
+            gz = g3[:, YAW, :] + coef[:, None] * g3[:, EAST, :]
+            z = self._line_of_sight_error(xs)
+            h += 2.0 * gz.T @ (self._los_w[:, None] * gz)
+            f += 2.0 * gz.T @ (self._los_w * z)
         return xs, h, f, g
+
+    def _references(self, winds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r (12, M) of x_1..x_M, r_term (12,)) for the stage winds (3, M)."""
+        if self.settings.objective != "track":
+            return self.r[:, None], self.r_term
+        refs = ocp.mpc_stage_references(self.settings, winds.T).T
+        r_term = self.r_term.copy()
+        r_term[[YAW, SURGE]] = refs[[YAW, SURGE], -1]
+        return refs, r_term
 
     def solve(
         self, x0: np.ndarray, wind: np.ndarray, u_prev: np.ndarray, iterations: int | None = None
     ) -> MpcSolution:
+        """`wind`: (3,) held over the horizon, or (M, 3), the wind of each stage."""
         m = self.settings.horizon
         solver = self.settings.solver
         n_iter = iterations or solver.sqp_iterations
@@ -115,22 +141,24 @@ class FastMpc:
             n_iter = max(n_iter, solver.cold_start_iterations)
         else:
             self._u = np.concatenate([self._u[:, 1:], self._u[:, -1:]], axis=1)
-        winds = np.tile(np.asarray(wind, float)[:, None], (1, m))
+        winds = stage_winds(wind, m)
+        refs = self._references(winds)
+        self._los_ct = None
         total_iters, ok, status, x_pred = 0, True, "ok", None
         for _ in range(n_iter):
-            xs, h, f, g = self.qp(x0, self._u, winds, u_prev)
+            xs, h, f, g = self.qp(x0, self._u, winds, u_prev, refs)
             xs = xs.copy()  # the buffer is reused by the line search's evaluations
             if not _finite(xs, h, f, g):
                 ok, status = False, "non-finite model evaluation"
                 break
-            u_new, x_pred, iters, ok, status = self._qp_step(xs, h, f, g, x0, wind, u_prev)
+            u_new, x_pred, iters, ok, status = self._qp_step(xs, h, f, g, x0, winds, u_prev)
             total_iters += iters
             if not ok:
                 break
             if n_iter > 1:
                 # Iterating to convergence (not the real-time iteration): globalise the full
                 # Gauss-Newton step by backtracking on the true cost, as a line-search SQP.
-                u_new, x_pred = self._line_search(xs, x0, winds, u_prev, u_new, x_pred)
+                u_new, x_pred = self._line_search(xs, x0, winds, u_prev, u_new, x_pred, refs)
             change = float(np.max(np.abs(u_new - self._u)))
             self._u = u_new
             if change < _CONVERGED_STEP:
@@ -140,33 +168,44 @@ class FastMpc:
             return MpcSolution(np.zeros((m, NU)), np.zeros((m + 1, NX)), total_iters, False, status)
         return MpcSolution(self._guess.T.copy(), x_pred.T.copy(), total_iters, True, status)
 
-    def cost(self, xs: np.ndarray, u: np.ndarray, u_prev: np.ndarray) -> float:
+    def cost(self, xs: np.ndarray, u: np.ndarray, u_prev: np.ndarray, refs=None) -> float:
         """The MPC cost of a trajectory (without the constant term of x_0)."""
-        dev = xs[:, 1:-1] - self.r[:, None]
-        dev_term = xs[:, -1] - self.r_term
+        r_stage, r_term = refs or (self.r[:, None], self.r_term)
+        dev = xs[:, 1:-1] - r_stage[:, : xs.shape[1] - 2]
+        dev_term = xs[:, -1] - r_term
         rate = np.diff(np.concatenate([u_prev[:, None], u], axis=1), axis=1).T.ravel()
         u_flat = u.T.ravel()
-        return float(
+        los = 0.0
+        if self._los:
+            los = float(np.sum(self._los_w * self._line_of_sight_error(xs) ** 2))
+        return los + float(
             np.sum(self.q[:, None] * dev**2)
             + dev_term @ self.p_term @ dev_term
             + np.sum(self.rate * rate**2)
             + np.sum(self.thrust * (u_flat - self.u_ref) ** 2)
         )
 
-    def _line_search(self, xs, x0, winds, u_prev, u_new, x_pred):
+    def _line_of_sight_error(self, xs: np.ndarray) -> np.ndarray:
+        """ψ + c·p_y − t of x_1..x_M (the solve's `_los_ct`)."""
+        if self._los_ct is None:
+            raise RuntimeError("FastMpc: the line-of-sight terms are read outside solve()")
+        coef, target = self._los_ct
+        return xs[YAW, 1:] + coef * xs[EAST, 1:] - target
+
+    def _line_search(self, xs, x0, winds, u_prev, u_new, x_pred, refs):
         u = self._guess
-        current = self.cost(xs, u, u_prev)
+        current = self.cost(xs, u, u_prev, refs)
         step = u_new - u
         t = 1.0
         for _ in range(_BACKTRACKS):
             trial = u + t * step
             xs_t = self.trajectory(x0, trial, winds)[0].copy()
-            if self.cost(xs_t, trial, u_prev) <= current:
+            if self.cost(xs_t, trial, u_prev, refs) <= current:
                 return trial, xs_t
             t *= 0.5
         return u.copy(), xs
 
-    def _qp_step(self, xs, h, f, g, x0, wind, u_prev):
+    def _qp_step(self, xs, h, f, g, x0, winds, u_prev):
         """One Gauss-Newton step around (xs, U): returns (U_new, X_pred, iterations, ok, status)."""
         m = self.settings.horizon
         u_flat = self._guess.T.ravel()
@@ -186,7 +225,7 @@ class FastMpc:
             delta, x_lin, iters = penalised
             u_new = (u_flat + delta).reshape(m, NU).T
             return u_new, x_lin, res.iterations + iters, True, "ok (state bound softened)"
-        return self._soft_step(xs, x0, wind, u_prev, res.iterations)
+        return self._soft_step(xs, x0, winds, u_prev, res.iterations)
 
     def _penalised_step(self, xs, h, f, g, lo, hi, res):
         """The step with the violated state bounds as quadratic penalties (soft bounds).
@@ -222,13 +261,12 @@ class FastMpc:
             delta = step.x
         return None
 
-    def _soft_step(self, xs, x0, wind, u_prev, iters):
-        m = self.settings.horizon
+    def _soft_step(self, xs, x0, winds, u_prev, iters):
         u = self._guess
         z = np.vstack([xs, np.concatenate([u_prev[:, None], u], axis=1)])
         z_fix = np.concatenate([x0, u_prev])
-        winds = np.tile(np.asarray(wind, float)[:, None], (1, m))
-        r = self.soft.step(z, u, winds, np.zeros(1), z_fix)
+        params = soft_cost_params(self.settings, winds, self._los_ct)
+        r = self.soft.step(z, u, winds, params, z_fix)
         status = "ok (state bound softened)" if r.success else f"soft QP failed: {r.status}"
         return r.u, r.z[:NX], iters + r.qp_iterations, r.success, status
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from firmware_protocol.state import SURGE, YAW
 from station.model.dynamics import NU, NW, NX
 from station.params.vehicle import VehicleParams
 from station.problems import ocp
@@ -27,10 +28,17 @@ def mpc_soft_solver(params: VehicleParams, settings: MpcSettings, step: ca.Funct
     z, u, w = ca.SX.sym("z", NX + NU), ca.SX.sym("u", NU), ca.SX.sym("w", NW)
     dynamics = ca.Function("mpc_phi", [z, u, w], [ca.vertcat(step(z[:NX], u, w), u)])
 
-    def cost(zs: list[ca.SX], us: list[ca.SX], _p: ca.SX) -> ca.SX:
-        total = ocp.mpc_terminal_cost(zs[m][:NX], settings, params)
+    track = settings.objective == "track"
+
+    def cost(zs: list[ca.SX], us: list[ca.SX], p: ca.SX) -> ca.SX:
+        # Objective "track": P holds (t, v_x, c) of x_1..x_M (`soft_cost_params`).
+        def ref(k: int) -> ca.SX | None:
+            j = max(k - 1, 0)
+            return p[3 * j : 3 * j + 3] if track else None
+
+        total = ocp.mpc_terminal_cost(zs[m][:NX], settings, params, ref(m))
         for k in range(m):
-            total += ocp.mpc_stage_cost(zs[k][:NX], us[k], zs[k][NX:], settings, params)
+            total += ocp.mpc_stage_cost(zs[k][:NX], us[k], zs[k][NX:], settings, params, ref(k))
         return total
 
     lb, ub = ocp.state_bounds(params)
@@ -41,7 +49,7 @@ def mpc_soft_solver(params: VehicleParams, settings: MpcSettings, step: ca.Funct
         nz=NX + NU,
         nu=NU,
         n_stage_param=NW,
-        n_cost_param=1,
+        n_cost_param=3 * m if track else 1,
         dynamics=dynamics,
         cost=cost,
         bounded=ocp.BOUNDED_STATES,
@@ -54,3 +62,19 @@ def mpc_soft_solver(params: VehicleParams, settings: MpcSettings, step: ca.Funct
         soft_l2=s.soft_bound_l2,
     )
     return RtiSolver(problem, use_codegen=False, qp_max_iter=s.qp_max_iter)
+
+
+def soft_cost_params(
+    settings: MpcSettings,
+    winds: np.ndarray,
+    line_of_sight: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
+    """The soft solver's cost parameters for the stage winds (3, M): (t, v_x, c) of x_1..x_M
+    for objective "track" (`line_of_sight`: (c, t) of ocp.line_of_sight_terms; None: the
+    unsaturated ones), else one unused zero."""
+    if settings.objective != "track":
+        return np.zeros(1)
+    refs = ocp.mpc_stage_references(settings, np.asarray(winds).T)
+    psi_c = refs[:, YAW]
+    coef, target = line_of_sight or ocp.line_of_sight_terms(settings, psi_c, np.zeros_like(psi_c))
+    return np.column_stack([target, refs[:, SURGE], coef]).ravel()

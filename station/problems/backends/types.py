@@ -8,6 +8,18 @@ from typing import Protocol
 
 import numpy as np
 
+from station.model.dynamics import NW
+
+
+def stage_winds(wind: np.ndarray, horizon: int) -> np.ndarray:
+    """(3, M) from a wind (3,) held over the horizon or one per stage (M, 3); ValueError else."""
+    w = np.asarray(wind, dtype=float)
+    if w.shape == (NW,):
+        return np.tile(w[:, None], (1, horizon))
+    if w.shape == (horizon, NW):
+        return w.T.copy()
+    raise ValueError(f"MPC wind: expected ({NW},) or ({horizon}, {NW}), got {w.shape}")
+
 
 @dataclass(frozen=True)
 class MheWindow:
@@ -67,4 +79,6 @@ class MpcBackend(Protocol):
 
     def solve(
         self, x0: np.ndarray, wind: np.ndarray, u_prev: np.ndarray, iterations: int | None = None
-    ) -> MpcSolution: ...
+    ) -> MpcSolution:
+        """`wind`: (3,) NED m/s held over the horizon, or (M, 3), one per stage (`stage_winds`)."""
+        ...
