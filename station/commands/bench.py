@@ -19,6 +19,9 @@ JSON (`--json`, one document; keys may be added, never renamed):
      "backends": {NAME: {"mhe": S, "mpc": S, "total": S,
                          "closed_loop_cost": x, "final_abs_y_m": x, ...}}, ...}
     S = {"p50_ms", "p90_ms", "p99_ms", "max_ms", "iterations_mean", "failures", ...}
+    "ratio_over_fast": {NAME: {"p50_ms": x, "p99_ms": x}} (per tick, MHE + MPC; with "fast")
+Back ends "track" and "map" fly mhe-mpc-track and mhe-mpc-map, the latter with the flight's
+true mean wind as its map (station/experiments/oracle_map.py).
 """
 
 from __future__ import annotations

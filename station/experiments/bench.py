@@ -6,7 +6,10 @@ same code and the compile/load time stays out of them; each then flies the same 
 wind, seed, mocap noise) through the flight core. Reported per back end: the solve times the
 solvers give in their statistics (station/common/percentiles.py), the mean iterations and the
 failures, for the MHE, the MPC and both together per tick, and the flight's closed-loop cost
-and final |y|. `rgblimp bench` prints it (station/commands/bench.py documents the JSON).
+and final |y|; with the fast back end among them, every back end's per-tick p50 and p99 over
+the fast one's (`ratio_over_fast`: a shared machine slows them alike). Back end "map" flies
+with the flight's true mean wind as its map (the ceiling a learned map can reach).
+`rgblimp bench` prints it (station/commands/bench.py documents the JSON).
 """
 
 from __future__ import annotations
@@ -14,8 +17,9 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from station.common.lifecycle import SolveStats
+from station.common.lifecycle import SolveStats, WindField
 from station.common.percentiles import summary
+from station.experiments.oracle_map import OracleWindMap
 from station.flight.catalogue import BACKENDS, make_pair
 from station.params.vehicle import VehicleParams
 from station.simulation.lockstep import FlightResult, FlightSettings, run_flight
@@ -57,9 +61,11 @@ def combined(result: FlightResult) -> list[SolveStats]:
     return out
 
 
-def setup_backend(backend: str, params: VehicleParams) -> tuple[Any, Any, float]:
+def setup_backend(
+    backend: str, params: VehicleParams, wind_map: WindField | None = None
+) -> tuple[Any, Any, float]:
     """Build and set up one back end's pair; returns it with the setup time in seconds."""
-    estimator, controller = make_pair(BACKENDS[backend], params)
+    estimator, controller = make_pair(BACKENDS[backend], params, wind_map)
     t0 = time.perf_counter()
     estimator.setup()
     controller.setup()
@@ -100,7 +106,11 @@ def bench(backends: list[str], params: VehicleParams, flight: FlightSettings) ->
         "backends": {},
         "flight": {"duration_s": flight.time_limit_s, "wind": flight.wind, "seed": flight.seed},
     }
-    pairs = {backend: setup_backend(backend, params) for backend in backends}
+    oracle = OracleWindMap.of(flight.wind, flight.arena, repeat_m=flight.wind_repeat_m)
+    pairs = {
+        backend: setup_backend(backend, params, oracle if backend == "map" else None)
+        for backend in backends
+    }
     for backend, pair in pairs.items():
         report["backends"][backend] = bench_backend(pair, params, flight)
     ref, fast = report["backends"].get(REFERENCE), report["backends"].get(FAST)
@@ -111,5 +121,14 @@ def bench(backends: list[str], params: VehicleParams, flight: FlightSettings) ->
                 for key in ("p50_ms", "p99_ms")
             }
             for part in ("mhe", "mpc", "total")
+        }
+    if fast:
+        # The machine may be shared: the same run's fast back end is the yardstick.
+        report["ratio_over_fast"] = {
+            name: {
+                key: (entry["total"][key] / fast["total"][key] if fast["total"][key] else None)
+                for key in ("p50_ms", "p99_ms")
+            }
+            for name, entry in report["backends"].items()
         }
     return report

@@ -18,13 +18,17 @@ from station.simulation.winds import wind_field
 
 
 class OracleWindMap:
-    def __init__(self, field: Any):
+    def __init__(self, field: Any, repeat_m: float | None = None):
         self.field = field
+        self.repeat_m = repeat_m
+        """The wind repeats along x with this period (lockstep's virtual long arena)."""
 
     @classmethod
-    def of(cls, scenario: str, arena: Arena | None = None) -> OracleWindMap:
+    def of(
+        cls, scenario: str, arena: Arena | None = None, repeat_m: float | None = None
+    ) -> OracleWindMap:
         """The map of a wind scenario or wind file (station/simulation/winds.py)."""
-        return cls(wind_field(scenario, 0, arena))
+        return cls(wind_field(scenario, 0, arena), repeat_m)
 
     def _mean(self, part: Any, p: np.ndarray) -> np.ndarray:
         if isinstance(part, WindSum):
@@ -34,7 +38,10 @@ class OracleWindMap:
         return np.asarray(part.wind_at(p, 0.0), dtype=float)
 
     def wind_at(self, p_ned_m: np.ndarray) -> np.ndarray:
-        points = np.asarray(p_ned_m, dtype=float).reshape(-1, 3)
+        points = np.asarray(p_ned_m, dtype=float).reshape(-1, 3).copy()
+        if self.repeat_m is not None:
+            x = points[:, 0]
+            points[:, 0] = np.where(x >= 0, np.fmod(x, self.repeat_m), x)  # as lockstep's
         return np.array([self._mean(self.field, p) for p in points]).reshape(-1, 3)
 
     def confidence_at(self, p_ned_m: np.ndarray) -> np.ndarray:

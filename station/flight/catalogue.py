@@ -71,8 +71,15 @@ OPERATOR_CHOICES = ("mhe-mpc", "pid", "open-loop")
 DEFAULT = "mhe-mpc"
 BASELINE = "pid"
 """What flies where MHE-MPC cannot (no C compiler for its generated solvers)."""
-BACKENDS = {"fast": "mhe-mpc-fast", "dompc": "mhe-mpc-dompc", "pid": "pid"}
-"""`rgblimp bench --backends`: a back end's name and the pair it flies."""
+BACKENDS = {
+    "fast": "mhe-mpc-fast",
+    "dompc": "mhe-mpc-dompc",
+    "pid": "pid",
+    "track": "mhe-mpc-track",
+    "map": "mhe-mpc-map",
+}
+"""`rgblimp bench --backends`: a back end's name and the pair it flies ("map" with the
+flight's true mean wind as its map: station/experiments/oracle_map.py)."""
 ESTIMATORS = ("mhe-fast", "mhe-dompc")
 CONTROLLERS = ("mpc-fast", "mpc-dompc")
 

@@ -172,12 +172,16 @@ class MpcSettings:
     reference). "track": hold the line y = 0 and the altitude. The heading is steered by
     line-of-sight guidance, `track_heading_weight`·(ψ − ψ_c + p_y/`track_lookahead_m`)² in
     place of Qx's ψ term, ψ_c the crab angle that cancels the predicted wind's lateral part at
-    each stage (`track_velocity`, within ±`max_crab_deg`); p_y and p_z are weighted by
-    `track_lateral_weight` and `track_altitude_weight` instead of their `state_weights`
-    (docs/experiments.md, Track holding)."""
+    each stage (`track_velocity`), the heading asked for held within ±`max_crab_deg`
+    (`line_of_sight_terms`); p_y and p_z are weighted by `track_lateral_weight` and
+    `track_altitude_weight` instead of their `state_weights`. Why guidance rather than a
+    heavier p_y weight: with p_y weighted 200 or more beside the paper's ψ weight the heading
+    overshoots by 50–100° in a quartering wind (docs/experiments.md, Track holding)."""
     max_crab_deg: float = 45.0
-    """objective "track": the heading's reference never leaves ±this (a wind that needs more
-    crab drifts the vehicle instead of turning it across the arena)."""
+    """objective "track": the heading asked for never leaves ±this (a wind that needs more
+    crab drifts the vehicle instead of turning it across the arena). No hard bound on ψ itself
+    (as a soft state bound it made the solve ten times slower and did not narrow the swings):
+    the flown heading overshoots it by a few degrees."""
     track_heading_weight: float = 100.0
     """objective "track": the weight of the line-of-sight term, per rad²."""
     track_lookahead_m: float = 2.0
@@ -251,6 +255,7 @@ TRACK_PRESET: dict[str, Any] = {
     "objective": "track",
     "dt_s": 0.05,
     "track_altitude_weight": 100.0,
+    "mass_rate_weight": 3e3,
 }
 """The track-holding MPC (pairs `mhe-mpc-track`, `mhe-mpc-map`): the line y = 0 and the
 altitude held, the heading crabbing into the wind, a 1 s horizon (20 samples of 50 ms: the

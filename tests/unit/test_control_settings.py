@@ -32,6 +32,14 @@ def test_a_partial_file_keeps_the_paper_defaults(tmp_path):
     assert s.mhe.solver.backend == "dompc" and s.mhe.pose_weight == 5.0
 
 
+def test_the_track_objective_and_its_crab_limit_from_the_mpc_table(tmp_path):
+    path = tmp_path / "control.toml"
+    path.write_text('[mpc]\nobjective = "track"\nmax_crab_deg = 20.0\n')
+    s = load_control_settings(path)
+    assert s.mpc.objective == "track" and s.mpc.max_crab_deg == 20.0
+    assert s.mpc.track_lookahead_m == 2.0
+
+
 @pytest.mark.parametrize(
     "text, key",
     [
@@ -39,6 +47,7 @@ def test_a_partial_file_keeps_the_paper_defaults(tmp_path):
         ("[mpc]\nhorizon = 20.5\n", "mpc.horizon"),
         ("[mhe.solver]\nbackend = 'acados'\n", "mhe.solver.backend"),
         ("[mhe]\npose_wieght = 5\n", "mhe.pose_wieght"),
+        ("[mpc]\nobjective = 'line'\n", "mpc.objective"),
     ],
 )
 def test_bad_values_name_the_key(tmp_path, text, key):

@@ -164,7 +164,7 @@ def test_crab_heading_cancels_the_side_wind_within_the_limit():
     assert not np.any(ocp.crab_heading_rad(ocp.MpcSettings(), winds))
 
 
-def _side_wind_flight(params, settings, wind_y=0.3, duration_s=10.0):
+def _side_wind_flight(params, settings, wind_y=0.3, duration_s=12.0):
     mhe, mpc = Mhe(params, MheSettings()), Mpc(params, settings)
     mhe.setup()
     mpc.setup()
@@ -174,7 +174,7 @@ def _side_wind_flight(params, settings, wind_y=0.3, duration_s=10.0):
 
 def test_track_mode_crabs_into_a_steady_side_wind_and_holds_the_line(params):
     rec = _side_wind_flight(params, ocp.track_mpc_settings(max_crab_deg=25.0))
-    late = rec.t_s >= 7.0
+    late = rec.t_s >= 9.0
     crab = -np.arctan2(0.3, 1.0)
     assert np.abs(rec.x_true[late, YAW] - crab).max() < np.radians(4.0)
     assert np.abs(rec.x_true[late, EAST]).max() < 0.15

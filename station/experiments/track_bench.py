@@ -1,0 +1,124 @@
+"""Track holding and the wind map, measured: the campaign's trials with the figures the paper's
+table lacks (final altitude, worst heading) and the map pair flown with the true wind as its map.
+
+Each trial is a campaign trial (station/experiments/campaign.py: the same seeds, release jitter
+and lockstep flight), so the rows compare with `rgblimp campaign`'s. `mhe-mpc-map` flies with
+`OracleWindMap` of the trial's wind (the ceiling a learned map can reach); every other pair as
+the catalogue builds it.
+
+    python -m station.experiments.track_bench [--controllers A,B] [--winds W1,W2]
+        [--wind-file F ...] [--trials 5] [--seed 0] [--jobs 2] [--json]
+
+(docs/experiments.md, Track holding).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+import numpy as np
+
+from station.experiments.campaign import TrialSpec, plan, settings_of
+from station.experiments.oracle_map import OracleWindMap
+from station.flight import catalogue
+from station.params.vehicle import load_vehicle
+from station.simulation.lockstep import run_flight
+from station.simulation.winds import scenario_label
+
+_PAIRS: dict[tuple[str, str], Any] = {}
+
+
+def _pair(controller: str, wind: str, params: Any) -> Any:
+    uses_map = catalogue.canonical(controller) in catalogue.MAP_PAIRS
+    key = (controller, wind if uses_map else "")
+    if key not in _PAIRS:
+        wind_map = OracleWindMap.of(wind) if uses_map else None
+        estimator, ctrl = catalogue.make_pair(controller, params, wind_map)
+        estimator.setup()
+        ctrl.setup()
+        _PAIRS[key] = (estimator, ctrl)
+    return _PAIRS[key]
+
+
+def fly(spec: TrialSpec) -> dict[str, Any]:
+    """One trial's figures."""
+    params = load_vehicle(spec.vehicle)
+    estimator, controller = _pair(spec.controller, spec.wind, params)
+    result = run_flight(params, estimator, controller, settings_of(spec, params))
+    m = result.metrics
+    lateral = spec.arena.limits.lateral_limit_m
+    return {
+        "final_y_m": m.final_y_m,
+        "rmse_y_m": m.rmse_y_m,
+        "final_altitude_m": float(-result.x_true[-1, 2]),
+        "max_abs_psi_deg": m.max_abs_psi_deg,
+        "exit_reason": result.exit_reason,
+        "in_corridor": bool(np.all(np.abs(result.x_true[:, 1]) < lateral)),
+        "reached_end": result.exit_reason == "arena-end",
+    }
+
+
+def rows(specs: list[TrialSpec], results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per (controller, wind): per-trial lists and their means."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for spec, r in zip(specs, results, strict=True):
+        groups.setdefault((spec.controller, spec.wind), []).append(r)
+    out = []
+    for (controller, wind), rs in groups.items():
+        final = [abs(r["final_y_m"]) for r in rs]
+        out.append(
+            {
+                "controller": controller,
+                "wind": scenario_label(wind),
+                "final_y_m": [r["final_y_m"] for r in rs],
+                "final_abs_y_mean_m": float(np.mean(final)),
+                "final_abs_y_max_m": float(np.max(final)),
+                "rmse_y_m": float(np.mean([r["rmse_y_m"] for r in rs])),
+                "final_altitude_mean_m": float(np.mean([r["final_altitude_m"] for r in rs])),
+                "max_abs_psi_deg": float(max(r["max_abs_psi_deg"] for r in rs)),
+                "reached_end_in_corridor": sum(r["reached_end"] and r["in_corridor"] for r in rs),
+                "trials": len(rs),
+                "exit_reasons": [r["exit_reason"] for r in rs],
+            }
+        )
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m station.experiments.track_bench")
+    p.add_argument("--controllers", default="pid,mhe-mpc,mhe-mpc-track,mhe-mpc-map")
+    p.add_argument("--winds", default="calm,headwind-1.0,crosswind-1.0")
+    p.add_argument("--wind-file", action="append", default=[], metavar="F")
+    p.add_argument("--trials", type=int, default=5)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--json", action="store_true")
+    args = p.parse_args(argv)
+    controllers = catalogue.parse_names(args.controllers, "--controllers")
+    winds = [w for w in args.winds.split(",") if w] + args.wind_file
+    specs = plan(controllers, winds, args.trials, args.seed)
+    with ProcessPoolExecutor(args.jobs) as pool:
+        results = list(pool.map(fly, specs, chunksize=max(1, args.trials)))
+    table = rows(specs, results)
+    if args.json:
+        json.dump({"rows": table, "trials": args.trials, "seed": args.seed}, sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    print(f"{'controller':15s} {'wind':26s} {'|y_f| mean':>10s} {'max':>6s} {'RMSE y':>7s} "
+          f"{'alt_f':>6s} {'max|ψ|':>7s} {'end+corr':>8s}")  # fmt: skip
+    for r in table:
+        print(
+            f"{r['controller']:15s} {r['wind']:26s} {r['final_abs_y_mean_m']:10.3f} "
+            f"{r['final_abs_y_max_m']:6.3f} {r['rmse_y_m']:7.3f} "
+            f"{r['final_altitude_mean_m']:6.2f} {r['max_abs_psi_deg']:7.1f} "
+            f"{r['reached_end_in_corridor']:>4d}/{r['trials']}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
