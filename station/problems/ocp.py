@@ -254,7 +254,7 @@ def lqr_mpc_settings(**overrides) -> MpcSettings:
 TRACK_PRESET: dict[str, Any] = {
     "objective": "track",
     "dt_s": 0.05,
-    "track_altitude_weight": 100.0,
+    "track_altitude_weight": 30.0,
     "mass_rate_weight": 3e3,
 }
 """The track-holding MPC (pairs `mhe-mpc-track`, `mhe-mpc-map`): the line y = 0 and the

@@ -42,12 +42,16 @@ def test_bench_json_quick_shape_with_the_baseline():
     print(json.dumps(report["backends"]["pid"]["total"]))
 
 
-def test_bench_json_quick_shape_with_the_fast_back_end_and_the_baseline():
+def test_bench_json_quick_shape_with_the_fast_and_map_back_ends_and_the_baseline():
     # The do-mpc reference is left out here: it takes minutes per flight (see the report).
-    done = _bench("--json", "--quick", "--backends", "fast,pid")
+    done = _bench("--json", "--quick", "--backends", "fast,pid,map")
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout)
-    _check_shape(report, ["fast", "pid"])
+    _check_shape(report, ["fast", "pid", "map"])
+    # Timings against the same run's fast back end (the machine may be shared).
+    ratios = report["ratio_over_fast"]
+    assert set(ratios) == {"fast", "pid", "map"} and ratios["fast"]["p99_ms"] == 1.0
+    assert ratios["map"]["p50_ms"] > 0 and report["backends"]["map"]["mpc"]["failures"] == 0
     assert report["fast"] == "fast" and report["reference"] == "dompc"
     fast = report["backends"]["fast"]
     # 1.5 s: the MHE on every tick from the release (tick 0) to the one that ends the flight,
