@@ -175,8 +175,8 @@ class MpcSettings:
     each stage (`track_velocity`), the heading asked for held within ±`max_crab_deg`
     (`line_of_sight_terms`); p_y and p_z are weighted by `track_lateral_weight` and
     `track_altitude_weight` instead of their `state_weights`. Why guidance rather than a
-    heavier p_y weight: with p_y weighted 200 or more beside the paper's ψ weight the heading
-    overshoots by 50–100° in a quartering wind (docs/experiments.md, Track holding)."""
+    heavier p_y weight: with p_y weighted 200 or more beside the paper's ψ weight the nose
+    turns 100° and more in a quartering wind (docs/experiments.md, Track holding)."""
     max_crab_deg: float = 45.0
     """objective "track": the heading asked for never leaves ±this (a wind that needs more
     crab drifts the vehicle instead of turning it across the arena). No hard bound on ψ itself
@@ -259,7 +259,7 @@ TRACK_PRESET: dict[str, Any] = {
 }
 """The track-holding MPC (pairs `mhe-mpc-track`, `mhe-mpc-map`): the line y = 0 and the
 altitude held, the heading crabbing into the wind, a 1 s horizon (20 samples of 50 ms: the
-same compute as the paper's 0.5 s; 40 samples of 25 ms cost twice the solve time and more)
+same compute as the paper's 0.5 s; 40 samples of 25 ms cost over twenty times the solve time)
 (docs/experiments.md, Track holding)."""
 
 
