@@ -11,13 +11,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from sim_device.wind import SCENARIOS, FanJet, WindField, WindScenarioError, WindSum
+from sim_device.wind import FanJet, WindField, WindScenarioError, WindSum
 from station.common.errors import UserError
 from station.params.arena import Arena
 from station.runtime.snapshot import DrawnFan
-from station.simulation.winds import is_wind_file, scenario_label, wind_field
+from station.simulation.winds import is_wind_file, scenario_label, scenarios, wind_field
 
-HELP = "wind scenario: " + ", ".join(SCENARIOS) + ", or a wind file F.toml"
+HELP = "wind scenario: " + ", ".join(scenarios()) + ", or a wind file F.toml"
 FILE_HELP = "a wind file (TOML: uniform winds, fans, gusts; station/simulation/winds.py)"
 
 

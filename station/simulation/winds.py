@@ -39,7 +39,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
+
 from sim_device.wind import (
+    SCENARIOS,
     FanJet,
     FanSite,
     FanSites,
@@ -158,9 +161,94 @@ def wind_from_file(path: str | Path, sites: FanSites, seed: int = 0) -> WindFiel
     return WindSum(tuple(parts))
 
 
+UNCALIBRATED = "-uncalibrated"
+"""A named fan scenario with this suffix is the jet at its nominal speed, as before the
+calibration (e.g. `crosswind-1.0-uncalibrated`)."""
+
+PAPER_PROBE = {
+    # MODEL.md, Reported results (paper §V): the mean of the paper's MHE estimate at the probe
+    # (x m), along the fan's blowing direction, per fan setting.
+    "crosswind-0.5": (3.0, 0.5),
+    "crosswind-1.0": (3.0, 0.9),
+    "headwind-0.5": (4.0, 0.3),
+    "headwind-1.0": (4.0, 1.1),
+}
+REFERENCE_ALTITUDE_M = 1.5
+"""The calibration's reference path: y = 0 at the release height (the paper's track)."""
+PROBE_HALF_WIDTH_M = 0.25
+"""The probe's window along x (as station/experiments/series.py averages the estimate)."""
+
+CALIBRATED_SPEED_MPS = {
+    "crosswind-0.5": 0.55,
+    "crosswind-1.0": 1.0,
+    "headwind-0.5": 0.3,
+    "headwind-1.0": 1.1,
+}
+"""The jet's strength (its mean speed 2 m in front of the fan at its height, sim_device/wind.py
+FanJet) each fan setting stands for: the emulated jet's steady wind averaged over the probe's
+window on the paper's path (y = 0, 1.5 m up, the paper's arena) equals what the paper's MHE saw
+there (`PAPER_PROBE`), which the paper says agreed with anemometer readings. Calibrated on the
+path, not on what today's controllers meet: they sink to about 1.1 m and drift 0.8 m aside by
+x = 3 m in the crosswind, into the jet's thin edge, so a fan calibrated to them would blow too
+hard for a controller that holds the line and the height (and would chase every controller
+change). The crosswind-1.0 jet already agreed; the other three did not. Evidence, before and
+after, with what the vehicle meets and what the MHE estimates in closed loop (docs/experiments.md,
+Fan calibration). `probe_mean_mps` recomputes the figure (a unit test holds the constants to
+it)."""
+
+
+def probe_mean_mps(name: str, arena: Arena | None = None) -> float:
+    """The scenario's steady wind along its fan's direction, averaged over the probe's window on
+    the calibration's reference path (see `CALIBRATED_SPEED_MPS`)."""
+    x0, _ = PAPER_PROBE[name.removesuffix(UNCALIBRATED)]
+    x = np.linspace(x0 - PROBE_HALF_WIDTH_M, x0 + PROBE_HALF_WIDTH_M, 101)
+    path = np.stack([x, np.zeros_like(x), np.full_like(x, -REFERENCE_ALTITUDE_M)], axis=1)
+    a = arena or paper_arena()
+    fan = a.fans.headwind if name.startswith("headwind") else a.fans.crosswind
+    direction = np.array([*fan.direction, 0.0]) / np.hypot(*fan.direction)
+    return float(np.mean(mean_wind_at(wind_field(name, 0, a), path) @ direction))
+
+
+def scenarios() -> dict[str, str]:
+    """Every scenario name with what it is (sim_device's, and the uncalibrated fans)."""
+    out = dict(SCENARIOS)
+    for name in CALIBRATED_SPEED_MPS:
+        strength = CALIBRATED_SPEED_MPS[name]
+        out[name] = f"{SCENARIOS[name]}, calibrated to the paper's MHE (jet {strength:g} m/s)"
+        out[name + UNCALIBRATED] = f"{SCENARIOS[name]}, the jet at its nominal speed"
+    return out
+
+
 def wind_field(name: str, seed: int = 0, arena: Arena | None = None) -> WindField:
     """The scenario `name` (or wind file) in `arena` (the paper's by default);
     WindScenarioError if unknown or malformed."""
     if is_wind_file(name):
         return wind_from_file(name.strip(), fan_sites(arena), seed)
-    return parse_wind_scenario(name, fan_sites(arena), seed=seed)
+    text = name.strip()
+    sites = fan_sites(arena)
+    if text in CALIBRATED_SPEED_MPS:
+        site = sites.headwind if text.startswith("headwind") else sites.crosswind
+        return site.jet(CALIBRATED_SPEED_MPS[text], seed)
+    if text.endswith(UNCALIBRATED) and text[: -len(UNCALIBRATED)] in CALIBRATED_SPEED_MPS:
+        return parse_wind_scenario(text[: -len(UNCALIBRATED)], sites, seed=seed)
+    try:
+        return parse_wind_scenario(text, sites, seed=seed)
+    except WindScenarioError:
+        if text.startswith("uniform:"):
+            raise
+        known = ", ".join(scenarios())
+        raise WindScenarioError(f"unknown wind scenario {name!r} (known: {known})") from None
+
+
+def mean_wind_at(field: WindField, p_ned_m: np.ndarray) -> np.ndarray:
+    """The field's steady part (n, 3), NED m/s, at positions (n, 3): the fans' mean jets (no
+    turbulence), the uniform winds and the gusts in space; gusts in time are left out. What a
+    wind map learned over many flights should come to."""
+    p = np.asarray(p_ned_m, dtype=float).reshape(-1, 3)
+    if isinstance(field, WindSum):
+        return sum((mean_wind_at(part, p) for part in field.parts), np.zeros((len(p), 3)))
+    if isinstance(field, FanJet):
+        return np.array([field.mean_wind_at(q) for q in p]).reshape(-1, 3)
+    if isinstance(field, Gust) and field.time_window_s is not None:
+        return np.zeros((len(p), 3))
+    return np.array([field.wind_at(q, 0.0) for q in p]).reshape(-1, 3)

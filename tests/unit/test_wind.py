@@ -20,8 +20,9 @@ def _at(x, y=0.0, height=1.5):
 
 @pytest.mark.parametrize("speed", [0.5, 1.0])
 def test_fans_give_the_nominal_speed_2_m_in_front_at_1_5_m_height(speed):
-    head = wind_field(f"headwind-{speed}")
-    cross = wind_field(f"crosswind-{speed}")
+    # The jets at their nominal speed (the named settings are calibrated: test_fan_calibration).
+    head = wind_field(f"headwind-{speed}-uncalibrated")
+    cross = wind_field(f"crosswind-{speed}-uncalibrated")
     np.testing.assert_allclose(head.mean_wind_at(_at(4.0)), [-speed, 0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(cross.mean_wind_at(_at(3.0, 0.0)), [0.0, speed, 0.0], atol=1e-12)
 
