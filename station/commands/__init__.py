@@ -26,6 +26,7 @@ from station.commands import (
     station,
     tune,
     validate_model,
+    wind_map,
     zenoh_router,
 )
 
@@ -50,4 +51,5 @@ COMMANDS: list = [
     bench_abort,
     bench_dashboard,
     station,
+    wind_map,
 ]

@@ -10,8 +10,11 @@ station's model (station/params/mismatch.py).
 JSON (`--json`): {"rows": [{"controller", "wind", "trials", "final_y_m": [per trial],
 "final_y_mean_m", "final_y_std_m", "rmse_y_m", "rmse_psi_deg", "crmse_y_m", "crmse_psi_deg",
 "corridor_exits", "wind_est_err_mps", ...}, ...], "elapsed_s", "executor", "claims", "flights",
-"seed", "vehicle", "mismatch", "figures"} (`station.experiments.campaign.row` lists every key of a
-row).
+"seed", "vehicle", "mismatch", "figures", "learn"} (`station.experiments.campaign.row` lists every
+key of a row). `--learn` (station/experiments/learning.py) flies each condition's trials in order,
+each with the wind map of the earlier ones, and adds to each row "learning" (per trial {"trial",
+"seed", "final_y_m", "map_flights", "map_error_before", "map_error_after", "map_samples"}),
+"map_error_before_mps" and "map_error_after_mps" (per trial, RMS m/s).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from station.commands.winds import FILE_HELP, selected_winds
 from station.common.errors import UserError
 from station.common.jsonable import jsonable
 from station.experiments import campaign as c
+from station.experiments import learning
 from station.experiments.executors import Executor, default_jobs, run_all
 from station.flight import catalogue
 from station.params.arena import load_arena
@@ -81,6 +85,11 @@ def register(subparsers: Any) -> None:
         "--scheduler-timeout", type=float, default=10.0, help="s to reach the scheduler (10)"
     )
     p.add_argument("--figures", default=None, metavar="DIR", help="write the figures (PNG) here")
+    p.add_argument(
+        "--learn",
+        action="store_true",
+        help="fly each condition's trials in order, each with the wind map of the earlier ones",
+    )
     p.add_argument("--vehicle", default="rgblimp-q")
     p.add_argument("--arena", default="paper", help="an arena name or file (default paper)")
     p.add_argument("--time-limit", type=float, default=20.0, help="s per flight (default 20)")
@@ -122,9 +131,19 @@ def run(args: argparse.Namespace) -> int:
         time_limit_s=args.time_limit,
     )
     start = time.perf_counter()
-    outcomes = run_all(c.fly_trial, specs, executor, progress=args.progress)
+    learned: list[list[learning.LearnedTrial]] = []
+    if args.learn:
+        learned = run_all(
+            learning.fly_chain, learning.chains(specs), executor, progress=args.progress,
+            label="conditions",
+        )  # fmt: skip
+        outcomes = [t.outcome for chain in learned for t in chain]
+    else:
+        outcomes = run_all(c.fly_trial, specs, executor, progress=args.progress)
     elapsed = time.perf_counter() - start
     rows = c.campaign_rows(outcomes)
+    if args.learn:
+        _add_learning(rows, learned)
     written: list[str] = []
     if figures is not None:
         from station.experiments.figures import campaign_figures
@@ -141,6 +160,7 @@ def run(args: argparse.Namespace) -> int:
         "mismatch": None if mismatch is None else mismatch.as_dict(),
         "claims": c.claims(rows),
         "figures": written,
+        "learn": args.learn,
     }
     if args.json:
         json.dump(jsonable(report), sys.stdout, allow_nan=False)
@@ -148,6 +168,42 @@ def run(args: argparse.Namespace) -> int:
     else:
         print_report(report)
     return 0
+
+
+def _add_learning(rows: list[dict[str, Any]], learned: list[list[learning.LearnedTrial]]) -> None:
+    """Each row's learning curve: "learning" (per trial, learning.LearnedTrial.record),
+    "map_error_before_mps" and "map_error_after_mps" (per trial, the RMS; None where unknown)."""
+    by_cell = {
+        (chain[0].outcome.spec.controller, chain[0].outcome.spec.wind): chain
+        for chain in learned
+        if chain
+    }
+    for r in rows:
+        records = [t.record for t in by_cell.get((r["controller"], r["wind_scenario"]), [])]
+        r["learning"] = records
+        for key in ("before", "after"):
+            r[f"map_error_{key}_mps"] = [
+                None if t[f"map_error_{key}"] is None else t[f"map_error_{key}"]["rms_mps"]
+                for t in records
+            ]
+
+
+def _rms(value: float | None) -> str:
+    return "—" if value is None else f"{value:.3f}"
+
+
+def print_learning(rows: list[dict[str, Any]]) -> None:
+    print("| controller | wind | trial | map flights | final y (m) | map err before (m/s) "
+          "| map err after (m/s) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        for t, before, after in zip(
+            r["learning"], r["map_error_before_mps"], r["map_error_after_mps"], strict=True
+        ):
+            print(
+                f"| {r['controller']} | {r['wind']} | {t['trial'] + 1} | {t['map_flights']} "
+                f"| {t['final_y_m']:+.2f} | {_rms(before)} | {_rms(after)} |"
+            )
 
 
 def _pm(mean: float | None, std: float | None, fmt: str) -> str:
@@ -200,3 +256,6 @@ def print_report(report: dict[str, Any]) -> None:
         )
     for path in report["figures"]:
         print(f"figure: {path}")
+    if report["learn"]:
+        print()
+        print_learning(report["rows"])

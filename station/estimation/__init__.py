@@ -6,5 +6,13 @@ from __future__ import annotations
 from station.estimation.actuators import ActuatorModel
 from station.estimation.mhe import Mhe
 from station.estimation.pose_filter import PoseFilterEstimator, PoseFilterSettings
+from station.estimation.wind_map import WindMap, load_wind_map
 
-__all__ = ["ActuatorModel", "Mhe", "PoseFilterEstimator", "PoseFilterSettings"]
+__all__ = [
+    "ActuatorModel",
+    "Mhe",
+    "PoseFilterEstimator",
+    "PoseFilterSettings",
+    "WindMap",
+    "load_wind_map",
+]

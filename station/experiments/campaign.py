@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from station.estimation.wind_map import WindMap
 from station.experiments.series import FlightSeries, series_of_flight, trial_metrics
 from station.experiments.series import wind_probe_x_m as probe_x
 from station.flight import catalogue
@@ -151,8 +152,10 @@ class TrialOutcome:
     controller_failures: int
 
 
-def fly_trial(spec: TrialSpec) -> TrialOutcome:
-    """Fly one trial in this process (solvers built on first use here, then reused)."""
+def fly_trial(spec: TrialSpec, wind_map: WindMap | None = None) -> TrialOutcome:
+    """Fly one trial in this process (solvers built on first use here, then reused). `wind_map`
+    is the arena's wind map the trial is given (`--learn`); no controller in the catalogue
+    predicts with one yet, so every one flies the same flight with or without it."""
     params = _vehicle(spec.vehicle)
     estimator, controller = _pair(spec.controller, spec.vehicle)
     result = run_flight(params, estimator, controller, settings_of(spec, params))
