@@ -23,7 +23,9 @@ What is drawn:
   hidden when no plan is in force;
 - the wind met: every `WIND_SPACING_M` of the path flown, the estimate (blue) and, in
   simulation, the true wind (orange) beside it, `ARROW_M_PER_MPS` metres of arrow per m/s,
-  horizontal components only (the vertical one is in the plots); the legend says so.
+  horizontal components only (the vertical one is in the plots); the legend says so;
+- a loaded arena wind map (station/estimation/wind_map.py, `WindMap.arrows`), green: every
+  `MAP_SPACING_M` over the corridor where the map is confident, at the height it knows best.
 
 Threads: `ArenaScene.update` runs on the dashboard's update thread.
 """
@@ -37,6 +39,7 @@ import viser
 import viser.transforms as tf
 
 from firmware_protocol.state import EULER, P_NED
+from station.estimation.wind_map import WindMap
 from station.params.arena import Arena
 from station.params.vehicle import VehicleParams
 from station.runtime.snapshot import DrawnFan, StationSnapshot, WindSample
@@ -48,10 +51,13 @@ ARROW_M_PER_MPS = 0.5
 WIND_SAMPLES = 200
 TRAIL_EVERY = 3
 """The trail is redrawn every this many updates (5 Hz at the dashboard's 15 Hz)."""
+MAP_SPACING_M = 0.4
 ESTIMATE, TRUTH, PLAN, TRAIL = (40, 110, 235), (240, 120, 0), (200, 0, 200), (60, 60, 60)
+MAP = (30, 160, 60)
 LEGEND = (
     "**Scene**: 🟪 MPC plan (its horizon) · ⬛ trail (20 s) · 🟦 wind estimate ·"
-    f" 🟧 true wind (simulation) · arrows {ARROW_M_PER_MPS:g} m per m/s, horizontal part,"
+    " 🟧 true wind (simulation) · 🟩 wind map (loaded, where it is confident) ·"
+    f" arrows {ARROW_M_PER_MPS:g} m per m/s, horizontal part,"
     f" every {WIND_SPACING_M:g} m flown · red walls: |y| limit · dashed: y = 0 at the target"
     " altitude · body axes: x red, y green, z blue"
 )
@@ -90,6 +96,7 @@ class ArenaScene:
         wind: str | None,
         arena: Arena,
         params: VehicleParams | None = None,
+        wind_map: WindMap | None = None,
     ) -> None:
         scene = server.scene
         self.arena, self.params = arena, params
@@ -133,6 +140,16 @@ class ArenaScene:
             "/wind/truth", points=np.zeros((1, 2, 3)), colors=TRUTH, shaft_radius=0.012,
             head_radius=0.03, head_length=0.06, visible=False,
         )  # fmt: skip
+        self.wind_map_arrows = None
+        if wind_map is not None:
+            map_at, map_wind = wind_map.arrows(MAP_SPACING_M)
+            if len(map_at):
+                pts = (_C @ map_at.T).T
+                flat = np.array([_horizontal(w) for w in map_wind])
+                self.wind_map_arrows = scene.add_arrows(
+                    "/wind/map", points=_arrows(pts, flat), colors=MAP, shaft_radius=0.01,
+                    head_radius=0.025, head_length=0.05,
+                )  # fmt: skip
         self._trail_count = -1
         self._updates = 0
         self._plan_shown: tuple = ()
@@ -378,7 +395,7 @@ def named_fans(wind: str | None, arena: Arena) -> tuple[DrawnFan, ...]:
     return (DrawnFan(fan.position_ned_m, fan.direction, wind or kind),)
 
 
-def _horizontal(wind_ned: tuple[float, float, float]) -> np.ndarray:
+def _horizontal(wind_ned: tuple[float, float, float] | np.ndarray) -> np.ndarray:
     v = zup_from_ned(wind_ned)
     v[2] = 0.0
     return v

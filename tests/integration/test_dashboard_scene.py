@@ -19,7 +19,7 @@ from station.runtime.flight_state import Intent, IntentKind
 from station.runtime.pose_sources import TRAIL_POINTS
 from station.runtime.snapshot import StationSnapshot
 from tests.integration.station_fixtures import live_station, wait_for
-from ui.scene import TRAIL_EVERY, ArenaScene
+from ui.scene import ESTIMATE, TRAIL_EVERY, TRUTH, ArenaScene
 
 
 @contextlib.contextmanager
@@ -127,3 +127,27 @@ def test_the_fans_follow_the_snapshot_a_wind_files_and_another_flights():
         assert widest == pytest.approx(4.0)
         scene.update(StationSnapshot(fans=()))  # fly again, calm
         assert scene.fans == () and scene._fan_nodes == []
+
+
+def test_a_loaded_wind_map_is_drawn_as_its_own_arrows():
+    from station.estimation.wind_map import WindMap
+
+    wind_map = WindMap.empty()
+    x = np.linspace(0.5, 5.5, 300)
+    path = np.stack([x, np.zeros_like(x), np.full_like(x, -1.5)], axis=1)
+    wind_map.add_samples(path, np.tile([0.0, 0.8, 0.0], (len(x), 1)))  # NED: towards +y, east
+    with contextlib.redirect_stdout(None):
+        server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        scene = ArenaScene(server, "crosswind-1.0", paper_arena(), None, wind_map)
+        arrows = np.array(scene.wind_map_arrows.points)
+        plain = ArenaScene(server, "calm", paper_arena())
+    finally:
+        server.stop()
+    assert len(arrows) >= 10  # every 0.4 m along the 5 m flown
+    assert np.all((arrows[:, 0, 0] > 0.2) & (arrows[:, 0, 0] < 5.8))
+    assert np.allclose(arrows[:, 0, 2], 1.5, atol=0.25)  # drawn at the height flown (z up)
+    shaft = arrows[:, 1] - arrows[:, 0]
+    assert np.allclose(shaft[:, 1], -0.4, atol=0.05) and np.allclose(shaft[:, 2], 0.0)
+    assert tuple(np.asarray(scene.wind_map_arrows.colors).tolist()) not in {ESTIMATE, TRUTH}
+    assert plain.wind_map_arrows is None
