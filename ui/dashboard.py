@@ -188,7 +188,8 @@ class Dashboard:
         )  # fmt: skip
         self.plots = TimePlots(server, self.arena, plot_hz=self.plot_hz, order=200)
         server.gui.add_markdown(LEGEND, order=300)
-        self.scene = ArenaScene(server, self.wind, self.arena, params)
+        wind_map = getattr(getattr(self.station, "config", None), "wind_map", None)
+        self.scene = ArenaScene(server, self.wind, self.arena, params, wind_map)
         self.fans_text = server.gui.add_markdown(fans_markdown(self.scene.fans), order=301)
 
     def cpu_percent(self) -> float:

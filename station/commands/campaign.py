@@ -14,7 +14,9 @@ JSON (`--json`): {"rows": [{"controller", "wind", "trials", "final_y_m": [per tr
 key of a row). `--learn` (station/experiments/learning.py) flies each condition's trials in order,
 each with the wind map of the earlier ones, and adds to each row "learning" (per trial {"trial",
 "seed", "final_y_m", "map_flights", "map_error_before", "map_error_after", "map_samples"}),
-"map_error_before_mps" and "map_error_after_mps" (per trial, RMS m/s).
+"map_error_before_mps" and "map_error_after_mps" (per trial, RMS m/s). `--wind-map FILE` (the
+report's "wind_map") is the map every trial of `mhe-mpc-map` flies with (with `--learn`, the first
+trial's, then added to); the other controllers ignore it.
 """
 
 from __future__ import annotations
@@ -23,10 +25,12 @@ import argparse
 import json
 import sys
 import time
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 from station.commands.outputs import writable_dir
+from station.commands.wind_map import load_option
 from station.commands.winds import FILE_HELP, selected_winds
 from station.common.errors import UserError
 from station.common.jsonable import jsonable
@@ -90,6 +94,12 @@ def register(subparsers: Any) -> None:
         action="store_true",
         help="fly each condition's trials in order, each with the wind map of the earlier ones",
     )
+    p.add_argument(
+        "--wind-map",
+        default=None,
+        metavar="FILE",
+        help="a wind map for mhe-mpc-map: every trial's (with --learn: the first's, then learned)",
+    )
     p.add_argument("--vehicle", default="rgblimp-q")
     p.add_argument("--arena", default="paper", help="an arena name or file (default paper)")
     p.add_argument("--time-limit", type=float, default=20.0, help="s per flight (default 20)")
@@ -130,16 +140,18 @@ def run(args: argparse.Namespace) -> int:
         arena=arena,
         time_limit_s=args.time_limit,
     )
+    wind_map = load_option(args.wind_map, arena)
     start = time.perf_counter()
     learned: list[list[learning.LearnedTrial]] = []
     if args.learn:
         learned = run_all(
-            learning.fly_chain, learning.chains(specs), executor, progress=args.progress,
-            label="conditions",
+            partial(learning.fly_chain, start=wind_map), learning.chains(specs), executor,
+            progress=args.progress, label="conditions",
         )  # fmt: skip
         outcomes = [t.outcome for chain in learned for t in chain]
     else:
-        outcomes = run_all(c.fly_trial, specs, executor, progress=args.progress)
+        fly = partial(c.fly_trial, wind_map=wind_map)
+        outcomes = run_all(fly, specs, executor, progress=args.progress)
     elapsed = time.perf_counter() - start
     rows = c.campaign_rows(outcomes)
     if args.learn:
@@ -161,6 +173,7 @@ def run(args: argparse.Namespace) -> int:
         "claims": c.claims(rows),
         "figures": written,
         "learn": args.learn,
+        "wind_map": args.wind_map,
     }
     if args.json:
         json.dump(jsonable(report), sys.stdout, allow_nan=False)

@@ -46,6 +46,7 @@ from station.commands.station import (
     summary,
     wait_live,
 )
+from station.commands.wind_map import load_option
 from station.commands.winds import FILE_HELP, check_wind, drawn_fans
 from station.commands.winds import HELP as WIND_HELP
 from station.common.errors import UserError
@@ -207,7 +208,8 @@ def _fly_lockstep(args: argparse.Namespace, params: VehicleParams) -> dict:
         settings = FlightSettings.in_arena(
             load_arena(args.arena), wind=args.wind, time_limit_s=args.duration, seed=args.seed
         )
-        estimator, controller = catalogue.make_pair(args.controller, params)
+        wind_map = load_option(args.wind_map, load_arena(args.arena))
+        estimator, controller = catalogue.make_pair(args.controller, params, wind_map=wind_map)
         estimator.setup()
         controller.setup()
         result = run_flight(params, estimator, controller, settings, log_path=args.log)
@@ -267,6 +269,7 @@ def _config(args: argparse.Namespace, vehicle: EmulatedVehicle) -> StationConfig
         readiness=ReadinessRules.of(arena, load_vehicle(args.vehicle).battery), arena=arena,
         rt_priority=args.rt_priority, foxglove_port=args.foxglove_port,
         foxglove_host=args.dashboard_host, fans=drawn_fans(vehicle.wind, arena),
+        wind_map=load_option(args.wind_map, arena),
     )  # fmt: skip
 
 

@@ -34,6 +34,7 @@ from typing import Any
 
 from comms import LinkError
 from firmware_protocol.keys import KeyFileError, load_key
+from station.commands.wind_map import MAP_HELP, load_option
 from station.common.errors import UserError
 from station.flight import catalogue
 from station.flight.safety import SafetyLimits
@@ -59,6 +60,7 @@ def add_live_arguments(p: argparse.ArgumentParser) -> None:
         " station/params/arenas/paper.toml)",
     )
     p.add_argument("--log", metavar="FILE", help="write every sample to this MCAP flight log")
+    p.add_argument("--wind-map", default=None, metavar="FILE", help=MAP_HELP)
     p.add_argument(
         "--dashboard-port", type=int, default=8080, help="dashboard port (8080; 0 = any)"
     )
@@ -259,6 +261,8 @@ def summary(runtime: StationRuntime, stats: bool) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     if args.estimate_only or args.device is None:
+        if args.wind_map is not None:
+            raise UserError("--wind-map: an estimate-only station commands nothing to fly it")
         return run_estimate_only(args)
     if args.key is None:
         raise UserError("--key FILE: the vehicle's protocol key is needed with --device")
@@ -274,6 +278,7 @@ def run(args: argparse.Namespace) -> int:
         auto_fly=args.auto, arena=arena, rt_priority=args.rt_priority,
         foxglove_port=args.foxglove_port, foxglove_host=args.dashboard_host,
         readiness=ReadinessRules.of(arena, load_vehicle(args.vehicle).battery),
+        wind_map=load_option(args.wind_map, arena),
     )  # fmt: skip
     runtime, dashboard = start_live(config, args)
     try:

@@ -35,7 +35,26 @@ from station.common.errors import UserError
 from station.common.jsonable import jsonable
 from station.estimation.wind_map import WindMap, load_wind_map
 from station.experiments import wind_maps as wm
-from station.params.arena import load_arena
+from station.params.arena import Arena, load_arena
+
+MAP_HELP = "the arena's wind map (rgblimp wind-map fit) for mhe-mpc-map and the dashboard"
+
+
+def load_option(path: str | None, arena: Arena, option: str = "--wind-map") -> WindMap | None:
+    """The map of a `--wind-map FILE` option (None without one); UserError if it cannot be read
+    or was learned in another arena than the one flown."""
+    if path is None:
+        return None
+    try:
+        wind_map = load_wind_map(path)
+    except UserError as exc:
+        raise UserError(f"{option}: {exc}") from None
+    if wind_map.arena != arena.name:
+        raise UserError(
+            f"{option} {path}: learned in arena {wind_map.arena!r}, this flight is in "
+            f"{arena.name!r}"
+        )
+    return wind_map
 
 
 def register(subparsers: Any) -> None:

@@ -153,11 +153,14 @@ class TrialOutcome:
 
 
 def fly_trial(spec: TrialSpec, wind_map: WindMap | None = None) -> TrialOutcome:
-    """Fly one trial in this process (solvers built on first use here, then reused). `wind_map`
-    is the arena's wind map the trial is given (`--learn`); no controller in the catalogue
-    predicts with one yet, so every one flies the same flight with or without it."""
+    """Fly one trial in this process (solvers built on first use here, then reused), with
+    `wind_map` for a controller that predicts with one (catalogue.MAP_PAIRS: `mhe-mpc-map`, then
+    as `mhe-mpc-track` without one); the others fly the same flight with or without it."""
     params = _vehicle(spec.vehicle)
     estimator, controller = _pair(spec.controller, spec.vehicle)
+    if catalogue.canonical(spec.controller) in catalogue.MAP_PAIRS:
+        # The pair is reused trial after trial: each is given its own map (or none).
+        controller.wind_map = wind_map
     result = run_flight(params, estimator, controller, settings_of(spec, params))
     counters = result.counters
     return TrialOutcome(

@@ -1,11 +1,13 @@
 """The campaign's learning mode (`rgblimp campaign --learn`): the trials of a condition flown in
 order, each with the arena's wind map (station/estimation/wind_map.py) built from the condition's
-earlier trials, the first with an empty map, so the learning curve (final y per trial) shows.
+earlier trials, the first with an empty map (or the one given, `--wind-map`), so the learning
+curve (final y per trial) shows.
 
 One condition (controller, wind) is one chain, flown in one process in trial order (the chains of
 a campaign run side by side on the executor). After each trial its MHE estimates join the map
 (station/experiments/wind_maps.py). A controller that ignores the map flies exactly as without
-`--learn` (the same seeds, the same flights); the map is then only measured. Each trial reports
+`--learn` (the same seeds, the same flights); the map is then only measured. `mhe-mpc-map`
+predicts with it. Each trial reports
 the map's error along its own path before it flew (what the controller was given: the map of the
 earlier trials) and the error after it joined, along every path flown so far, against the
 scenario's steady wind (a map cannot and should not learn one flight's turbulence).
@@ -39,12 +41,13 @@ def chains(specs: Sequence[TrialSpec]) -> list[tuple[TrialSpec, ...]]:
     return [tuple(sorted(group, key=lambda s: s.trial)) for group in out.values()]
 
 
-def fly_chain(chain: tuple[TrialSpec, ...]) -> list[LearnedTrial]:
-    """Flies a condition's trials in order, each with the map of the ones before."""
+def fly_chain(chain: tuple[TrialSpec, ...], start: WindMap | None = None) -> list[LearnedTrial]:
+    """Flies a condition's trials in order, each with the map of the ones before (added to
+    `start`, else to an empty map)."""
     if not chain:
         return []
     first = chain[0]
-    wind_map = WindMap.empty(first.arena)
+    wind_map = start.copy() if start is not None else WindMap.empty(first.arena)
     truth = scenario_truth(first.wind, first.arena)
     flown = []
     out = []

@@ -51,7 +51,7 @@ from firmware_protocol.messages import (
     Telemetry,
 )
 from firmware_protocol.state import P_NED, POSE
-from station.common.lifecycle import SolveStats, StateEstimate
+from station.common.lifecycle import SolveStats, StateEstimate, WindField
 from station.common.percentiles import summary
 from station.flight.catalogue import make_pair
 from station.flight.core import FlightCore, FlightRules, TickInput, TickOutput
@@ -123,6 +123,9 @@ class StationConfig:
     rt_priority: int | None = None
     """SCHED_FIFO priority for the station's threads (station/runtime/priority.py), taken by
     `start` for the calling thread and every thread started after it; None: as the OS gives."""
+    wind_map: WindField | None = field(default=None, repr=False)
+    """The arena's wind map (`--wind-map`), for the controllers that predict with one
+    (`mhe-mpc-map`; the others ignore it) and the dashboard's arrows."""
 
 
 @dataclass(frozen=True)
@@ -156,7 +159,8 @@ class StationRuntime:
             takeoff_thrust_gf=config.takeoff_thrust_gf,
             max_flight_s=config.max_flight_s,
         )
-        self.core = FlightCore(params, *make_pair(config.controller, params), config.limits, rules)
+        pair = make_pair(config.controller, params, wind_map=config.wind_map)
+        self.core = FlightCore(params, *pair, config.limits, rules)
         self._box = SnapshotBox()
         self._intents: queue.SimpleQueue[Intent] = queue.SimpleQueue()
         self._stop = threading.Event()
@@ -501,7 +505,7 @@ class StationRuntime:
 
         def build() -> None:
             try:
-                estimator, controller = make_pair(name, self.params)
+                estimator, controller = make_pair(name, self.params, self.config.wind_map)
                 estimator.setup()
                 controller.setup()
                 result.append((estimator, controller))

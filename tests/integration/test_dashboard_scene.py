@@ -151,3 +151,30 @@ def test_a_loaded_wind_map_is_drawn_as_its_own_arrows():
     assert np.allclose(shaft[:, 1], -0.4, atol=0.05) and np.allclose(shaft[:, 2], 0.0)
     assert tuple(np.asarray(scene.wind_map_arrows.colors).tolist()) not in {ESTIMATE, TRUTH}
     assert plain.wind_map_arrows is None
+
+
+def test_the_dashboard_draws_the_map_its_station_flies_with():
+    from types import SimpleNamespace
+
+    from station.estimation.wind_map import WindMap
+    from ui.dashboard import Dashboard
+
+    wind_map = WindMap.empty()
+    x = np.linspace(0.5, 5.5, 300)
+    wind_map.add_samples(
+        np.stack([x, np.zeros_like(x), np.full_like(x, -1.5)], axis=1),
+        np.tile([0.0, 0.8, 0.0], (len(x), 1)),
+    )
+    station = SimpleNamespace(params=None, config=SimpleNamespace(limits=None, wind_map=wind_map))
+    dashboard = Dashboard(station, port=0, wind="crosswind-1.0")  # type: ignore[arg-type]
+    with contextlib.redirect_stdout(None):
+        server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        dashboard._build_views(server)
+        drawn = dashboard.scene.wind_map_arrows
+        assert drawn is not None and len(np.array(drawn.points)) >= 10
+        station.config.wind_map = None
+        dashboard._build_views(server)
+        assert dashboard.scene.wind_map_arrows is None
+    finally:
+        server.stop()

@@ -99,3 +99,36 @@ def test_campaign_learn_reports_the_learning_curve():
     before = row["map_error_before_mps"]
     assert before[1] < 0.7 * before[0] and before[2] < 0.7 * before[0]  # it learned the jet
     assert all(t["map_samples"] > 100 for t in trials)
+
+
+def test_fly_gives_the_map_to_mhe_mpc_map_only(logs, tmp_path):
+    out, paths = logs
+    wmap = tmp_path / "cross.npz"
+    _json("wind-map", "fit", str(paths["a"]), str(paths["b"]), "--out", str(wmap))
+    fly = ("fly", "--lockstep", "--wind", "crosswind-1.0", "--seed", "2")
+    tracks = {
+        (name, given): _json(
+            *fly, "--controller", name, *(("--wind-map", str(wmap)) if given else ())
+        )["track"]
+        for name in ("mhe-mpc-map", "mhe-mpc")
+        for given in (True, False)
+    }
+    assert tracks[("mhe-mpc-map", True)] != tracks[("mhe-mpc-map", False)]
+    assert tracks[("mhe-mpc", True)] == tracks[("mhe-mpc", False)]  # the paper's MPC ignores it
+
+    elsewhere = load_wind_map(wmap)
+    elsewhere.arena = "another-room"
+    elsewhere.save(tmp_path / "elsewhere.npz")
+    for bad in (tmp_path / "elsewhere.npz", tmp_path / "missing.npz"):
+        result = _rgblimp(*fly, "--controller", "mhe-mpc-map", "--wind-map", str(bad))
+        assert result.returncode == 2 and "--wind-map" in result.stderr, result.stderr
+        assert "Traceback" not in result.stderr
+
+
+def test_campaign_learn_hands_the_map_to_mhe_mpc_map():
+    args = ("campaign", "--controllers", "mhe-mpc-map,mhe-mpc-track", "--winds", "crosswind-1.0",
+            "--trials", "2", "--jobs", "1", "--no-progress", "--learn")  # fmt: skip
+    rows = {r["controller"]: r for r in _json(*args)["rows"]}
+    with_map, without = rows["mhe-mpc-map"]["final_y_m"], rows["mhe-mpc-track"]["final_y_m"]
+    assert with_map[0] == without[0]  # the first trial's map is empty: flown as mhe-mpc-track
+    assert with_map[1] != without[1]  # the second flies with the first's map
