@@ -300,6 +300,12 @@ class DeviceSession:
                 return None
             frame = rebooted
         except DecodeError as exc:
+            if exc.reason is Reject.BAD_TAG and not self.bound:
+                # No session yet, so nothing after the Identity can verify: the device's frames
+                # of the session our earlier Hello opened (a Hello resent before its Identity
+                # came back). Dropped and counted, but not a rejection: the handshake's own race.
+                self.refused["frame before the session"] += 1
+                return None
             self._count(exc)
             if exc.reason is Reject.BAD_TAG and self.bound and now_s >= self._next_hello_s:
                 # Authentic-looking but another session's: the device may have rebooted.

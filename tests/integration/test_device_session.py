@@ -129,6 +129,32 @@ def test_an_identity_answering_another_hello_binds_nothing(rig):
     assert not session.bound and session.identity is None
 
 
+def test_a_frame_of_the_session_before_it_is_bound_is_counted_not_rejected(rig):
+    session, device = rig
+    session.retry(time.monotonic())  # sends Hello(nonce)
+    (hello,) = device.read()
+    # The device's Identity answered an earlier Hello (so binds nothing), then its session runs.
+    device.send(device.identity((hello.message.nonce + 1) & 0xFFFFFFFF))
+    device.send(Heartbeat(echo_sequence=0, echo_timestamp_us=0, echo_delay_us=0))
+    time.sleep(0.02)
+    session.receive(time.monotonic())
+    assert not session.bound
+    assert session.refused["frame before the session"] == 1
+    assert session.link.stats.snapshot().rejected_total == 0, "the handshake's race, not an attack"
+
+    def answer(frame) -> None:
+        if not isinstance(frame, Reject) and isinstance(frame.message, Hello):
+            device.send(device.identity(frame.message.nonce))
+
+    _run(session, device, 1.5, answer)  # the next Hello (its retry period), answered
+    assert session.bound
+    device.send(Heartbeat(echo_sequence=0, echo_timestamp_us=0, echo_delay_us=0))
+    time.sleep(0.02)
+    frames, _ = session.receive(time.monotonic())
+    assert any(isinstance(f.message, Heartbeat) for f in frames), "bound: the session's frames pass"
+    assert session.refused["frame before the session"] == 1
+
+
 def test_a_release_whose_frames_are_lost_is_retried_until_its_ack(rig):
     session, device = rig
     _handshake(session, device)
