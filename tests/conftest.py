@@ -5,11 +5,27 @@ group, so a module's fixtures are built once and its tests run in order on one w
 flights or browsers must not share the machine with each other (software-rendered Chromium, the
 fault matrix's mocap-gap checks) name the group "one-at-a-time" instead: those run one after
 another on one worker, beside the rest.
+
+What only computes (the unit tests, and the integration files in COMPUTES_ONLY: lockstep flights,
+solvers, codecs, the campaign's worker processes) needs no wall clock, but beside a real-time
+flight it takes a core the flight's station, emulator or browser wanted. On two workers, where
+the system lets a process raise its priority back (root, as in CI), those tests run at nice 19:
+the real-time tests get the CPU first, the computing ones what is left.
 """
 
 from __future__ import annotations
 
+import os
+from collections.abc import Generator
+
 import pytest
+
+COMPUTES_ONLY = {
+    "test_bench_cli.py", "test_c_codec.py", "test_campaign_cli.py",
+    "test_identify_real_flights.py", "test_lockstep.py", "test_performance_bound.py",
+    "test_traces.py", "test_track_flight.py", "test_tune_cli.py", "test_validate_real_flights.py",
+}  # fmt: skip
+NICE = 19
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -30,3 +46,20 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if "hardware" in item.keywords:
             item.add_marker(skip)
+
+
+def _computes_only(item: pytest.Item) -> bool:
+    return item.path.parent.name == "unit" or item.path.name in COMPUTES_ONLY
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Generator:
+    """A computing test on a two-worker run yields the CPU to the real-time ones (module doc)."""
+    if not (os.environ.get("PYTEST_XDIST_WORKER") and os.geteuid() == 0 and _computes_only(item)):
+        return (yield)
+    before = os.getpriority(os.PRIO_PROCESS, 0)
+    os.setpriority(os.PRIO_PROCESS, 0, NICE)
+    try:
+        return (yield)
+    finally:
+        os.setpriority(os.PRIO_PROCESS, 0, before)
