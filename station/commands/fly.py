@@ -250,12 +250,10 @@ def _lockstep_summary(args: argparse.Namespace, result: FlightResult) -> dict:
 
 
 def _vehicle(args: argparse.Namespace, wind: str) -> EmulatedVehicle:
-    extra = ("--faults", args.faults) if args.faults else ()
-    if args.rt_priority is not None:  # the emulator stands in for the device's own processor
-        extra = (*extra, "--rt-priority", str(args.rt_priority))
     return EmulatedVehicle(
         wind=wind, seed=args.seed, vehicle=args.vehicle, transport=args.transport,
-        arena=args.arena, extra_args=extra,
+        arena=args.arena, extra_args=("--faults", args.faults) if args.faults else (),
+        rt_priority=args.rt_priority,
     )  # fmt: skip
 
 

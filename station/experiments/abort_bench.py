@@ -95,8 +95,7 @@ def _acked_after(before: str) -> Callable[[Any], bool]:
 
 @contextlib.contextmanager
 def _station(transport: str, rt_priority: int | None) -> Iterator[StationRuntime]:
-    extra = () if rt_priority is None else ("--rt-priority", str(rt_priority))
-    with EmulatedVehicle(transport=transport, extra_args=extra) as vehicle:
+    with EmulatedVehicle(transport=transport, rt_priority=rt_priority) as vehicle:
         runtime = StationRuntime(
             StationConfig(device_uri=vehicle.device_uri, mocap_uri=vehicle.mocap_uri,
                           key=vehicle.key, truth_uri=vehicle.truth_uri, controller="pid",

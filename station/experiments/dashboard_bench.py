@@ -116,8 +116,7 @@ def _flight(
         altitude_min_m=arena.limits.below_floor_m, altitude_max_m=arena.limits.ceiling_m,
         floor_m=arena.limits.landed_m,
     )  # fmt: skip
-    extra = () if rt_priority is None else ("--rt-priority", str(rt_priority))
-    with EmulatedVehicle(wind=wind, seed=seed, extra_args=extra) as vehicle:
+    with EmulatedVehicle(wind=wind, seed=seed, rt_priority=rt_priority) as vehicle:
         runtime = StationRuntime(
             StationConfig(
                 device_uri=vehicle.device_uri, mocap_uri=vehicle.mocap_uri, key=vehicle.key,

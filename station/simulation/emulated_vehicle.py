@@ -51,7 +51,7 @@ class EmulatedVehicle:
 
     def __init__(self, *, wind: str = "calm", seed: int = 0, vehicle: str = "rgblimp-q",
                  extra_args: tuple[str, ...] = (), transport: str = "udp",
-                 arena: str = "paper") -> None:  # fmt: skip
+                 arena: str = "paper", rt_priority: int | None = None) -> None:  # fmt: skip
         if transport not in ("udp", "zenoh"):
             raise ValueError(f"transport {transport!r}; expected udp or zenoh")
         self.transport = transport
@@ -77,6 +77,8 @@ class EmulatedVehicle:
             "--truth", f"udp://127.0.0.1:0?peer=127.0.0.1:{self.truth_port}",
             *extra_args,
         ]  # fmt: skip
+        if rt_priority is not None:  # the device runs on its own processor; here, real-time
+            args += ["--rt-priority", str(rt_priority)]
         self.proc = subprocess.Popen(
             args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
             text=True,
