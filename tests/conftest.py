@@ -1,10 +1,10 @@
 """Test-wide options: `--hardware` runs the tests in tests/hardware against a real vehicle.
 
 The README runs the suite on two workers (pytest-xdist, `--dist loadgroup`). Each test file is one
-group, so a module's fixtures are built once and its tests run in order on one worker. Files whose
-flights or browsers must not share the machine with each other (software-rendered Chromium, the
-fault matrix's mocap-gap checks) name the group "one-at-a-time" instead: those run one after
-another on one worker, beside the rest.
+group, so a module's fixtures are built once and its tests run in order on one worker. The files
+in ONE_AT_A_TIME, whose flights or browsers must not share the machine with each other
+(software-rendered Chromium, the fault matrix's mocap-gap checks), share one group instead: they
+run one after another on one worker, beside the rest.
 
 What only computes (the unit tests, and the integration files in COMPUTES_ONLY: lockstep flights,
 solvers, codecs, the campaign's worker processes) needs no wall clock, but beside a real-time
@@ -20,6 +20,11 @@ from collections.abc import Generator
 
 import pytest
 
+ONE_AT_A_TIME = {
+    "test_bench_abort_cli.py", "test_dashboard_bench.py", "test_dashboard_browser.py",
+    "test_dashboard_controls.py", "test_dashboard_views.py", "test_fault_matrix.py",
+    "test_fly_manual.py", "test_replay_dashboard.py", "test_station_restart.py",
+}  # fmt: skip
 COMPUTES_ONLY = {
     "test_bench_cli.py", "test_c_codec.py", "test_campaign_cli.py",
     "test_identify_real_flights.py", "test_lockstep.py", "test_performance_bound.py",
@@ -38,8 +43,8 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     for item in items:
-        if item.get_closest_marker("xdist_group") is None:
-            item.add_marker(pytest.mark.xdist_group(item.path.stem))
+        group = "one-at-a-time" if item.path.name in ONE_AT_A_TIME else item.path.stem
+        item.add_marker(pytest.mark.xdist_group(group))
     if config.getoption("--hardware"):
         return
     skip = pytest.mark.skip(reason="needs the real vehicle: run with --hardware")

@@ -11,9 +11,6 @@ import pytest
 from tests.integration.device_client import ROOT
 from tests.integration.test_dashboard_browser import CHROMIUM
 
-# Software-rendered Chromium or real-time fault checks: one such file at a time (tests/conftest.py).
-pytestmark = pytest.mark.xdist_group("one-at-a-time")
-
 pytest.importorskip("playwright.sync_api")
 FIGURES = ("click_to_ack_ms", "click_to_drawn_ms", "submit_to_ack_ms", "station_tick_late_ms")
 

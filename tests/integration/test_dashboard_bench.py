@@ -10,9 +10,6 @@ import sys
 
 import pytest
 
-# Software-rendered Chromium or real-time fault checks: one such file at a time (tests/conftest.py).
-pytestmark = pytest.mark.xdist_group("one-at-a-time")
-
 pytest.importorskip("playwright.sync_api")
 if not shutil.which("chromium"):
     pytest.skip("chromium missing: apt-get install -y chromium", allow_module_level=True)

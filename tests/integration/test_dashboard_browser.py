@@ -15,9 +15,6 @@ import pytest
 from station.flight.catalogue import OPERATOR_CHOICES
 from tests.integration.station_fixtures import live_station, wait_for
 
-# Software-rendered Chromium or real-time fault checks: one such file at a time (tests/conftest.py).
-pytestmark = pytest.mark.xdist_group("one-at-a-time")
-
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 ARGS = [
     "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",

@@ -19,9 +19,6 @@ from station.flight.catalogue import OPERATOR_CHOICES
 from tests.integration.station_fixtures import live_station, wait_for
 from tests.integration.test_dashboard_browser import ARGS, CHROMIUM, TIMEOUT_MS
 
-# Software-rendered Chromium or real-time fault checks: one such file at a time (tests/conftest.py).
-pytestmark = pytest.mark.xdist_group("one-at-a-time")
-
 sync_api = pytest.importorskip("playwright.sync_api")
 expect = sync_api.expect
 

@@ -25,16 +25,8 @@ from station.flight.catalogue import OPERATOR_CHOICES
 from station.flight.safety import SafetyLimits
 from station.runtime.flight_state import Intent, IntentKind
 from tests.integration.station_fixtures import live_station, wait_for
+from tests.integration.test_dashboard_browser import ARGS, CHROMIUM, TIMEOUT_MS
 
-# Software-rendered Chromium or real-time fault checks: one such file at a time (tests/conftest.py).
-pytestmark = pytest.mark.xdist_group("one-at-a-time")
-
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-ARGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-]  # fmt: skip
-TIMEOUT_MS = 60_000
 VIEWPORT = {"width": 1280, "height": 760}
 
 sync_api = pytest.importorskip("playwright.sync_api")

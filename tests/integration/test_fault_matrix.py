@@ -31,9 +31,6 @@ from station.simulation.emulated_vehicle import EmulatedVehicle
 from tests.integration.device_client import ROOT
 from tests.integration.fault_flights import Figures, TruthRecorder, fly_with_faults
 
-# Software-rendered Chromium or real-time fault checks: one such file at a time (tests/conftest.py).
-pytestmark = pytest.mark.xdist_group("one-at-a-time")
-
 TRIALS = int(os.environ.get("RGBLIMP_FAULT_TRIALS", "1"))
 LINK_PARALLEL = 3
 

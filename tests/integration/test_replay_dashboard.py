@@ -23,9 +23,6 @@ import pytest
 from station.runtime.flight_log import read_log
 from tests.integration.test_dashboard_browser import ARGS, CHROMIUM, TIMEOUT_MS
 
-# Software-rendered Chromium or real-time fault checks: one such file at a time (tests/conftest.py).
-pytestmark = pytest.mark.xdist_group("one-at-a-time")
-
 
 def _rgblimp(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "station.cli", *args], capture_output=True,

@@ -21,8 +21,6 @@ import sys
 import time
 from dataclasses import dataclass
 
-import pytest
-
 from firmware_protocol.keys import write_key
 from station.params.vehicle import load_vehicle
 from station.runtime.flight_log import read_log
@@ -30,9 +28,6 @@ from station.runtime.loop import StationConfig, StationRuntime
 from station.simulation.emulated_vehicle import EmulatedVehicle
 from tests.integration.device_client import ROOT
 from ui.dashboard import status_markdown
-
-# Software-rendered Chromium or real-time fault checks: one such file at a time (tests/conftest.py).
-pytestmark = pytest.mark.xdist_group("one-at-a-time")
 
 TRIALS = int(os.environ.get("RGBLIMP_RESTART_TRIALS", "3"))
 
