@@ -53,7 +53,6 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from firmware_protocol.state import EULER, OMEGA_BODY, P_NED, V_BODY
-from station.common.jsonable import jsonable
 from station.common.log_reader import TOPICS
 from station.common.log_reader import read_log as read_log
 from station.flight.core import TickOutput
@@ -202,7 +201,7 @@ class FlightLog:
             self._flush_if_due(now_ns)
 
     def _add(self, topic: str, record: dict[str, Any], now_ns: int) -> None:
-        data = json.dumps(rounded(jsonable(record)), separators=(",", ":")).encode()
+        data = json.dumps(rounded(record), separators=(",", ":")).encode()
         try:
             self._writer.add_message(
                 self._channels[topic],
@@ -236,15 +235,20 @@ class FlightLog:
 
 
 def rounded(value: Any, key: str = "") -> Any:
-    """A JSON-ready `value` with its floats as the log writes them: keys ending `_s` to
-    TIME_DECIMALS decimals, every other float to SIGNIFICANT_DIGITS significant digits."""
+    """`value` JSON-ready as the log writes it, in one walk (`jsonable`'s rules: numpy arrays as
+    lists, NaN and infinities as None), its floats rounded: keys ending `_s` to TIME_DECIMALS
+    decimals, every other float to SIGNIFICANT_DIGITS significant digits."""
+    if hasattr(value, "tolist"):
+        value = value.tolist()
     if isinstance(value, float):
+        if not math.isfinite(value):
+            return None
         if key.endswith("_s"):
             return round(value, TIME_DECIMALS)
-        return float(f"{value:.{SIGNIFICANT_DIGITS}g}") if math.isfinite(value) else value
+        return float(f"{value:.{SIGNIFICANT_DIGITS}g}")
     if isinstance(value, dict):
         return {k: rounded(v, k) for k, v in value.items()}
-    if isinstance(value, list):
+    if isinstance(value, list | tuple):
         return [rounded(v, key) for v in value]
     return value
 
