@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from station.common.lifecycle import WindField
 from station.estimation.wind_map import WindMap
 from station.experiments.series import FlightSeries, series_of_flight, trial_metrics
 from station.experiments.series import wind_probe_x_m as probe_x
@@ -37,7 +38,7 @@ from station.flight import catalogue
 from station.params.arena import Arena, paper_arena
 from station.params.mismatch import Mismatch
 from station.params.vehicle import VehicleParams, load_vehicle
-from station.simulation.lockstep import FlightSettings, run_flight
+from station.simulation.lockstep import FlightResult, FlightSettings, run_flight
 from station.simulation.winds import scenario_label
 
 CONTROLLERS = ("open-loop", "pid", "mhe-mpc")
@@ -152,16 +153,22 @@ class TrialOutcome:
     controller_failures: int
 
 
-def fly_trial(spec: TrialSpec, wind_map: WindMap | None = None) -> TrialOutcome:
-    """Fly one trial in this process (solvers built on first use here, then reused), with
-    `wind_map` for a controller that predicts with one (catalogue.MAP_PAIRS: `mhe-mpc-map`, then
-    as `mhe-mpc-track` without one); the others fly the same flight with or without it."""
+def fly_spec(spec: TrialSpec, wind_map: WindField | None = None) -> FlightResult:
+    """The lockstep flight of one trial in this process (solvers built on first use here, then
+    reused), with `wind_map` for a controller that predicts with one (catalogue.MAP_PAIRS:
+    `mhe-mpc-map`, then as `mhe-mpc-track` without one); the others fly the same flight with or
+    without it."""
     params = _vehicle(spec.vehicle)
     estimator, controller = _pair(spec.controller, spec.vehicle)
     if catalogue.canonical(spec.controller) in catalogue.MAP_PAIRS:
         # The pair is reused trial after trial: each is given its own map (or none).
         controller.wind_map = wind_map
-    result = run_flight(params, estimator, controller, settings_of(spec, params))
+    return run_flight(params, estimator, controller, settings_of(spec, params))
+
+
+def fly_trial(spec: TrialSpec, wind_map: WindMap | None = None) -> TrialOutcome:
+    """One trial flown (`fly_spec`) as the campaign judges it."""
+    result = fly_spec(spec, wind_map)
     counters = result.counters
     return TrialOutcome(
         spec,

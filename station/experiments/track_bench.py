@@ -22,33 +22,16 @@ from typing import Any
 
 import numpy as np
 
-from station.experiments.campaign import TrialSpec, plan, settings_of
+from station.experiments.campaign import TrialSpec, fly_spec, plan
 from station.experiments.oracle_map import OracleWindMap
 from station.flight import catalogue
-from station.params.vehicle import load_vehicle
-from station.simulation.lockstep import run_flight
 from station.simulation.winds import scenario_label
-
-_PAIRS: dict[tuple[str, str], Any] = {}
-
-
-def _pair(controller: str, wind: str, params: Any) -> Any:
-    uses_map = catalogue.canonical(controller) in catalogue.MAP_PAIRS
-    key = (controller, wind if uses_map else "")
-    if key not in _PAIRS:
-        wind_map = OracleWindMap.of(wind) if uses_map else None
-        estimator, ctrl = catalogue.make_pair(controller, params, wind_map)
-        estimator.setup()
-        ctrl.setup()
-        _PAIRS[key] = (estimator, ctrl)
-    return _PAIRS[key]
 
 
 def fly(spec: TrialSpec) -> dict[str, Any]:
-    """One trial's figures."""
-    params = load_vehicle(spec.vehicle)
-    estimator, controller = _pair(spec.controller, spec.wind, params)
-    result = run_flight(params, estimator, controller, settings_of(spec, params))
+    """One trial's figures; a map-predicting controller flies with the oracle map of its wind."""
+    uses_map = catalogue.canonical(spec.controller) in catalogue.MAP_PAIRS
+    result = fly_spec(spec, OracleWindMap.of(spec.wind) if uses_map else None)
     m = result.metrics
     lateral = spec.arena.limits.lateral_limit_m
     return {
