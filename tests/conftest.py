@@ -1,22 +1,32 @@
 """Test-wide options: `--hardware` runs the tests in tests/hardware against a real vehicle.
 
-The README runs the suite on two workers (pytest-xdist, `--dist loadgroup`). Each test file is one
-group, so a module's fixtures are built once and its tests run in order on one worker. The files
-in ONE_AT_A_TIME, whose flights or browsers must not share the machine with each other
-(software-rendered Chromium, the fault matrix's mocap-gap checks), share one group instead: they
-run one after another on one worker, beside the rest.
+The suite runs one test at a time or on two workers (pytest-xdist: `-n 2 --dist loadgroup`, as
+the README says). On two workers each test file is one xdist group, so a module's fixtures are
+built once and its tests run in order on one worker, and the files are of three kinds:
 
-What only computes (the unit tests, and the integration files in COMPUTES_ONLY: lockstep flights,
-solvers, codecs, the campaign's worker processes) needs no wall clock, but beside a real-time
-flight it takes a core the flight's station, emulator or browser wanted. On two workers, where
-the system lets a process raise its priority back (root, as in CI), those tests run at nice 19:
-the real-time tests get the CPU first, the computing ones what is left.
+- What only computes (the unit tests, and the integration files in COMPUTES_ONLY: lockstep
+  flights, solvers, codecs, the campaign's worker processes) needs no wall clock. Beside a
+  real-time flight it takes a core the flight's station, emulator or browser wanted, so where the
+  system lets a process raise its priority back (root, as in CI) these tests run at nice 19.
+- The files in ONE_AT_A_TIME (software-rendered Chromium, which takes a core a page, the fault
+  matrix's mocap-gap checks, station restarts) must not share the machine with any other
+  real-time test. They share one group, queued first, and hold the run's real-time lock
+  exclusively, file by file: the other worker meanwhile runs what only computes, and waits
+  before a real-time file.
+- Every other file flies in real time (a station, an emulator, a link) and holds the lock
+  shared: two of them may run side by side, never one beside a file of ONE_AT_A_TIME.
+
+The lock is a file lock (`fcntl.flock`) named after the run, held from a file's first test to the
+end of its last one (its module fixtures' teardown included).
 """
 
 from __future__ import annotations
 
+import fcntl
 import os
+import tempfile
 from collections.abc import Generator
+from pathlib import Path
 
 import pytest
 
@@ -29,6 +39,7 @@ COMPUTES_ONLY = {
     "test_bench_cli.py", "test_c_codec.py", "test_campaign_cli.py",
     "test_identify_real_flights.py", "test_lockstep.py", "test_performance_bound.py",
     "test_traces.py", "test_track_flight.py", "test_tune_cli.py", "test_validate_real_flights.py",
+    "test_wind_map_cli.py",
 }  # fmt: skip
 NICE = 19
 
@@ -41,9 +52,28 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     )
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    # xdist would queue the groups by their number of tests; keep the order set below.
+    if hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False
+
+
+def _kind(item: pytest.Item) -> str:
+    """The file's kind: "exclusive", "computes" or "shared" (the module doc)."""
+    if item.path.parent.name == "unit":
+        return "computes"
+    if item.path.name in ONE_AT_A_TIME:
+        return "exclusive"
+    return "computes" if item.path.name in COMPUTES_ONLY else "shared"
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    # One-at-a-time files first (one worker takes them while the other computes), then what
+    # computes, then the other real-time files; a stable sort keeps each file's own order.
+    rank = {"exclusive": 0, "computes": 1, "shared": 2}
+    items.sort(key=lambda item: rank[_kind(item)])
     for item in items:
-        group = "one-at-a-time" if item.path.name in ONE_AT_A_TIME else item.path.stem
+        group = "one-at-a-time" if _kind(item) == "exclusive" else item.path.stem
         item.add_marker(pytest.mark.xdist_group(group))
     if config.getoption("--hardware"):
         return
@@ -53,18 +83,61 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(skip)
 
 
-def _computes_only(item: pytest.Item) -> bool:
-    return item.path.parent.name == "unit" or item.path.name in COMPUTES_ONLY
+class _RealTimeLock:
+    """This worker's hold on the run's real-time lock: taken at a file's first test, given back
+    after its last (module doc)."""
+
+    def __init__(self, path: Path) -> None:
+        self.file = path.open("a")
+        self.held_for: Path | None = None
+
+    def enter(self, item: pytest.Item) -> None:
+        if self.held_for == item.path:
+            return
+        self.leave()
+        if _kind(item) != "computes":
+            exclusive = _kind(item) == "exclusive"
+            fcntl.flock(self.file, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
+            self.held_for = item.path
+
+    def leave_after(self, item: pytest.Item, nextitem: pytest.Item | None) -> None:
+        if nextitem is None or nextitem.path != item.path:
+            self.leave()
+
+    def leave(self) -> None:
+        if self.held_for is not None:
+            fcntl.flock(self.file, fcntl.LOCK_UN)
+            self.held_for = None
+
+
+_lock: _RealTimeLock | None = None
+
+
+def _worker_lock(config: pytest.Config) -> _RealTimeLock | None:
+    global _lock
+    workerinput = getattr(config, "workerinput", None)
+    if workerinput is None:
+        return None
+    if _lock is None:
+        name = f"rgblimp-tests-{workerinput['testrunuid']}.lock"
+        _lock = _RealTimeLock(Path(tempfile.gettempdir()) / name)
+    return _lock
 
 
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Generator:
-    """A computing test on a two-worker run yields the CPU to the real-time ones (module doc)."""
-    if not (os.environ.get("PYTEST_XDIST_WORKER") and os.geteuid() == 0 and _computes_only(item)):
+    """On two workers: the real-time lock, and nice 19 for what only computes (module doc)."""
+    lock = _worker_lock(item.config)
+    if lock is None:
         return (yield)
+    lock.enter(item)
+    nice = _kind(item) == "computes" and os.geteuid() == 0
     before = os.getpriority(os.PRIO_PROCESS, 0)
-    os.setpriority(os.PRIO_PROCESS, 0, NICE)
+    if nice:
+        os.setpriority(os.PRIO_PROCESS, 0, NICE)
     try:
         return (yield)
     finally:
-        os.setpriority(os.PRIO_PROCESS, 0, before)
+        if nice:
+            os.setpriority(os.PRIO_PROCESS, 0, before)
+        lock.leave_after(item, nextitem)
