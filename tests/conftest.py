@@ -68,10 +68,12 @@ def _kind(item: pytest.Item) -> str:
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    # One-at-a-time files first (one worker takes them while the other computes), then what
-    # computes, then the other real-time files; a stable sort keeps each file's own order.
-    rank = {"exclusive": 0, "computes": 1, "shared": 2}
-    items.sort(key=lambda item: rank[_kind(item)])
+    if hasattr(config, "workerinput"):
+        # On two workers: the one-at-a-time files first (one worker takes them while the other
+        # computes), then what computes, then the other real-time files; a stable sort keeps
+        # each file's own order. One by one, the files keep pytest's order.
+        rank = {"exclusive": 0, "computes": 1, "shared": 2}
+        items.sort(key=lambda item: rank[_kind(item)])
     for item in items:
         group = "one-at-a-time" if _kind(item) == "exclusive" else item.path.stem
         item.add_marker(pytest.mark.xdist_group(group))
