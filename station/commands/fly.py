@@ -20,6 +20,8 @@ nothing was flown.
 supervisor, end and abort rules) against the plant in simulated time (station/simulation/
 lockstep.py), far faster than real time, with the same defaults, the same printed track and the
 same JSON: `station.counters` carries the same names (station/flight/counters.py) in both.
+`takeoff_mode` in the JSON says which take-off was flown (the arena file's
+`release.takeoff_mode`: "hold", the paper's, or "controlled").
 """
 
 from __future__ import annotations
@@ -221,6 +223,7 @@ def _fly_lockstep(args: argparse.Namespace, params: VehicleParams) -> dict:
         "vehicle": params.name,
         "controller": args.controller,
         "wind": args.wind,
+        "takeoff_mode": settings.takeoff_mode,
         "mode": "lockstep",
         "exit_reason": result.exit_reason,
         "track": _track(result.t_s, result.x_true),
@@ -264,6 +267,7 @@ def _config(args: argparse.Namespace, vehicle: EmulatedVehicle) -> StationConfig
         truth_uri=vehicle.truth_uri, controller=args.controller, log_path=args.log,
         max_flight_s=args.duration, auto_fly=not args.manual, limits=SafetyLimits.of(arena),
         takeoff_s=arena.release.takeoff_s, takeoff_thrust_gf=arena.release.takeoff_thrust_gf,
+        takeoff_mode=arena.release.takeoff_mode,
         readiness=ReadinessRules.of(arena, load_vehicle(args.vehicle).battery), arena=arena,
         rt_priority=args.rt_priority, foxglove_port=args.foxglove_port,
         foxglove_host=args.dashboard_host, fans=drawn_fans(vehicle.wind, arena),
@@ -382,6 +386,7 @@ def _realtime_report(args: argparse.Namespace, runtime, emulator: dict, how: str
         "vehicle": runtime.params.name,
         "controller": args.controller,
         "wind": args.wind,
+        "takeoff_mode": runtime.core.rules.takeoff_mode,
         "mode": "realtime",
         "exit_reason": exit_reason,
         "track": [],

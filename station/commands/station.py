@@ -275,6 +275,7 @@ def run(args: argparse.Namespace) -> int:
         device_uri=args.device, mocap_uri=args.mocap, key=key, truth_uri=args.truth,
         controller=args.controller, log_path=args.log, limits=SafetyLimits.of(arena),
         takeoff_s=arena.release.takeoff_s, takeoff_thrust_gf=arena.release.takeoff_thrust_gf,
+        takeoff_mode=arena.release.takeoff_mode,
         auto_fly=args.auto, arena=arena, rt_priority=args.rt_priority,
         foxglove_port=args.foxglove_port, foxglove_host=args.dashboard_host,
         readiness=ReadinessRules.of(arena, load_vehicle(args.vehicle).battery),

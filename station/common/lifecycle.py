@@ -31,6 +31,10 @@ class StateEstimate:
     x: np.ndarray
     wind_ned_mps: np.ndarray
     stats: SolveStats = field(default_factory=SolveStats)
+    wind_ready: bool = True
+    """False while the wind is not yet estimated from a full horizon (the MHE's first N ticks
+    after a release or restart, when it is still mostly its prior): a controller with another
+    source of the wind (a map) should prefer it (station/control/mpc.py)."""
 
 
 @dataclass(frozen=True)

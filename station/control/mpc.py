@@ -16,12 +16,14 @@ predicted D samples ahead with the last D commands (already sent, still to take 
 its first input is the one that will act then. The OCP itself is unchanged (both back ends).
 
 With a wind map (`wind_map`, a `WindField`): the wind of stage k is the map's at the stage's
-predicted position p_k plus the MHE's residual r = v̂_w − map(p̂ now) (what the map misses here:
-its error, a gust, the fan switched off), faded where the map is confident
-(`settings.map_residual_decay_s`). The predicted path is the previous plan's positions shifted
-one sample (the last held); on the first tick, after a failure or a reset, the straight line at
-x̂'s ground velocity. Where the map knows nothing (zero wind, zero confidence) every stage gets
-v̂_w: the constant-wind MPC.
+predicted position p_k plus the MHE's residual r = v̂_w − map(p̂ now) (what the map misses here: its
+error, a gust, the fan switched off), faded where the map is confident
+(`settings.map_residual_decay_s`). While the estimate's wind is not ready (`wind_ready`: the MHE's
+horizon still filling, a controlled take-off's first 0.5 s) the residual is left out and the map
+alone is flown (the MHE's prior, zero, would cancel the map at the release). The predicted path is
+the previous plan's positions shifted one sample (the last held); on the first tick, after a failure
+or a reset, the straight line at x̂'s ground velocity. Where the map knows nothing (zero wind, zero
+confidence) every stage gets v̂_w: the constant-wind MPC.
 """
 
 from __future__ import annotations
@@ -118,7 +120,7 @@ class Mpc:
         if backend is None:
             raise RuntimeError("Mpc.setup() was not called")
         try:
-            winds = self._stage_winds(p_here, x, wind, t_s)
+            winds = self._stage_winds(p_here, x, wind, t_s, estimate.wind_ready)
             sol = backend.solve(x, winds, self._u_prev.copy())
         except Exception as exc:  # a solver (or a map) must never raise into the loop
             backend.reset()
@@ -136,10 +138,16 @@ class Mpc:
         return ControlOutput(u.copy(), stats, predicted)
 
     def _stage_winds(
-        self, p_here: np.ndarray, x0: np.ndarray, wind: np.ndarray, t_s: float
+        self,
+        p_here: np.ndarray,
+        x0: np.ndarray,
+        wind: np.ndarray,
+        t_s: float,
+        wind_ready: bool = True,
     ) -> np.ndarray:
         """The wind of each stage (M, 3) of the plan from x0, or `wind` (3,) without a map;
-        `p_here`: the estimated position now, where the residual is taken."""
+        `p_here`: the estimated position now, where the residual is taken (none while the
+        estimate's wind is not `wind_ready`)."""
         if self.wind_map is None:
             return wind
         st, m = self.settings, self.settings.horizon
@@ -158,7 +166,7 @@ class Mpc:
         points = np.vstack([p_here, path])
         mapped = np.asarray(self.wind_map.wind_at(points), dtype=float).reshape(m + 1, NW)
         confidence = np.asarray(self.wind_map.confidence_at(path), dtype=float).reshape(m)
-        residual = wind - mapped[0]
+        residual = wind - mapped[0] if wind_ready else np.zeros(NW)
         if st.map_residual_decay_s > 0:
             faded = 1.0 - np.exp(-np.arange(m) * st.dt_s / st.map_residual_decay_s)
             keep = 1.0 - np.clip(confidence, 0.0, 1.0) * faded

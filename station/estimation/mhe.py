@@ -5,14 +5,16 @@ last tick, and returns x̂ now and v̂_w (constant over the window). The window 
 here, common to both back ends (fast real-time iteration, do-mpc reference); see
 `station.problems.ocp` for the problem and its units.
 
-Start-up: until N poses have arrived, the window's earlier slots carry measurement weight 0
-(only the dynamics and the arrival cost shape them); the first prior is the first pose at rest
-with the configured initial wind. A non-finite pose is a dropout: its slot gets weight 0, the
-window still advances. So is a pose that jumps more than `pose_gate_m` / `pose_gate_rad` from the
-last accepted one (a mocap glitch); after more than N rejected poses in a row the estimator
-restarts from the new pose (the body really is there). A failed solve (or an exception from the
-back end) returns the previous estimate propagated one sample through the model, with
-success=False and the reason.
+Start-up: until N poses have arrived, the window's earlier slots carry measurement weight 0 (only
+the dynamics and the arrival cost shape them); the first prior is the first pose at rest with the
+configured initial wind. Until the window is full (N ticks since the start or a restart) the
+estimate says `wind_ready=False`: its wind is then still mostly the prior (at 0.5 s into a 0.7 m/s
+side wind the estimate was 0.33 m/s, at 0.6 s 0.71 m/s). A non-finite pose is a dropout: its slot
+gets weight 0, the window still advances. So is a pose that jumps more than `pose_gate_m` /
+`pose_gate_rad` from the last accepted one (a mocap glitch); after more than N rejected poses in a
+row the estimator restarts from the new pose (the body really is there). A failed solve (or an
+exception from the back end) returns the previous estimate propagated one sample through the model,
+with success=False and the reason.
 """
 
 from __future__ import annotations
@@ -168,4 +170,5 @@ class Mhe:
         elapsed_ms = (time.perf_counter() - start) * 1e3
         stats = SolveStats(elapsed_ms, iterations, status if status else "ok", ok)
         wind = self._w_prior if np.all(np.isfinite(self._w_prior)) else np.zeros(NW)
-        return StateEstimate(np.array(x, dtype=float), wind.copy(), stats)
+        ready = len(self._poses) == self.settings.horizon
+        return StateEstimate(np.array(x, dtype=float), wind.copy(), stats, wind_ready=ready)

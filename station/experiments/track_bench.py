@@ -7,7 +7,11 @@ and lockstep flight), so the rows compare with `rgblimp campaign`'s. `mhe-mpc-ma
 the catalogue builds it.
 
     python -m station.experiments.track_bench [--controllers A,B] [--winds W1,W2]
-        [--wind-file F ...] [--trials 5] [--seed 0] [--jobs 2] [--json]
+        [--wind-file F ...] [--trials 5] [--seed 0] [--takeoff hold|controlled] [--jobs 2]
+        [--json]
+
+`--takeoff` flies the paper's arena with that `release.takeoff_mode` (station/params/arena.py;
+"hold", the paper's 1 s take-off, by default).
 
 (docs/experiments.md, Track holding).
 """
@@ -15,6 +19,7 @@ the catalogue builds it.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -25,6 +30,7 @@ import numpy as np
 from station.experiments.campaign import TrialSpec, fly_spec, plan
 from station.experiments.oracle_map import OracleWindMap
 from station.flight import catalogue
+from station.params.arena import TAKEOFF_MODES, Arena, TakeoffMode, paper_arena
 from station.simulation.winds import scenario_label
 
 
@@ -71,6 +77,12 @@ def rows(specs: list[TrialSpec], results: list[dict[str, Any]]) -> list[dict[str
     return out
 
 
+def arena_with_takeoff(mode: TakeoffMode) -> Arena:
+    """The paper's arena with the take-off `mode` ("hold" or "controlled")."""
+    arena = paper_arena()
+    return dataclasses.replace(arena, release=dataclasses.replace(arena.release, takeoff_mode=mode))
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m station.experiments.track_bench")
     p.add_argument("--controllers", default="pid,mhe-mpc,mhe-mpc-track,mhe-mpc-map")
@@ -78,17 +90,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--wind-file", action="append", default=[], metavar="F")
     p.add_argument("--trials", type=int, default=5)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--takeoff", choices=TAKEOFF_MODES, default="hold")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
     controllers = catalogue.parse_names(args.controllers, "--controllers")
     winds = [w for w in args.winds.split(",") if w] + args.wind_file
-    specs = plan(controllers, winds, args.trials, args.seed)
+    specs = plan(controllers, winds, args.trials, args.seed, arena=arena_with_takeoff(args.takeoff))
     with ProcessPoolExecutor(args.jobs) as pool:
         results = list(pool.map(fly, specs, chunksize=max(1, args.trials)))
     table = rows(specs, results)
     if args.json:
-        json.dump({"rows": table, "trials": args.trials, "seed": args.seed}, sys.stdout)
+        report = {"rows": table, "trials": args.trials, "seed": args.seed}
+        json.dump(report | {"takeoff_mode": args.takeoff}, sys.stdout)
         sys.stdout.write("\n")
         return 0
     print(f"{'controller':15s} {'wind':26s} {'|y_f| mean':>10s} {'max':>6s} {'RMSE y':>7s} "

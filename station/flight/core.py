@@ -12,15 +12,16 @@ clock, opens a socket or starts a thread: times and measurements come in, a comm
 What one tick does (paper §V):
 - Before the release (`released=False`, the device ARMED in the releaser): the safety checks,
   then the take-off thrust, so the propeller is spinning when the vehicle is let go.
-- After it: the safety checks (abort: |y| at the lateral limit, altitude out of its band, mocap
-  or device link lost; end: the arena's end, the floor, the time limit), then the estimator
-  every tick, from the first, with the newest pose (NaN on a tick without a new one: a dropout)
-  and what acted since the last tick: the device reports its output, and the propeller and the
-  winches lag it, so the actuator model (station/estimation/actuators.py, the vehicle's
-  [actuators] lags) gives the mean actuator state over the interval. The take-off thrust is held
-  for `takeoff_s`, then the controller's proposal goes through the safety supervisor (veto,
-  clamp); while the pose is older than the limits' `mocap_hold_s` (a mocap gap) the supervisor
-  holds the last command instead, and at `mocap_timeout_s` the checks abort.
+- After it: the safety checks (abort: |y| at the lateral limit, altitude out of its band, mocap or
+  device link lost; end: the arena's end, the floor, the time limit), then the estimator every tick,
+  from the first, with the newest pose (NaN on a tick without a new one: a dropout) and what acted
+  since the last tick: the device reports its output, and the propeller and the winches lag it, so
+  the actuator model (station/estimation/actuators.py, the vehicle's [actuators] lags) gives the
+  mean actuator state over the interval. The take-off thrust is held for `takeoff_s` (the "hold"
+  take-off, the paper's; a "controlled" take-off holds nothing: `FlightRules.hold_s`), then the
+  controller's proposal goes through the safety supervisor (veto, clamp; a veto on its first tick
+  holds the take-off command); while the pose is older than the limits' `mocap_hold_s` (a mocap gap)
+  the supervisor holds the last command instead, and at `mocap_timeout_s` the checks abort.
 - An estimator that fails `estimator_reset_after` ticks in a row is restarted from the
   measurements: a diverged estimate does not come back by itself.
 
@@ -46,7 +47,7 @@ from station.common.lifecycle import (
 )
 from station.estimation.actuators import ActuatorModel
 from station.flight.safety import SafetyLimits, SafetySupervisor
-from station.params.arena import paper_arena
+from station.params.arena import TakeoffMode, hold_s, paper_arena, takeoff_mode_problem
 from station.params.vehicle import VehicleParams, arm_command_si
 
 Phase = Literal["armed", "takeoff", "control", "ended", "aborted"]
@@ -58,10 +59,14 @@ class FlightRules:
     take-off is the arena's (station/params/arena.py) unless given."""
 
     takeoff_s: float = field(default_factory=lambda: paper_arena().release.takeoff_s)
-    """The take-off thrust is held this long after the release; then the controller commands."""
+    """"hold" take-off: the take-off thrust is held this long after the release; then the
+    controller commands."""
     takeoff_thrust_gf: float = field(
         default_factory=lambda: paper_arena().release.takeoff_thrust_gf
     )
+    takeoff_mode: TakeoffMode = field(default_factory=lambda: paper_arena().release.takeoff_mode)
+    """"hold" (the paper's) or "controlled": the controller commands from the release
+    (station/params/arena.py, `Release.takeoff_mode`)."""
     max_flight_s: float | None = None
     """The flight ends ("time-limit") after this long; None: no limit."""
     estimator_reset_after: int = 8
@@ -74,6 +79,14 @@ class FlightRules:
             raise ValueError(f"FlightRules.max_flight_s must be > 0, got {self.max_flight_s}")
         if self.estimator_reset_after < 1:
             raise ValueError("FlightRules.estimator_reset_after must be at least 1")
+        problem = takeoff_mode_problem(self.takeoff_mode, "FlightRules.takeoff_mode")
+        if problem:
+            raise ValueError(problem)
+
+    @property
+    def hold_s(self) -> float:
+        """How long the take-off thrust is held before the controller commands (0: controlled)."""
+        return hold_s(self.takeoff_mode, self.takeoff_s)
 
 
 @dataclass(frozen=True)
@@ -162,7 +175,7 @@ class FlightCore:
         """A new flight starts now: the estimator and controller forget the last one."""
         self._verdict = None
         self._estimator_failing = 0
-        self.safety.new_flight()
+        self.safety.new_flight(self.takeoff_u)
         _fresh(self.estimator)
         _fresh(self.controller)
 
@@ -196,7 +209,7 @@ class FlightCore:
                     events=events,
                 )
             )  # fmt: skip
-        if tick.t_s < self.rules.takeoff_s - 1e-9:
+        if tick.t_s < self.rules.hold_s - 1e-9:
             return TickOutput("takeoff", self.takeoff_u.copy(), estimate=estimate, events=events)
         out = self.controller.step(estimate, tick.t_s)
         self._note(out.stats, "controller failures")

@@ -104,9 +104,11 @@ class SafetySupervisor:
         self._previous: np.ndarray | None = None
         self._held = 0
 
-    def new_flight(self) -> None:
-        """Forget the last flight's command (the counts stay)."""
-        self._previous = None
+    def new_flight(self, in_force: np.ndarray | None = None) -> None:
+        """Forget the last flight's command (the counts stay); `in_force`: the command acting
+        at the release (the take-off thrust), which a veto of the controller's first proposal
+        then holds instead of going neutral."""
+        self._previous = None if in_force is None else np.array(in_force, dtype=float)
         self._held = 0
         self.vetoed = False
 

@@ -14,10 +14,13 @@ import functools
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import Literal
 
 from station.common.settings import SettingsError, load_toml
 
 Vec3 = tuple[float, float, float]
+TakeoffMode = Literal["hold", "controlled"]
+TAKEOFF_MODES: tuple[TakeoffMode, ...] = ("hold", "controlled")
 
 
 @dataclass(frozen=True)
@@ -39,8 +42,18 @@ class Release:
     altitude_m: float
     """The releaser's height; the vehicle starts at x = y = 0, level, heading +x."""
     takeoff_thrust_gf: float
+    """The propeller's thrust while ARMED in the releaser (spinning when let go), and during a
+    "hold" take-off."""
     takeoff_s: float
-    """The take-off thrust is held this long after the release, then the controller commands."""
+    """"hold" take-off: the take-off thrust is held this long after the release (δ = 0, no
+    control), then the controller commands. Not used by a "controlled" take-off."""
+    takeoff_mode: TakeoffMode = "hold"
+    """"hold": the paper's take-off (above; the reference, and the default). "controlled": the
+    controller steers from the release (the flight core's phase is "control" from the first
+    tick, every command through the safety supervisor); until the MHE's horizon is full its
+    wind is not used where a wind map is flown (station/control/mpc.py). Why: in a steady side
+    wind the hull turns broadside during a 1 s hold before any controller acts
+    (docs/experiments.md, Track holding)."""
     ready_tolerance_m: float = 0.15
     """Readiness: the vehicle's mocap position within this distance of the release pose."""
     ready_heading_tolerance_deg: float = 15.0
@@ -94,6 +107,30 @@ class Arena:
             raise SettingsError(
                 f"arena {self.name!r}: release.takeoff_thrust_gf > 0, takeoff_s ≥ 0"
             )
+        problem = takeoff_mode_problem(
+            rel.takeoff_mode, f"arena {self.name!r}: release.takeoff_mode"
+        )
+        if problem:
+            raise SettingsError(problem)
+
+    @property
+    def hold_s(self) -> float:
+        """How long after the release the take-off thrust is held before the controller
+        commands (0 for a "controlled" take-off)."""
+        return hold_s(self.release.takeoff_mode, self.release.takeoff_s)
+
+
+def takeoff_mode_problem(mode: str, where: str) -> str:
+    """What is wrong with a take-off mode, naming `where` ("" when it is one of TAKEOFF_MODES)."""
+    if mode in TAKEOFF_MODES:
+        return ""
+    known = ", ".join(f"{m!r}" for m in TAKEOFF_MODES)
+    return f"{where} must be one of {known}, got {mode!r}"
+
+
+def hold_s(mode: str, takeoff_s: float) -> float:
+    """The hold before the controller commands: `takeoff_s` for "hold", 0 for "controlled"."""
+    return takeoff_s if mode == "hold" else 0.0
 
 
 def arenas_dir() -> Path:

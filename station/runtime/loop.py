@@ -19,10 +19,10 @@ Threads (every one named):
     * callers (dashboard, CLI, tests): `submit(intent)` and `snapshot()` only.
 
 The flight is the core's (paper §V): the take-off thrust while ARMED; from the tick the device
-reports RELEASED the estimator runs, the take-off thrust is held for `takeoff_s`, then the
-controller commands through the supervisor; the core ends the flight (arena end, floor,
-`max_flight_s`: Disarm sent) or aborts it (|y| ≥ 2 m, altitude band, mocap or device link lost:
-Abort sent, latched by the state machine).
+reports RELEASED the estimator runs, the take-off thrust is held for `takeoff_s` (none with
+`takeoff_mode` "controlled"), then the controller commands through the supervisor; the core ends the
+flight (arena end, floor, `max_flight_s`: Disarm sent) or aborts it (|y| ≥ 2 m, altitude band, mocap
+or device link lost: Abort sent, latched by the state machine).
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ from station.flight.catalogue import make_pair
 from station.flight.core import FlightCore, FlightRules, TickInput, TickOutput
 from station.flight.counters import station_counters
 from station.flight.safety import SafetyLimits
-from station.params.arena import Arena, paper_arena
+from station.params.arena import Arena, TakeoffMode, paper_arena
 from station.params.vehicle import VehicleParams, arm_command_si, arm_command_wire
 from station.runtime.device_session import CommandOutcome, DeviceSession
 from station.runtime.flight_log import FlightLog, channel_schemas
@@ -103,6 +103,8 @@ class StationConfig:
     takeoff_thrust_gf: float = field(
         default_factory=lambda: paper_arena().release.takeoff_thrust_gf
     )
+    takeoff_mode: TakeoffMode = field(default_factory=lambda: paper_arena().release.takeoff_mode)
+    """"hold" (the paper's) or "controlled" (station/params/arena.py, `Release.takeoff_mode`)."""
     setpoint_valid_ms: int = 100
     max_flight_s: float | None = None
     auto_fly: bool = False
@@ -157,6 +159,7 @@ class StationRuntime:
         rules = FlightRules(
             takeoff_s=config.takeoff_s,
             takeoff_thrust_gf=config.takeoff_thrust_gf,
+            takeoff_mode=config.takeoff_mode,
             max_flight_s=config.max_flight_s,
         )
         pair = make_pair(config.controller, params, wind_map=config.wind_map)
@@ -609,7 +612,7 @@ class StationRuntime:
             u = self._command if out.u is None else out.u  # the flight's end sends nothing new
             # As in the lockstep result: the tick that ends the flight counts as controlled
             # once the controller has taken over.
-            controlled = out.controlled or (out.over and t_flight >= self.config.takeoff_s)
+            controlled = out.controlled or (out.over and t_flight >= self.core.rules.hold_s)
             self.track.append(FlightSample(t_flight, x, np.array(u, dtype=float), controlled))
         if out.phase in ("aborted", "ended"):
             self._flight_over(out.code if out.phase == "aborted" else out.end)

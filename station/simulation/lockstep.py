@@ -9,13 +9,14 @@ adapter (station/mocap/adapter.py). Time is simulated: the plant is advanced fro
 (camera exposures at the mocap rate, control ticks every Δt = 25 ms), so a flight runs far
 faster than real time and the same seed gives the same flight.
 
-The experiment (paper §V): the vehicle sits in the releaser at x = 0, 1.5 m up, heading +x, at
-rest, while the device is ARMED: mocap streams and the propeller spins up at the take-off thrust
-(`PRE_RELEASE_S`, as the real station sends take-off setpoints while ARMED). It is released at
-t = 0; the core then estimates from the first tick, holds the take-off thrust for `takeoff_s`
-and controls after it, until it ends the flight (the arena's end, the floor, the time limit) or
-aborts it (|y| at the lateral limit, altitude out of band, mocap lost), judged on the measured
-pose as on the real station. The device's telemetry is the plant's actuator state at the tick.
+The experiment (paper §V): the vehicle sits in the releaser at x = 0, 1.5 m up, heading +x, at rest,
+while the device is ARMED: mocap streams and the propeller spins up at the take-off thrust
+(`PRE_RELEASE_S`, as the real station sends take-off setpoints while ARMED). It is released at t =
+0; the core then estimates from the first tick, holds the take-off thrust for `takeoff_s` and
+controls after it (a "controlled" take-off, `takeoff_mode`: controls from the first tick), until it
+ends the flight (the arena's end, the floor, the time limit) or aborts it (|y| at the lateral limit,
+altitude out of band, mocap lost), judged on the measured pose as on the real station. The device's
+telemetry is the plant's actuator state at the tick.
 
 `run_flight` returns the time series at the ticks from the release on (index k ↔ t_s[k]), the
 flight's metrics and the station's counters (the same names as a real-time flight's).
@@ -43,7 +44,7 @@ from station.flight.counters import station_counters
 from station.flight.metrics import FlightMetrics, flight_metrics
 from station.flight.safety import SafetyLimits
 from station.mocap.adapter import MocapInput, MocapSample
-from station.params.arena import Arena, paper_arena
+from station.params.arena import Arena, TakeoffMode, paper_arena
 from station.params.vehicle import VehicleParams
 from station.runtime.flight_log import FlightLog, mocap_record
 from station.simulation.winds import wind_field
@@ -66,12 +67,15 @@ class FlightSettings:
     time_limit_s: float = 20.0
     control_dt_s: float = 0.025
     arena: Arena = field(default_factory=paper_arena)
-    """Where the flight runs (station/params/arena.py): its fans, and the defaults of the five
+    """Where the flight runs (station/params/arena.py): its fans, and the defaults of the six
     settings below (the paper's arena's; `in_arena` takes another's)."""
     takeoff_s: float = field(default_factory=lambda: paper_arena().release.takeoff_s)
     takeoff_thrust_gf: float = field(
         default_factory=lambda: paper_arena().release.takeoff_thrust_gf
     )
+    takeoff_mode: TakeoffMode = field(default_factory=lambda: paper_arena().release.takeoff_mode)
+    """"hold" (the paper's: the take-off thrust for `takeoff_s`) or "controlled" (the controller
+    from the release); station/params/arena.py."""
     start_altitude_m: float = field(default_factory=lambda: paper_arena().release.altitude_m)
     arena_length_m: float = field(default_factory=lambda: paper_arena().limits.length_m)
     """The flight ends when x reaches it; math.inf: an unbounded "virtual" arena."""
@@ -96,6 +100,7 @@ class FlightSettings:
             "arena": arena,
             "takeoff_s": arena.release.takeoff_s,
             "takeoff_thrust_gf": arena.release.takeoff_thrust_gf,
+            "takeoff_mode": arena.release.takeoff_mode,
             "start_altitude_m": arena.release.altitude_m,
             "arena_length_m": arena.limits.length_m,
             "lateral_limit_m": arena.limits.lateral_limit_m,
@@ -118,6 +123,7 @@ class FlightSettings:
         return FlightRules(
             takeoff_s=self.takeoff_s,
             takeoff_thrust_gf=self.takeoff_thrust_gf,
+            takeoff_mode=self.takeoff_mode,
             max_flight_s=self.time_limit_s,
         )
 
@@ -347,8 +353,9 @@ def _result(
     x_true = np.array([r.x_true for r in rows]).reshape(-1, 12)
     u = np.array([r.u for r in rows]).reshape(-1, 3)
     # The tick that ends the flight counts as controlled once the controller has taken over.
+    hold = s.rules().hold_s
     controlled = np.array(
-        [r.out.controlled or (r.out.over and r.t_s >= s.takeoff_s - 1e-9) for r in rows],
+        [r.out.controlled or (r.out.over and r.t_s >= hold - 1e-9) for r in rows],
         dtype=bool,
     )
     adapter = world.adapter

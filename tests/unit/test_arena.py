@@ -50,6 +50,20 @@ def test_a_labs_arena_moves_the_limits_and_the_fans(tmp_path):
     assert paper.mean_wind_at(np.array([2.0, 0.5, -1.2]))[1] < 0.9
 
 
+def test_the_take_off_mode_is_read_and_sets_the_flights_hold(tmp_path):
+    paper = paper_arena()
+    assert paper.release.takeoff_mode == "hold" and paper.hold_s == paper.release.takeoff_s == 1.0
+    assert FlightSettings().rules().hold_s == 1.0
+    text = PAPER.replace('takeoff_mode = "hold"', 'takeoff_mode = "controlled"')
+    arena = load_arena(_write(tmp_path, text))
+    assert arena.release.takeoff_mode == "controlled" and arena.hold_s == 0.0
+    rules = FlightSettings.in_arena(arena).rules()
+    assert rules.takeoff_mode == "controlled" and rules.hold_s == 0.0
+    path = _write(tmp_path, PAPER.replace('takeoff_mode = "hold"', 'takeoff_mode = "steer"'))
+    with pytest.raises(SettingsError, match=r"arena.toml.*takeoff_mode.*'hold', 'controlled'"):
+        load_arena(path)
+
+
 def test_a_wrong_key_or_an_impossible_arena_is_refused_with_the_file_and_key(tmp_path):
     path = _write(tmp_path, PAPER.replace("ceiling_m = 3.5", "ceilng_m = 3.5"))
     with pytest.raises(SettingsError, match=r"arena.toml.*limits\.ceilng_m"):

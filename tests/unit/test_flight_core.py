@@ -55,7 +55,7 @@ class ScriptedController:
         return ControlOutput(np.asarray(self.u, dtype=float), self.stats)
 
 
-def make_core(**rules: float) -> tuple[FlightCore, RecordingEstimator, ScriptedController]:
+def make_core(**rules: float | str) -> tuple[FlightCore, RecordingEstimator, ScriptedController]:
     est, ctl = RecordingEstimator(), ScriptedController()
     core = FlightCore(PARAMS, est, ctl, SafetyLimits(hold_ticks=2), FlightRules(**rules))
     return core, est, ctl
@@ -93,6 +93,29 @@ def test_take_off_is_held_then_the_controller_commands_through_the_supervisor():
     assert np.allclose(control[0].u, ctl.u)
     assert len(est.calls) == 30, "the estimator runs on every tick from the release"
     assert est.resets == 1 and ctl.resets == 1, "release() starts a new flight"
+
+
+def test_a_controlled_take_off_gives_the_controller_the_first_tick_after_the_release():
+    for mode, first_controlled in (("hold", 40), ("controlled", 0)):
+        core, est, ctl = make_core(takeoff_s=1.0, takeoff_mode=mode)
+        assert core.step(tick(0, released=False)).phase == "armed"
+        outs = fly_to(core, 50)
+        phases = [o.phase for o in outs]
+        assert phases == ["takeoff"] * first_controlled + ["control"] * (50 - first_controlled)
+        assert np.allclose(outs[first_controlled].u, ctl.u)
+        assert len(est.calls) == 50
+
+
+def test_a_veto_of_the_first_controlled_command_holds_the_take_off_thrust():
+    core, _, ctl = make_core(takeoff_mode="controlled")
+    ctl.stats = SolveStats(status="cold start failed", success=False)
+    out = fly_to(core, 1)[0]
+    assert out.phase == "control" and out.veto and np.allclose(out.u, TAKEOFF)
+
+
+def test_an_unknown_take_off_mode_is_refused_by_name():
+    with pytest.raises(ValueError, match="takeoff_mode must be one of 'hold', 'controlled'"):
+        FlightRules(takeoff_mode="steer")  # type: ignore[arg-type]
 
 
 def test_a_tick_without_a_new_pose_gives_the_estimator_a_dropout():

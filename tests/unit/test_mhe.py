@@ -59,6 +59,18 @@ def test_tracks_the_state_from_the_first_pose(params, mhe):
     assert np.abs(rec.x_hat[late, 6:9] - rec.x_true[late, 6:9]).max() < 0.05
 
 
+def test_the_wind_is_ready_once_the_window_is_full_again_after_a_reset(params, mhe):
+    n = mhe.settings.horizon
+    x_pose = np.array([0.0, 0.0, -1.5, 0.0, 0.0, 0.0])
+    for _ in range(2):
+        ready = [
+            mhe.step(x_pose + [0.025 * k, 0, 0, 0, 0, 0], OPEN_LOOP_U, 0.025 * k).wind_ready
+            for k in range(n + 3)
+        ]
+        assert ready == [False] * (n - 1) + [True] * 4
+        mhe.reset()
+
+
 def test_a_non_finite_pose_is_a_dropout_not_a_crash(params, mhe):
     x_pose = np.array([0.0, 0.0, -1.5, 0.0, 0.0, 0.0])
     for k in range(10):
