@@ -24,7 +24,18 @@ from typing import Any, Literal
 import casadi as ca
 import numpy as np
 
-from firmware_protocol.state import DOWN, EAST, HEAVE, PITCH, POSE, ROLL, SURGE, SWAY, YAW
+from firmware_protocol.state import (
+    DOWN,
+    EAST,
+    HEAVE,
+    PITCH,
+    POSE,
+    ROLL,
+    SURGE,
+    SWAY,
+    YAW,
+    YAW_RATE,
+)
 from station.model.dynamics import NU, NX, POSE_SIZE, VehicleModel
 from station.params.arena import paper_arena
 from station.params.vehicle import GF_TO_N, VehicleParams
@@ -180,8 +191,11 @@ class MpcSettings:
     max_crab_deg: float = 45.0
     """objective "track": the heading asked for never leaves ±this (a wind that needs more
     crab drifts the vehicle instead of turning it across the arena). No hard bound on ψ itself
-    (as a soft state bound it made the solve ten times slower and did not narrow the swings):
-    the flown heading overshoots it by a few degrees."""
+    (as a soft state bound it made the solve ten times slower and did not narrow the swings).
+    The flown heading overshoots the heading asked for when the turn is stopped late (the
+    moving mass lags its command and reverses at 100 mm/s): `TRACK_PRESET`'s delay
+    compensation and `track_yaw_rate_weight` keep it within this limit (a narrower reference,
+    a margin of 3-5°, did not: docs/experiments.md, Track holding)."""
     track_heading_weight: float = 100.0
     """objective "track": the weight of the line-of-sight term, per rad²."""
     track_lookahead_m: float = 2.0
@@ -190,6 +204,10 @@ class MpcSettings:
     """objective "track": Qx on p_y, per m² (replaces state_weights[1])."""
     track_altitude_weight: float = 10.0
     """objective "track": Qx on p_z, per m² (replaces state_weights[2])."""
+    track_yaw_rate_weight: float = 5.0
+    """objective "track": Qx on the yaw rate ω_z, per (rad/s)² (replaces state_weights[11];
+    5 = the paper's). `TRACK_PRESET` sets 20: it damps the turn into a jet, which with the
+    paper's 5 overshot the crab limit by up to 9° (docs/experiments.md, Track holding)."""
     map_residual_decay_s: float = 0.0
     """With a wind map: the MHE's residual (the estimate now minus the map here) is added to
     the map along the horizon, fading where the map is confident with this time constant
@@ -255,12 +273,15 @@ TRACK_PRESET: dict[str, Any] = {
     "objective": "track",
     "dt_s": 0.05,
     "track_altitude_weight": 30.0,
+    "track_yaw_rate_weight": 20.0,
     "mass_rate_weight": 3e3,
+    "input_delay_s": 0.1,
 }
 """The track-holding MPC (pairs `mhe-mpc-track`, `mhe-mpc-map`): the line y = 0 and the
 altitude held, the heading crabbing into the wind, a 1 s horizon (20 samples of 50 ms: the
-same compute as the paper's 0.5 s; 40 samples of 25 ms cost over twenty times the solve time)
-(docs/experiments.md, Track holding)."""
+same compute as the paper's 0.5 s; 40 samples of 25 ms cost over twenty times the solve time);
+delay compensation for the actuators' lag and a heavier yaw-rate weight, so the heading stops
+at the crab limit rather than swinging past it (docs/experiments.md, Track holding)."""
 
 
 def track_mpc_settings(**overrides) -> MpcSettings:
@@ -299,6 +320,7 @@ def mpc_state_weights(settings: MpcSettings) -> np.ndarray:
         q = q.copy()
         q[EAST] = settings.track_lateral_weight
         q[DOWN] = settings.track_altitude_weight
+        q[YAW_RATE] = settings.track_yaw_rate_weight
         q[YAW] = 0.0  # the line-of-sight term (`line_of_sight_cost`) steers the heading
     return q
 
