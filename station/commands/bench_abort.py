@@ -26,6 +26,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="run the station and the emulator under SCHED_FIFO at priority N (the browser"
         " stays ordinary; needs root, CAP_SYS_NICE or `ulimit -r N`)",
     )  # fmt: skip
+    p.add_argument(
+        "--dashboard-mode", choices=("process", "in-process"), default="process",
+        help="the dashboard in its own process (the default, as `rgblimp fly` runs it) or in the"
+        " station's (as before)",
+    )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.set_defaults(run=run)
 
@@ -36,14 +41,17 @@ def run(args: argparse.Namespace) -> int:
 
     def dashboard(runtime):
         from ui.dashboard import Dashboard
+        from ui.dashboard_process import DashboardProcess
 
-        board = Dashboard(runtime, port=0)
+        kind = DashboardProcess if args.dashboard_mode == "process" else Dashboard
+        board = kind(runtime, port=0)
         board.start()
         return board
 
     figures = abort_bench(
         dashboard, args.trials, args.transport, args.chromium, rt_priority=args.rt_priority
     )
+    figures["dashboard_mode"] = args.dashboard_mode
     if args.json:
         print(json.dumps(figures))
     else:

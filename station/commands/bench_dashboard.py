@@ -8,7 +8,7 @@ import argparse
 import json
 
 from station.common.errors import UserError
-from station.experiments.dashboard_bench import dashboard_bench
+from station.experiments.dashboard_bench import MODES, dashboard_bench
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -30,17 +30,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="fly the station and the emulator under SCHED_FIFO at priority N, as"
         " `rgblimp fly --rt-priority N` does (needs root, CAP_SYS_NICE or `ulimit -r N`)",
     )  # fmt: skip
+    p.add_argument(
+        "--dashboard-mode", choices=(*MODES, "both"), default="process",
+        help="the dashboard in its own process (process, the default: as `rgblimp fly` runs"
+        " it), in the station's (in-process: as before), or both in each round, compared",
+    )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.set_defaults(run=run)
 
 
-def _dashboard(runtime):
-    from station.flight import catalogue
-    from ui.dashboard import Dashboard
+def _dashboard(mode: str):
+    def make(runtime):
+        from station.flight import catalogue
+        from ui.dashboard import Dashboard
+        from ui.dashboard_process import DashboardProcess
 
-    dashboard = Dashboard(runtime, port=0, controllers=catalogue.OPERATOR_CHOICES)
-    dashboard.start()
-    return dashboard
+        kind = DashboardProcess if mode == "process" else Dashboard
+        dashboard = kind(runtime, port=0, controllers=catalogue.OPERATOR_CHOICES)
+        dashboard.start()
+        return dashboard
+
+    return make
 
 
 def run(args: argparse.Namespace) -> int:
@@ -48,8 +58,10 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--rounds ≥ 1, --duration > 0 and --browsers ≥ 0, please")
     if not 0 <= args.browser_nice <= 19:
         raise UserError(f"--browser-nice {args.browser_nice}: expected 0..19")
+    modes = MODES if args.dashboard_mode == "both" else (args.dashboard_mode,)
     figures = dashboard_bench(
-        _dashboard, rounds=args.rounds, duration_s=args.duration, browsers=args.browsers,
+        {mode: _dashboard(mode) for mode in modes}, rounds=args.rounds,
+        duration_s=args.duration, browsers=args.browsers,
         wind=args.wind, controller=args.controller, browser_nice=args.browser_nice,
         rt_priority=args.rt_priority,
     )  # fmt: skip

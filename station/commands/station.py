@@ -6,14 +6,15 @@
         [--auto]
 
 It runs station/runtime/loop.py (40 Hz control, 10 Hz heartbeat, readiness, safety supervisor,
-flight log) and, unless --no-dashboard, the viser dashboard (ui/dashboard.py) on 127.0.0.1:8080; the
-operator arms, releases, aborts and changes the controller there. With --auto the station arms and
-releases by itself once READY, flies once and stops when that flight has ended or been aborted:
-a scripted trial without a browser (`rgblimp fly` flies the emulator the same way). It runs until
-Ctrl-C, SIGTERM or --duration (with --auto, also the flight's end), then leaves the device safe
-(Abort in flight, Disarm when armed), closes every link and flushes the log. It exits 130 after
-Ctrl-C, else 1 when the control loop failed or the device never answered (why on stderr, and as
-"problem" in --json), else 0.
+flight log) and, unless --no-dashboard, the viser dashboard (ui/dashboard.py, served by a process
+of its own: ui/dashboard_process.py) on 127.0.0.1:8080; the operator arms, releases, aborts and
+changes the controller there. With --auto the station arms and releases by itself once READY,
+flies once and stops when that flight has ended or been aborted: a scripted trial without a
+browser (`rgblimp fly` flies the emulator the same way). It runs until Ctrl-C, SIGTERM or
+--duration (with --auto, also the flight's end), then leaves the device safe (Abort in flight,
+Disarm when armed), closes every link and flushes the log. It exits 130 after Ctrl-C, else 1 when
+the control loop failed or the device never answered (why on stderr, and as "problem" in
+--json), else 0.
 
 Without --device (or with --estimate-only) it runs estimate-only (station/runtime/estimate_only.py):
 no device link at all, the estimator on the mocap stream each tick, the dashboard and the log; on
@@ -179,10 +180,11 @@ def start_runtime(config: StationConfig, args: argparse.Namespace) -> StationRun
 def start_dashboard(
     station: Any, args: argparse.Namespace, wind: str | None = None, simulation: Any = None
 ) -> Any:
-    """The dashboard on `station` (a runtime, or anything with its `submit` and `snapshot`)."""
-    from ui.dashboard import Dashboard
+    """The dashboard on `station` (a runtime, or anything with its `submit` and `snapshot`), in
+    a process of its own (ui/dashboard_process.py: the control loop shares no GIL with it)."""
+    from ui.dashboard_process import DashboardProcess
 
-    dashboard = Dashboard(
+    dashboard = DashboardProcess(
         station, host=args.dashboard_host, port=args.dashboard_port,
         controllers=catalogue.OPERATOR_CHOICES, wind=wind, arena=load_arena(args.arena),
         simulation=simulation,
@@ -352,9 +354,9 @@ def run_estimate_only(args: argparse.Namespace) -> int:
     dashboard = None
     try:
         if not args.no_dashboard:
-            from ui.dashboard import Dashboard
+            from ui.dashboard_process import DashboardProcess
 
-            dashboard = Dashboard(
+            dashboard = DashboardProcess(
                 runtime, host=args.dashboard_host, port=args.dashboard_port,
                 controllers=(), arena=load_arena(args.arena),
             )  # fmt: skip

@@ -8,10 +8,15 @@ pages connected to it (their plots drawn; `browsers` 0: the dashboard's server a
 so a slow minute of a shared machine hits both). Per flight it takes the station loop's tick
 lateness over the ticks from the release to the end, and with the dashboard the CPU time of
 its update thread (its own clock: `Dashboard.cpu_percent`) and of viser's server threads
-(/proc/self/task/<tid>/stat over the flight), in % of one core.
+(/proc/self/task/<tid>/stat over the flight; in process mode the child's own report), in % of
+one core.
 
-The dashboard comes from the caller (`make_dashboard(runtime) -> started dashboard`), because
-only the commands may import ui (tests/unit/test_layering.py).
+The dashboard comes from the caller (`make_dashboards`: per mode, `make(runtime) -> started
+dashboard`), because only the commands may import ui (tests/unit/test_layering.py). The modes
+(MODES): "process", the dashboard in a process of its own fed by the station's snapshots
+(ui/dashboard_process.py: the station keeps one bridge thread), and "in-process", the dashboard
+in the station's process as before; with both, each round flies plain and both modes, so the
+two are compared in one run.
 
 Figures (`--json`: one object, the shape scripts rely on):
     plain, dashboard         per condition: ticks, late_p50_ms, late_p99_ms, late_max_ms,
@@ -28,6 +33,16 @@ Figures (`--json`: one object, the shape scripts rely on):
                              (`--rt-priority`, station/runtime/priority.py), else null
     load_average             the machine's at the end (a shared machine's other load)
     browsers, rounds, duration_s, controller, wind
+    dashboard_mode           the mode of the figures above ("process" or "in-process")
+    dashboard_process_cpu_percent  the dashboard's process, all its threads (process mode;
+                             else null): what the update thread and viser cost, off the station
+    bridge_thread_cpu_percent      the station's bridge thread (process mode; else null): the
+                             dashboard's whole cost in the station's process
+    snapshot_send_us         the bridge thread's mean CPU time to pickle and send one snapshot,
+                             µs (process mode; else null): the station's cost per update
+    snapshot_send_wall_us    the same in wall time (waits for the GIL and a core included)
+    modes                    per mode run, {mode: the keys from `dashboard` to
+                             snapshot_send_wall_us above}; the top level's are the first mode's
 """
 
 from __future__ import annotations
@@ -40,7 +55,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import replace
 from typing import Any
 
@@ -98,7 +113,8 @@ def browser_processes() -> dict[int, float]:
 
 def _viser_threads() -> list[int]:
     """Native ids of the threads the dashboard's server runs (not the station's, not ours)."""
-    mine = {"station-loop", "station-build", "dashboard-update", "MainThread", "bench-watch"}
+    mine = {"station-loop", "station-build", "dashboard-update", "MainThread", "bench-watch",
+            "dashboard-bridge"}  # fmt: skip
     return [
         t.native_id
         for t in threading.enumerate()
@@ -142,9 +158,11 @@ def _flight(
             cpu0 = wall0 = 0.0
             threads: list[int] = []
             if dashboard is not None:
+                _refresh(dashboard)
                 draws0, updates0 = dashboard.plots.draws, dashboard.updates
                 cpu0, wall0 = dashboard.cpu_s, dashboard.wall_s
                 threads = _viser_threads()
+                child0 = _child_figures(dashboard)
             viser0, t0 = sum(_thread_cpu_s(n) for n in threads), time.monotonic()
             chromium0 = browser_processes()
             _wait(runtime.finished.is_set, duration_s + 30, runtime, "the flight's end")
@@ -152,10 +170,21 @@ def _flight(
             elapsed = time.monotonic() - t0
             out: dict[str, Any] = {"late_ms": late, "overruns": runtime.tick_stats()["overruns"]}
             if dashboard is not None:
+                _refresh(dashboard)
                 out["dashboard_cpu_percent"] = (
                     100 * (dashboard.cpu_s - cpu0) / max(1e-9, dashboard.wall_s - wall0)
                 )
                 viser = sum(_thread_cpu_s(n) for n in threads) - viser0
+                child = _child_figures(dashboard)
+                if child is not None and child0 is not None:  # viser runs in the child
+                    viser = child["viser_s"] - child0["viser_s"]
+                    out["process_cpu_percent"] = 100 * (child["cpu_s"] - child0["cpu_s"]) / elapsed
+                    out["bridge_cpu_percent"] = (
+                        100 * (child["bridge_s"] - child0["bridge_s"]) / elapsed
+                    )
+                    sends = max(1, child["sends"] - child0["sends"])
+                    out["send_us"] = 1e6 * (child["send_cpu_s"] - child0["send_cpu_s"]) / sends
+                    out["send_wall_us"] = 1e6 * (child["send_s"] - child0["send_s"]) / sends
                 out["viser_cpu_percent"] = 100 * viser / elapsed
                 out["plot_draws_per_s"] = (dashboard.plots.draws - draws0) / elapsed
                 out["update_hz"] = (dashboard.updates - updates0) / elapsed
@@ -170,6 +199,31 @@ def _flight(
             if dashboard is not None:
                 dashboard.stop()
             runtime.stop()
+
+
+def _refresh(dashboard: Any) -> None:
+    """A dashboard in its own process reports its figures when asked (ui/dashboard_process.py)."""
+    refresh = getattr(dashboard, "refresh", None)
+    if refresh is not None:
+        refresh()
+
+
+def _child_figures(dashboard: Any) -> dict[str, float] | None:
+    """A dashboard process's own figures, cumulative: the child's CPU s, its viser threads' CPU s
+    (all but its main thread, which reads the socket, and the update thread), and the station's
+    side, the bridge thread's CPU s, its snapshots sent and the time pickling and sending them;
+    None for a dashboard in the station's process."""
+    report = getattr(dashboard, "report", None)
+    if report is None:
+        return None
+    viser = sum(
+        cpu for name, cpu in report.threads_cpu_s.items()
+        if name not in ("MainThread", "dashboard-update")
+    )  # fmt: skip
+    return {
+        "cpu_s": report.process_cpu_s, "viser_s": viser, "bridge_s": dashboard.bridge_cpu_s,
+        "sends": dashboard.sends, "send_s": dashboard.send_s, "send_cpu_s": dashboard.send_cpu_s,
+    }  # fmt: skip
 
 
 def _open_pages(url: str, browsers: int) -> subprocess.Popen | None:
@@ -244,8 +298,13 @@ def _pooled(flights: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+MODES = ("process", "in-process")
+"""The dashboard in its own process (ui/dashboard_process.py, what `rgblimp fly` and `station`
+run), or in the station's (ui/dashboard.py's Dashboard, as before: the comparison)."""
+
+
 def dashboard_bench(
-    make_dashboard: Callable[[StationRuntime], Any],
+    make_dashboards: Mapping[str, Callable[[StationRuntime], Any]],
     *,
     rounds: int = 2,
     duration_s: float = 20.0,
@@ -256,30 +315,26 @@ def dashboard_bench(
     browser_nice: int = 0,
     rt_priority: int | None = None,
 ) -> dict[str, Any]:
-    """The figures of the module docstring. `rt_priority`: this process (the station and the
-    dashboard run in it) goes real-time at the first flight's start, for good."""
+    """The figures of the module docstring, for each dashboard mode of `make_dashboards` (its
+    order: the first mode's figures are the top level's). `rt_priority`: this process (the
+    station, and an in-process dashboard) goes real-time at the first flight's start, for
+    good."""
+    modes = list(make_dashboards)
     plain: list[dict[str, Any]] = []
-    shown: list[dict[str, Any]] = []
+    shown: dict[str, list[dict[str, Any]]] = {mode: [] for mode in modes}
     for r in range(rounds):
-        order = (False, True) if r % 2 == 0 else (True, False)
-        for with_dashboard in order:
+        conditions: list[str | None] = [None, *modes]
+        order = conditions if r % 2 == 0 else conditions[::-1]
+        for mode in order:
             f = _flight(seed, wind, controller, duration_s, browsers, browser_nice,
-                        make_dashboard if with_dashboard else None, rt_priority)  # fmt: skip
-            (shown if with_dashboard else plain).append(f)
-    a, b = _pooled(plain), _pooled(shown)
-
-    def mean(key: str) -> float:
-        return round(float(np.mean([f[key] for f in shown])), 2)
-
+                        None if mode is None else make_dashboards[mode], rt_priority)  # fmt: skip
+            (plain if mode is None else shown[mode]).append(f)
+    a = _pooled(plain)
+    figures = {mode: _mode_figures(a, shown[mode], mode) for mode in modes}
     return {
         "plain": a,
-        "dashboard": b,
-        "late_p99_delta_ms": round(b["late_p99_ms"] - a["late_p99_ms"], 3),
-        "dashboard_thread_cpu_percent": mean("dashboard_cpu_percent"),
-        "viser_threads_cpu_percent": mean("viser_cpu_percent"),
-        "plot_draws_per_s": mean("plot_draws_per_s"),
-        "update_hz": mean("update_hz"),
-        "browsers_cpu_percent": mean("browsers_cpu_percent"),
+        **figures[modes[0]],
+        "modes": figures,
         "load_average": [round(v, 2) for v in os.getloadavg()],
         "browsers": browsers,
         "browser_nice": browser_nice,
@@ -288,6 +343,29 @@ def dashboard_bench(
         "duration_s": duration_s,
         "controller": controller,
         "wind": wind,
+    }
+
+
+def _mode_figures(plain: dict[str, Any], shown: list[dict[str, Any]], mode: str) -> dict:
+    b = _pooled(shown)
+
+    def mean(key: str) -> float | None:
+        values = [f[key] for f in shown if key in f]
+        return round(float(np.mean(values)), 2) if values else None
+
+    return {
+        "dashboard": b,
+        "late_p99_delta_ms": round(b["late_p99_ms"] - plain["late_p99_ms"], 3),
+        "dashboard_thread_cpu_percent": mean("dashboard_cpu_percent"),
+        "viser_threads_cpu_percent": mean("viser_cpu_percent"),
+        "plot_draws_per_s": mean("plot_draws_per_s"),
+        "update_hz": mean("update_hz"),
+        "browsers_cpu_percent": mean("browsers_cpu_percent"),
+        "dashboard_mode": mode,
+        "dashboard_process_cpu_percent": mean("process_cpu_percent"),
+        "bridge_thread_cpu_percent": mean("bridge_cpu_percent"),
+        "snapshot_send_us": mean("send_us"),
+        "snapshot_send_wall_us": mean("send_wall_us"),
     }
 
 

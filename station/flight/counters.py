@@ -16,6 +16,8 @@ wall clock to overrun), so a script reads a simulated and a real flight alike.
                                                  once it was cut (a full disk): the flight goes on
     recorded inputs                              estimate-only ticks fed a replay's recorded
                                                  inputs (station/runtime/estimate_only.py)
+    dashboard deaths                             the dashboard's own process died while the
+                                                 station ran (ui/dashboard_process.py)
     log records {topic: n}                       the flight log, when one is written
 """
 
@@ -38,6 +40,7 @@ SHELL_COUNTS = (
     "truth malformed",
     "log write failures",
     "recorded inputs",
+    "dashboard deaths",
 )
 CORE_COUNTS = ("estimator failures", "controller failures", "estimator resets", "aborts")
 BY_REASON = ("vetoes", "rejected", "nacks", "log records")

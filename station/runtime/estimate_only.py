@@ -19,6 +19,7 @@ inputs, the wind estimate on a powered flight is mostly the missing thrust, not 
 from __future__ import annotations
 
 import math
+import queue
 import threading
 import time
 from collections import Counter, deque
@@ -82,6 +83,7 @@ class EstimateOnlyRuntime:
         self.last_estimate: StateEstimate | None = None
         self._recent: deque[str] = deque(maxlen=RECENT_EVENTS)
         self._ticks: deque = deque(maxlen=RECENT_TICKS)
+        self._notes: queue.SimpleQueue[tuple[str, str | None]] = queue.SimpleQueue()
         self._solve_ms = math.nan
         self._notice = ""
         self._t0 = time.monotonic()
@@ -119,6 +121,10 @@ class EstimateOnlyRuntime:
 
     def snapshot(self) -> StationSnapshot:
         return self._box.get()
+
+    def note(self, text: str, count: str | None = None) -> None:
+        """As StationRuntime.note: an event from outside the loop, `count` counted."""
+        self._notes.put((text, count))
 
     def stop(self, timeout: float = 5.0) -> None:
         self._stop.set()
@@ -230,6 +236,11 @@ class EstimateOnlyRuntime:
             self.log.write(topic, record)
 
     def _publish(self, sources: PoseSources, now: float, t: float) -> None:
+        while not self._notes.empty():
+            text, count = self._notes.get_nowait()
+            self._event(text)
+            if count is not None:
+                self.counters[count] += 1
         est, pose, truth = self.last_estimate, sources.input.pose_ned, sources.truth_state
         counters = station_counters(
             self.core,

@@ -196,6 +196,7 @@ class StationRuntime:
         self._t0 = time.monotonic()
         self._recent: deque[str] = deque(maxlen=RECENT_EVENTS)
         self._ticks: deque = deque(maxlen=RECENT_TICKS)
+        self._notes: queue.SimpleQueue[tuple[str, str | None]] = queue.SimpleQueue()
 
     # -- public ----------------------------------------------------------------------------------
     @property
@@ -243,6 +244,12 @@ class StationRuntime:
 
     def snapshot(self) -> StationSnapshot:
         return self._box.get()
+
+    def note(self, text: str, count: str | None = None) -> None:
+        """An event from outside the loop (any thread: the dashboard's process died): put in
+        the events and the log by the loop at its next tick, and `count` (a station counter)
+        counted."""
+        self._notes.put((text, count))
 
     def stop(self, timeout: float = 5.0) -> None:
         self._stop.set()
@@ -681,6 +688,11 @@ class StationRuntime:
 
     def _publish(self, now: float, t: float, rates: dict[str, float], tick: bool = True) -> None:
         m = self.machine
+        while not self._notes.empty():
+            text, count = self._notes.get_nowait()
+            self._event(text)
+            if count is not None:
+                self.counters[count] += 1
         for t_event, text in m.events[self._events_seen :]:
             self._recent.append(f"{t_event:7.2f} s  {text}")
             self._write("/events", {"t_s": t_event, "text": text})

@@ -103,6 +103,9 @@ class ManualSession:
     def snapshot(self) -> StationSnapshot:
         return self.runtime.snapshot()
 
+    def note(self, text: str, count: str | None = None) -> None:
+        self.runtime.note(text, count)
+
     # -- fly again -------------------------------------------------------------------------------
     def request(self, wind: str) -> None:
         """Ask for another flight in `wind` (any thread; done by `relaunch_if_asked`)."""

@@ -1,9 +1,10 @@
 """The dashboard in a real headless Chromium (Debian's, driven by playwright) on a real station.
 
 The station runs against the emulator process with its mocap stream sent elsewhere, so it is
-connected but not ready. Clicks go through viser's own page and websocket; the station's
-snapshot is the judge. Timeouts are generous: the first click on a viser page can take several
-seconds on 2 cores while the page renders (not a speed assertion).
+connected but not ready. The dashboard runs in its own process, as `rgblimp fly` and `rgblimp
+station` run it (ui/dashboard_process.py). Clicks go through viser's own page and websocket; the
+station's snapshot is the judge. Timeouts are generous: the first click on a viser page can take
+several seconds on 2 cores while the page renders (not a speed assertion).
 """
 
 from __future__ import annotations
@@ -30,10 +31,10 @@ if not shutil.which(CHROMIUM):
 
 
 def test_dashboard_shows_state_refuses_arm_with_reason_abort_latches_and_resets():
-    from ui.dashboard import Dashboard
+    from ui.dashboard_process import DashboardProcess
 
     with live_station(mocap_flows=False) as (runtime, _vehicle):
-        dashboard = Dashboard(runtime, port=0, controllers=OPERATOR_CHOICES)
+        dashboard = DashboardProcess(runtime, port=0, controllers=OPERATOR_CHOICES)
         dashboard.start()
         try:
             wait_for(runtime, lambda s: s.state == "CONNECTED", what="CONNECTED")
@@ -64,6 +65,7 @@ def test_dashboard_shows_state_refuses_arm_with_reason_abort_latches_and_resets(
                     page.get_by_text("State: CONNECTED").wait_for()
                 finally:
                     browser.close()
+            assert dashboard.intents == 2, "Abort and Reset abort, across the process boundary"
         finally:
             dashboard.stop()
         assert dashboard.update_errors == 0, dashboard.last_update_error

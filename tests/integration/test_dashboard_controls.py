@@ -27,9 +27,9 @@ expect = sync_api.expect
 def _dashboard_in_chromium(runtime) -> Iterator[tuple[Any, Any]]:
     """The dashboard on `runtime` and a headless Chromium; both always stopped, the dashboard
     checked for update errors."""
-    from ui.dashboard import Dashboard
+    from ui.dashboard_process import DashboardProcess
 
-    dashboard = Dashboard(runtime, port=0, controllers=OPERATOR_CHOICES)
+    dashboard = DashboardProcess(runtime, port=0, controllers=OPERATOR_CHOICES)
     dashboard.start()
     try:
         with sync_api.sync_playwright() as pw:

@@ -76,7 +76,7 @@ def _page(pw, url: str):
 
 
 def test_plots_move_plan_drawn_events_fill_during_a_flight():
-    from ui.dashboard import Dashboard
+    from ui.dashboard_process import DashboardProcess
 
     # A flight that outlasts a slow page (no arena end; the test ends it by stopping), and
     # lenient link and mocap timeouts: the browser's software rendering shares 2 cores with the
@@ -86,7 +86,9 @@ def test_plots_move_plan_drawn_events_fill_during_a_flight():
         controller="mhe-mpc", emulator_args=("--wind", "crosswind-1.0"), max_flight_s=60.0,
         limits=limits,
     ) as (runtime, _vehicle):  # fmt: skip
-        dashboard = Dashboard(runtime, port=0, controllers=OPERATOR_CHOICES, wind="crosswind-1.0")
+        dashboard = DashboardProcess(
+            runtime, port=0, controllers=OPERATOR_CHOICES, wind="crosswind-1.0"
+        )
         dashboard.start()
         try:
             with sync_api.sync_playwright() as pw:
