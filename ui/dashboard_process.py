@@ -13,7 +13,7 @@ alone put the loop's tick lateness p99 0.5 to 1.6 ms above the same flight witho
 that at the dashboard's update rate pickles `station.snapshot()` (a frozen StationSnapshot, only
 when the loop has published a new one) onto a Unix socket pair, and submits the intents that
 come back (`station.submit`); everything else (ui/dashboard.py's Dashboard, its update thread,
-viser) runs in the child, `python -m ui.dashboard_process FD`, against `RemoteStation`, which
+viser) runs in the child, `python -m ui.dashboard_child FD`, against `RemoteStation`, which
 answers `snapshot()` with the newest snapshot received and sends `submit()`'s intents (and
 "Fly again", ui/controls.py's Simulation) back. After an intent the bridge sends every new
 snapshot for FAST_FOR_S (the loop's 40 Hz), as the in-process dashboard redraws fast then, so
@@ -22,7 +22,7 @@ ABORTED is drawn as soon.
 A child started with subprocess (a fresh interpreter, as multiprocessing's "spawn" would give,
 never a fork of the threaded station) rather than with multiprocessing: spawn would import the
 station's `__main__` (the whole CLI) in the child as well, and its command line names no module,
-where `python -m ui.dashboard_process` is found by name (tests/integration look for orphans so).
+where `python -m ui.dashboard_child` is found by name (tests/integration look for orphans so).
 
 Lifetimes: the child ends when the station stops it (`stop`: "stop", then SIGKILL if it has not
 gone in STOP_TIMEOUT_S), and when the station dies however it dies: its end of the socket
@@ -189,7 +189,7 @@ class DashboardProcess:
         fd = theirs.fileno()
         try:
             self._proc = subprocess.Popen(
-                [sys.executable, "-m", "ui.dashboard_process", str(fd)],
+                [sys.executable, "-m", "ui.dashboard_child", str(fd)],
                 pass_fds=(fd,), stdin=subprocess.DEVNULL, stdout=2,
             )  # fmt: skip
         finally:
@@ -381,7 +381,8 @@ def _report(dashboard: Any) -> dict[str, Any]:
 
 
 def child_main(fd: int) -> int:
-    """`python -m ui.dashboard_process FD`: serve the dashboard on the socket FD's snapshots."""
+    """The child (ui/dashboard_child.py, `python -m ui.dashboard_child FD`): serve the dashboard
+    on the snapshots the socket FD brings."""
     ordinary_priority()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     parent = os.getppid()
@@ -435,7 +436,3 @@ def child_main(fd: int) -> int:
         send(("report", _report(dashboard)))
         conn.close()
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(child_main(int(sys.argv[1])))

@@ -23,7 +23,7 @@ from station.runtime.flight_state import Intent, IntentKind
 from tests.integration.station_fixtures import live_station, wait_for
 from tests.integration.test_station_cli import _children, _running
 
-MARKER = "ui.dashboard_process"
+MARKER = "ui.dashboard_child"
 
 
 def _gone(pid: int, timeout_s: float = 10.0) -> bool:
