@@ -11,7 +11,8 @@ and websocket threads share Python's GIL with the control loop, and under `--rt-
 alone put the loop's tick lateness p99 0.5 to 1.6 ms above the same flight without a dashboard
 (docs/experiments.md, Dashboard cost). Here the station keeps one thread, "dashboard-bridge",
 that at the dashboard's update rate pickles `station.snapshot()` (a frozen StationSnapshot, only
-when the loop has published a new one) onto a Unix socket pair, and submits the intents that
+when the loop has published a new one; its new tick rows only, and its trail at 5 Hz: `thin`)
+onto a Unix socket pair, and submits the intents that
 come back (`station.submit`); everything else (ui/dashboard.py's Dashboard, its update thread,
 viser) runs in the child, `python -m ui.dashboard_child FD`, against `RemoteStation`, which
 answers `snapshot()` with the newest snapshot received and sends `submit()`'s intents (and
@@ -49,6 +50,7 @@ for a fresh one), with the child's own CPU (`process_cpu_s`) and its threads' (`
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import pickle
 import signal
@@ -57,7 +59,9 @@ import subprocess
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
+from dataclasses import replace
 from multiprocessing.connection import Connection
 from types import SimpleNamespace
 from typing import Any
@@ -65,7 +69,7 @@ from typing import Any
 from station.common.errors import UserError
 from station.runtime.flight_state import Intent
 from station.runtime.priority import ordinary_priority
-from station.runtime.snapshot import StationSnapshot
+from station.runtime.snapshot import RECENT_TICKS, StationSnapshot, TickRow
 from ui.controls import Simulation
 
 FAST_PERIOD_S = 0.005
@@ -79,8 +83,31 @@ REPORT_TIMEOUT_S = 5.0
 DEATHS = "dashboard deaths"
 
 
+TRAIL_EVERY = 3
+"""The trail goes with every this many snapshots sent (5 Hz at 15 Hz: the scene redraws it no
+more often, ui/scene.py); the others leave it out."""
+
+
 def _dumps(message: tuple) -> bytes:
     return pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def thin(
+    snap: StationSnapshot, last: StationSnapshot | None, sent: int
+) -> tuple[StationSnapshot, bool, bool]:
+    """What the bridge sends of `snap` after `last` (the previous one sent), with whether its
+    rows are all of them and whether it has the trail: only the tick rows newer than `last`'s
+    (about 3 of 40) and the 800-point trail every TRAIL_EVERY sends, since those two are most of
+    a snapshot's pickling, done under the station's GIL (about 120 of 160 µs here); everything
+    whole when the station was restarted (`fly --manual`: time and trail start again)."""
+    restarted = last is None or snap.t_s < last.t_s or snap.trail_count < last.trail_count
+    if restarted or last is None:
+        return snap, True, True
+    newest = last.recent_ticks[-1].t_s if last.recent_ticks else -math.inf
+    rows = tuple(row for row in snap.recent_ticks if row.t_s > newest)
+    with_trail = sent % TRAIL_EVERY == 0
+    trail = snap.trail_ned_m if with_trail else ()
+    return replace(snap, recent_ticks=rows, trail_ned_m=trail), False, with_trail
 
 
 REPORT: dict[str, Any] = {
@@ -142,6 +169,9 @@ class DashboardProcess:
         self.bridge_cpu_s = 0.0
         self.bridge_wall_s = 0.0
         self.intents = 0
+        self.crossing_ms: list[float] = []
+        """Per intent, from the child's `submit` to the station's (CLOCK_MONOTONIC, one clock
+        for every process): the cost of the process boundary to an Abort."""
         self._proc: subprocess.Popen | None = None
         self._conn: Connection | None = None
         self._thread: threading.Thread | None = None
@@ -282,7 +312,7 @@ class DashboardProcess:
                 snap = self.station.snapshot()
                 if snap is not last:
                     t0, c0 = time.perf_counter(), time.thread_time()
-                    conn.send_bytes(_dumps(("snapshot", snap)))
+                    conn.send_bytes(_dumps(("snapshot", *thin(snap, last, self.sends))))
                     self.send_cpu_s += time.thread_time() - c0
                     self.send_s += time.perf_counter() - t0
                     self.sends += 1
@@ -303,6 +333,8 @@ class DashboardProcess:
         if kind == "intent":
             self.station.submit(message[1])
             self.intents += 1
+            if len(message) > 2:
+                self.crossing_ms.append(1000.0 * (time.monotonic() - message[2]))
             return True
         if kind == "fly-again" and self.simulation is not None:
             self.simulation.fly_again(message[1])
@@ -338,17 +370,29 @@ class RemoteStation:
     def __init__(self, send: Callable[[tuple], None], settings: dict, first: StationSnapshot):
         self._send = send
         self._snapshot = first
+        self._rows: deque[TickRow] = deque(first.recent_ticks, maxlen=RECENT_TICKS)
         self.params = settings["params"]
         self.config = SimpleNamespace(limits=settings["limits"], wind_map=settings["wind_map"])
 
     def submit(self, intent: Intent) -> None:
-        self._send(("intent", intent))
+        self._send(("intent", intent, time.monotonic()))  # one clock for both processes
 
     def snapshot(self) -> StationSnapshot:
         return self._snapshot
 
-    def receive(self, snapshot: StationSnapshot) -> None:
-        self._snapshot = snapshot
+    def receive(self, snapshot: StationSnapshot, all_rows: bool, with_trail: bool) -> None:
+        """A snapshot as `thin` sent it, made whole again from the ones before: the rows kept
+        (the station's last RECENT_TICKS), the last trail (and its count) received."""
+        if all_rows:
+            self._rows = deque(snapshot.recent_ticks, maxlen=RECENT_TICKS)
+        else:
+            self._rows.extend(snapshot.recent_ticks)
+        previous = self._snapshot
+        self._snapshot = replace(
+            snapshot, recent_ticks=tuple(self._rows),
+            trail_ned_m=snapshot.trail_ned_m if with_trail else previous.trail_ned_m,
+            trail_count=snapshot.trail_count if with_trail else previous.trail_count,
+        )  # fmt: skip
 
 
 def _threads_cpu_s() -> dict[str, float]:
@@ -426,7 +470,7 @@ def child_main(fd: int) -> int:
             except (EOFError, OSError):
                 break
             if message[0] == "snapshot":
-                station.receive(message[1])
+                station.receive(*message[1:])
             elif message[0] == "report":
                 send(("report", _report(dashboard)))
             elif message[0] == "stop":

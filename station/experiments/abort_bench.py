@@ -17,7 +17,9 @@ with the station READY:
 4. Reset abort, wait for READY again, in the station and drawn in the page.
 
 Then as many aborts submitted to the station directly (`runtime.submit`), timed to the Ack the
-same way: the station's and the device's share, without the browser and viser.
+same way: the station's and the device's share, without the browser and viser. With the
+dashboard in its own process (ui/dashboard_process.py), `intent_crossing_ms` is each clicked
+Abort's way from that process's `submit` to the station's (null in process).
 
 Both clocks are this machine's wall clock (the browser's and Python's), read to the millisecond.
 What it costs: a 3D scene rendered in software by the headless browser on the same cores.
@@ -111,10 +113,11 @@ def _station(transport: str, rt_priority: int | None) -> Iterator[StationRuntime
 
 def _clicked(
     runtime: StationRuntime, make_dashboard: Callable[[StationRuntime], Any], browser: Any,
-    trials: int, ack_ms: list[float], drawn_ms: list[float],
+    trials: int, ack_ms: list[float], drawn_ms: list[float], crossing_ms: list[float],
 ) -> dict[str, float]:  # fmt: skip
-    """Abort clicked in the page `trials` times: click → Ack and → drawn appended; the station's
-    tick statistics meanwhile."""
+    """Abort clicked in the page `trials` times: click → Ack and → drawn appended, and for a
+    dashboard in its own process each Abort's crossing to the station; the station's tick
+    statistics meanwhile."""
     dashboard = make_dashboard(runtime)
     try:
         _wait(runtime, lambda s: s.state == "READY", 30, "READY")
@@ -136,6 +139,7 @@ def _clicked(
             _wait(runtime, lambda s: s.state != "ABORTED", 10, "reset")
         ticks = runtime.tick_stats()
         page.close()
+        crossing_ms += getattr(dashboard, "crossing_ms", [])
         return ticks
     finally:
         dashboard.stop()
@@ -173,13 +177,15 @@ def abort_bench(
     ack_ms: list[float] = []
     drawn_ms: list[float] = []
     submit_ms: list[float] = []
+    crossing_ms: list[float] = []
     load_before = os.getloadavg()
     # The browser starts first: an ordinary process even when the station goes real-time.
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
         try:
             with _station(transport, rt_priority) as runtime:
-                ticks = _clicked(runtime, make_dashboard, browser, trials, ack_ms, drawn_ms)
+                ticks = _clicked(runtime, make_dashboard, browser, trials, ack_ms, drawn_ms,
+                                 crossing_ms)  # fmt: skip
                 _submitted(runtime, trials, submit_ms)
         finally:
             browser.close()
@@ -192,6 +198,11 @@ def abort_bench(
         "submit_to_ack_ms": {
             k: round(v, 1) for k, v in summary(submit_ms, (0.5, 0.99)).items() if k != "n"
         },
+        "intent_crossing_ms": {
+            k: round(v, 3) for k, v in summary(crossing_ms, (0.5, 0.99)).items() if k != "n"
+        }
+        if crossing_ms
+        else None,  # fmt: skip
         "targets_ms": {"click_to_ack_p99": 100.0, "click_to_drawn_p99": 250.0},
         "met": ack["p99"] < 100.0 and drawn["p99"] < 250.0,
         # How late the station's own 40 Hz tick ran meanwhile: a loaded machine shows here first.

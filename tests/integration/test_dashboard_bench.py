@@ -1,5 +1,6 @@
-"""`rgblimp bench-dashboard` runs end to end: real flights without and with the dashboard and a
-headless Chromium page, one JSON document with both conditions' figures (never judged as speed)."""
+"""`rgblimp bench-dashboard` runs end to end: real flights without and with the dashboard (in its
+own process and in the station's) and a headless Chromium page, one JSON document with every
+condition's figures (never judged as speed)."""
 
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ if not shutil.which("chromium"):
 def test_bench_dashboard_prints_both_conditions_as_one_json_document():
     done = subprocess.run(
         [sys.executable, "-m", "station.cli", "bench-dashboard", "--json", "--rounds", "1",
-         "--duration", "2", "--browsers", "1"],
+         "--duration", "2", "--browsers", "1", "--dashboard-mode", "both"],
         capture_output=True, text=True, timeout=400,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr[-2000:]
@@ -31,6 +32,14 @@ def test_bench_dashboard_prints_both_conditions_as_one_json_document():
     )
     assert figures["dashboard_thread_cpu_percent"] > 0 and figures["browsers_cpu_percent"] > 0
     assert figures["update_hz"] > 0 and figures["browsers"] == 1
+    # Both modes flown in the run; the top level is the first's, the dashboard's own process.
+    process, in_process = figures["modes"]["process"], figures["modes"]["in-process"]
+    assert figures["dashboard_mode"] == "process" and figures["dashboard"] == process["dashboard"]
+    assert in_process["dashboard"]["flights"] == 1 and in_process["dashboard"]["ticks"] > 10
+    assert process["dashboard_process_cpu_percent"] > 0 and process["snapshot_send_us"] > 0
+    assert process["bridge_thread_cpu_percent"] > 0 and process["viser_threads_cpu_percent"] > 0
+    assert in_process["dashboard_process_cpu_percent"] is None  # no such process there
+    assert in_process["dashboard_thread_cpu_percent"] > 0
 
 
 def test_bench_dashboard_refuses_bad_options_in_words():
