@@ -12,13 +12,12 @@ alone put the loop's tick lateness p99 0.5 to 1.6 ms above the same flight witho
 (docs/experiments.md, Dashboard cost). Here the station keeps one thread, "dashboard-bridge",
 that at the dashboard's update rate pickles `station.snapshot()` (a frozen StationSnapshot, only
 when the loop has published a new one; its new tick rows only, and its trail at 5 Hz: `thin`)
-onto a Unix socket pair, and submits the intents that
-come back (`station.submit`); everything else (ui/dashboard.py's Dashboard, its update thread,
-viser) runs in the child, `python -m ui.dashboard_child FD`, against `RemoteStation`, which
-answers `snapshot()` with the newest snapshot received and sends `submit()`'s intents (and
-"Fly again", ui/controls.py's Simulation) back. After an intent the bridge sends every new
-snapshot for FAST_FOR_S (the loop's 40 Hz), as the in-process dashboard redraws fast then, so
-ABORTED is drawn as soon.
+onto a Unix socket pair, and submits the intents that come back (`station.submit`); everything
+else (ui/dashboard.py's Dashboard, its update thread, viser) runs in the child, `python -m
+ui.dashboard_child FD`, against `RemoteStation`, which answers `snapshot()` with the newest
+snapshot received and sends `submit()`'s intents (and "Fly again", ui/controls.py's
+Simulation) back. After an intent the bridge sends every new snapshot for FAST_FOR_S (the
+loop's 40 Hz), as the in-process dashboard redraws fast then, so ABORTED is drawn as soon.
 
 A child started with subprocess (a fresh interpreter, as multiprocessing's "spawn" would give,
 never a fork of the threaded station) rather than with multiprocessing: spawn would import the
@@ -33,9 +32,11 @@ process died (exit code N)" on stderr and, where the station has `note` (Station
 events, counted as "dashboard deaths"; Abort stays on Ctrl-C, which stops the station and leaves
 the device safe, as without a dashboard. The child is not restarted.
 
-Priorities: the child puts itself back to SCHED_OTHER first thing (station/runtime/priority.py's
-`ordinary_priority`): under `--rt-priority` it is the thing the loop must not notice. It ignores
-SIGINT, so an operator's Ctrl-C reaches the station, which stops it in order.
+Priorities: the child puts itself back to SCHED_OTHER before it imports anything
+(ui/dashboard_child.py): under `--rt-priority` it is the thing the loop must not notice. The
+price, measured: its viser handles a click at ordinary priority, a few ms later at the median
+on a loaded machine than the real-time in-process one did. It ignores SIGINT, so an operator's
+Ctrl-C reaches the station, which stops it in order.
 
 Threads: in the station, "dashboard-bridge" only (its CPU time `bridge_cpu_s`; the pickling and
 sending `send_cpu_s`, `send_s` over `sends`). In the child, the main thread reads the socket;
