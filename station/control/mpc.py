@@ -16,14 +16,22 @@ predicted D samples ahead with the last D commands (already sent, still to take 
 its first input is the one that will act then. The OCP itself is unchanged (both back ends).
 
 With a wind map (`wind_map`, a `WindField`): the wind of stage k is the map's at the stage's
-predicted position p_k plus the MHE's residual r = v̂_w − map(p̂ now) (what the map misses here: its
-error, a gust, the fan switched off), faded where the map is confident
-(`settings.map_residual_decay_s`). While the estimate's wind is not ready (`wind_ready`: the MHE's
-horizon still filling, a controlled take-off's first 0.5 s) the residual is left out and the map
-alone is flown (the MHE's prior, zero, would cancel the map at the release). The predicted path is
-the previous plan's positions shifted one sample (the last held); on the first tick, after a failure
-or a reset, the straight line at x̂'s ground velocity. Where the map knows nothing (zero wind, zero
-confidence) every stage gets v̂_w: the constant-wind MPC.
+predicted position p_k plus the MHE's residual r = v̂_w − map(p̂ now) (what the map misses here:
+its error, a gust, the fan switched off), faded where the map is confident
+(`settings.map_residual_decay_s`). While the estimate's wind is not ready (`wind_ready`: the
+MHE's horizon still filling, a controlled take-off's first 0.5 s) the residual is left out and
+the map alone is predicted (the MHE's prior, zero, would cancel the map at the release), and the
+gate below learns nothing. The predicted path is the previous plan's positions shifted one
+sample (the last held); on the first tick, after a failure or a reset, the straight line at
+x̂'s ground velocity. Where the map knows nothing (zero wind, zero confidence) every stage gets
+v̂_w: the constant-wind MPC.
+
+The map is gated (`settings.map_gate`, station/control/map_gate.py): stage k's wind is
+v̂_w + g·(the map's prediction − v̂_w), g in [0, 1] the map's gain, estimated from whether the
+MHE's wind has changed along the path as the map said it would. By default g starts at 0 in
+each flight (a map earns its trust), so a map of a fan that is off or moved flies as the
+constant-wind MPC. The map is queried once a tick, at the 22 points (here, the 20 stages, where
+the MHE's wind was met), in one gather where the map offers it (`wind_and_confidence_at`).
 """
 
 from __future__ import annotations
@@ -36,12 +44,26 @@ import numpy as np
 
 from firmware_protocol.state import EULER, P_NED, V_BODY
 from station.common.lifecycle import ControlOutput, SolveStats, StateEstimate, WindField
+from station.control.map_gate import MapGate
 from station.model import codegen
 from station.model.dynamics import NU, NW, NX, rotation_body_to_ned
 from station.params.vehicle import GF_TO_N, VehicleParams
 from station.problems import ocp
 from station.problems.backends.types import MpcBackend
 from station.problems.ocp import MpcSettings
+
+
+def _query(field: WindField, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A field's wind (n, 3) and confidence (n,) at points (n, 3), in one query where it offers
+    one (station/estimation/wind_map.py `wind_and_confidence_at`)."""
+    n = len(points)
+    both = getattr(field, "wind_and_confidence_at", None)
+    if both is not None:
+        wind, confidence = both(points)
+    else:
+        wind, confidence = field.wind_at(points), field.confidence_at(points)
+    return (np.asarray(wind, dtype=float).reshape(n, NW),
+            np.asarray(confidence, dtype=float).reshape(n))  # fmt: skip
 
 
 class Mpc:
@@ -60,6 +82,7 @@ class Mpc:
         self.x_lo, self.x_hi = ocp.state_bounds(params)
         self.delay_steps = max(0, round(self.settings.input_delay_s / self.settings.dt_s))
         self._predict: codegen.BufferedCall | None = None
+        self.gate = MapGate(self.settings.map_gate)
         self.reset()
 
     def setup(self) -> None:
@@ -99,6 +122,7 @@ class Mpc:
         self._path_t_s = 0.0  # when it was planned
         # The commands sent but not yet acting (delay compensation), oldest first.
         self._pending = deque([self._u_prev.copy()] * self.delay_steps, maxlen=self.delay_steps)
+        self.gate.reset()
         if self.backend is not None:
             self.backend.reset()
 
@@ -155,24 +179,27 @@ class Mpc:
         # when the plan's sample is not the tick, held past its end).
         shift = (t_s - self._path_t_s) / st.dt_s
         if self._path is not None and len(self._path) == m + 1 and 0.0 < shift < m:
-            index = np.arange(m + 1)
-            at = np.arange(1, m) + shift
+            at = np.minimum(np.arange(1, m) + shift, m)
+            i0 = np.minimum(at.astype(int), m - 1)
+            a = (at - i0)[:, None]
             old = self._path[:, P_NED]
-            ahead = np.column_stack([np.interp(at, index, old[:, i]) for i in range(3)])
-            path = np.vstack([x0[P_NED], ahead])
+            path = np.vstack([x0[P_NED], old[i0] + a * (old[i0 + 1] - old[i0])])
         else:
             v_ned = np.array(rotation_body_to_ned(ca.DM(x0[EULER]))) @ x0[V_BODY]
             path = x0[P_NED] + np.arange(m)[:, None] * st.dt_s * v_ned
-        points = np.vstack([p_here, path])
-        mapped = np.asarray(self.wind_map.wind_at(points), dtype=float).reshape(m + 1, NW)
-        confidence = np.asarray(self.wind_map.confidence_at(path), dtype=float).reshape(m)
+        # One query: here (the residual), the stages, where the MHE's wind was met (the gate).
+        points = np.vstack([p_here, path, self.gate.lagged_position(t_s, p_here)])
+        mapped, confidence = _query(self.wind_map, points)
+        if wind_ready:
+            gain = self.gate.update(t_s, mapped[-1], wind, float(confidence[-1]))
+        else:
+            gain = self.gate.gain
         residual = wind - mapped[0] if wind_ready else np.zeros(NW)
+        predicted = mapped[1 : m + 1] + residual
         if st.map_residual_decay_s > 0:
             faded = 1.0 - np.exp(-np.arange(m) * st.dt_s / st.map_residual_decay_s)
-            keep = 1.0 - np.clip(confidence, 0.0, 1.0) * faded
-        else:
-            keep = np.ones(m)
-        winds = mapped[1:] + keep[:, None] * residual
+            predicted -= (np.clip(confidence[1 : m + 1], 0.0, 1.0) * faded)[:, None] * residual
+        winds = wind + gain * (predicted - wind)
         return winds if np.all(np.isfinite(winds)) else wind
 
     def _fallback(self, start: float, iterations: int, status: str) -> ControlOutput:

@@ -66,6 +66,61 @@ def _meta_number(meta: dict[str, Any], key: str, path: Path) -> float:
     return float(value)
 
 
+class WindGrid:
+    """A precomputed wind field on a regular grid: the mean wind (nx, ny, nz, 3) and the
+    confidence (nx, ny, nz) at the cell centres, queried by trilinear interpolation (a
+    `WindField`). `WindMap.grid()` is one; any field sampled on cells is another (the
+    simulation's true wind, station/experiments/oracle_map.py).
+
+    Both are stored interleaved, (nx·ny·nz, 4), so one query gathers each point's 8 corners
+    once for the wind and the confidence together (`wind_and_confidence_at`, what the MPC asks
+    every tick for its 22 points: docs/experiments.md, Arena wind map)."""
+
+    def __init__(self, origin_ned_m: np.ndarray, cell_m: np.ndarray, mean: np.ndarray,
+                 confidence: np.ndarray):  # fmt: skip
+        nx, ny, nz = confidence.shape
+        self.shape = (nx, ny, nz)
+        self.origin_ned_m = np.asarray(origin_ned_m, dtype=float)
+        self.cell_m = np.asarray(cell_m, dtype=float)
+        self.mean = mean
+        self.confidence = confidence
+        self._values = np.concatenate(
+            [mean.reshape(-1, 3), confidence.reshape(-1, 1)], axis=1
+        )  # (nx·ny·nz, 4)
+        self._inv_cell = 1.0 / self.cell_m
+        self._upper = np.array([nx, ny, nz], dtype=float) - 1.0
+        self._base_max = np.array([nx, ny, nz]) - 2
+        self._strides = np.array([ny * nz, nz, 1])
+        # Corner c = 4·bx + 2·by + bz (the order of the weights' outer product below).
+        bits = np.array([[(c >> 2) & 1, (c >> 1) & 1, c & 1] for c in range(8)])
+        self._offsets = bits @ self._strides
+
+    def wind_and_confidence_at(self, p_ned_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The wind (n, 3), NED m/s, and the confidence (n,) in [0, 1] at positions (n, 3): zero
+        both off the grid. One gather of the 8 corners of each point's cell."""
+        p = np.asarray(p_ned_m, dtype=float).reshape(-1, 3)
+        g = (p - self.origin_ned_m) * self._inv_cell
+        inside = ((g >= 0.0) & (g <= self._upper)).all(axis=1)
+        base = np.minimum(np.maximum(g.astype(int), 0), self._base_max)
+        f = np.minimum(np.maximum(g - base, 0.0), 1.0)
+        f0 = 1.0 - f
+        wx = np.stack((f0[:, 0], f[:, 0]), axis=1) * inside[:, None]
+        w = (
+            wx[:, :, None, None] * np.stack((f0[:, 1], f[:, 1]), axis=1)[:, None, :, None]
+        ) * np.stack((f0[:, 2], f[:, 2]), axis=1)[:, None, None, :]
+        corners = self._values[(base @ self._strides)[:, None] + self._offsets]  # (n, 8, 4)
+        out = np.einsum("nc,nck->nk", w.reshape(len(p), 8), corners)
+        return out[:, :3], np.minimum(np.maximum(out[:, 3], 0.0), 1.0)
+
+    def wind_at(self, p_ned_m: np.ndarray) -> np.ndarray:
+        """The wind (n, 3), NED m/s, at positions (n, 3), NED m: zero off the grid."""
+        return self.wind_and_confidence_at(p_ned_m)[0]
+
+    def confidence_at(self, p_ned_m: np.ndarray) -> np.ndarray:
+        """How much the grid knows at positions (n, 3): (n,) in [0, 1]."""
+        return self.wind_and_confidence_at(p_ned_m)[1]
+
+
 @dataclass
 class WindMap:
     """A wind map over a grid of cells (NED, metres; wind NED, m/s)."""
@@ -86,15 +141,7 @@ class WindMap:
     half_count: float = HALF_COUNT
     se_ref_mps: float = SE_REF_MPS
     sources: list[str] = field(default_factory=list)
-    _mean: np.ndarray | None = field(default=None, init=False, repr=False)
-    _confidence: np.ndarray | None = field(default=None, init=False, repr=False)
-
-    def __post_init__(self) -> None:
-        nx, ny, nz = self.weight.shape
-        self._upper = np.array([nx, ny, nz]) - 1
-        self._strides = np.array([ny * nz, nz, 1])
-        self._bits = np.array([[(c >> a) & 1 for a in range(3)] for c in range(8)])
-        self._offsets = self._bits @ self._strides
+    _grid: WindGrid | None = field(default=None, init=False, repr=False)
 
     @classmethod
     def empty(
@@ -180,7 +227,7 @@ class WindMap:
             np.add.at(self.wind_sq_sum, where, share[:, None] * w * w)
         if source is not None:
             self.sources.append(source)
-        self._mean = self._confidence = None
+        self._grid = None
 
     # -- querying ---------------------------------------------------------------------------
     def _cells(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -193,8 +240,9 @@ class WindMap:
         frac = np.clip(g - base, 0.0, 1.0)
         return base, frac, inside
 
-    def _smoothed(self) -> tuple[np.ndarray, np.ndarray]:
-        if self._mean is None or self._confidence is None:
+    def grid(self) -> WindGrid:
+        """The smoothed map (computed once per change of the accumulators)."""
+        if self._grid is None:
             sigma = [s / c for s, c in zip(self.sigma_m, self.cell_m, strict=True)]
             # A kernel of peak 1 (not of unit mass): n is the number of samples nearby, each
             # counted by exp(−d²/2σ²), so the prior weight and the confidence are in samples.
@@ -207,41 +255,31 @@ class WindMap:
             s = np.stack([blur(self.wind_sum[..., i]) for i in range(3)], axis=-1)
             q = np.stack([blur(self.wind_sq_sum[..., i]) for i in range(3)], axis=-1)
             n = np.maximum(n, 0.0)
-            self._mean = s / (n + self.prior_weight)[..., None]
+            mean = s / (n + self.prior_weight)[..., None]
             safe = np.maximum(n, 1e-12)[..., None]
             var = np.maximum(q / safe - (s / safe) ** 2, 0.0).sum(axis=-1)
             se2 = var / np.maximum(n, 1e-12)
             count = n / (n + self.half_count)
-            self._confidence = np.where(n > 1e-9, count / (1.0 + se2 / self.se_ref_mps**2), 0.0)
-        return self._mean, self._confidence
+            confidence = np.where(n > 1e-9, count / (1.0 + se2 / self.se_ref_mps**2), 0.0)
+            self._grid = WindGrid(self.origin_ned_m, self.cell_m, mean, confidence)
+        return self._grid
 
-    def _interpolate(self, grid: np.ndarray, p_ned_m: np.ndarray) -> np.ndarray:
-        """Trilinear interpolation of a (nx, ny, nz[, c]) grid: one gather of the 8 corners of
-        each point's cell from the flattened grid (the query's cost is a handful of numpy calls
-        whatever the number of points)."""
-        p = np.asarray(p_ned_m, dtype=float).reshape(-1, 3)
-        g = (p - self.origin_ned_m) / self.cell_m
-        upper = self._upper
-        inside = ((g >= 0.0) & (g <= upper)).all(axis=1)
-        base = np.minimum(np.maximum(g.astype(int), 0), upper - 1)
-        f = np.minimum(np.maximum(g - base, 0.0), 1.0)
-        flat = base @ self._strides
-        # (n, 8) corner weights: for corner bits (bx, by, bz), Π (f if b else 1 − f).
-        wx = np.stack((1.0 - f[:, 0], f[:, 0]), axis=1)[:, self._bits[:, 0]]
-        wy = np.stack((1.0 - f[:, 1], f[:, 1]), axis=1)[:, self._bits[:, 1]]
-        wz = np.stack((1.0 - f[:, 2], f[:, 2]), axis=1)[:, self._bits[:, 2]]
-        weights = wx * wy * wz * inside[:, None]
-        values = grid.reshape(self.weight.size, -1)[flat[:, None] + self._offsets]
-        return np.einsum("nc,nck->nk", weights, values).reshape((len(p), *grid.shape[3:]))
+    def _smoothed(self) -> tuple[np.ndarray, np.ndarray]:
+        grid = self.grid()
+        return grid.mean, grid.confidence
+
+    def wind_and_confidence_at(self, p_ned_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`wind_at` and `confidence_at` in one query (`WindGrid.wind_and_confidence_at`)."""
+        return self.grid().wind_and_confidence_at(p_ned_m)
 
     def wind_at(self, p_ned_m: np.ndarray) -> np.ndarray:
         """The map's wind (n, 3), NED m/s, at positions (n, 3), NED m: zero where it knows
         nothing (and off its grid)."""
-        return self._interpolate(self._smoothed()[0], p_ned_m)
+        return self.grid().wind_at(p_ned_m)
 
     def confidence_at(self, p_ned_m: np.ndarray) -> np.ndarray:
         """How much the map knows at positions (n, 3): (n,) in [0, 1]."""
-        return np.clip(self._interpolate(self._smoothed()[1], p_ned_m), 0.0, 1.0)
+        return self.grid().confidence_at(p_ned_m)
 
     def cell_centres(self) -> np.ndarray:
         """(nx, ny, nz, 3) NED m."""

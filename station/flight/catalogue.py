@@ -15,7 +15,9 @@
 (a) the "track" objective: holds the line y = 0 and the altitude, the heading crabbing into the
 wind (within `max_crab_deg`) under line-of-sight guidance, over a 1 s horizon.
 (b) the wind of each stage is the map's at the predicted position plus the MHE's residual
-(station/control/mpc.py); without a map it flies exactly as `mhe-mpc-track`.
+(station/control/mpc.py), weighted by the map's gain, which the map earns in each flight when
+the MHE sees the wind change where the map says (station/control/map_gate.py); without a map,
+or with a map the MHE does not confirm, it flies exactly as `mhe-mpc-track`.
 
 The baselines do not use the wind, so they get the pose filter (pose as measured, rates from a
 windowed fit, wind estimate zero) rather than the MHE. The MHE and MPC alone are built by their

@@ -115,6 +115,26 @@ class MheSettings:
 
 
 @dataclass(frozen=True)
+class MapGateSettings:
+    """The map gate of a wind-map MPC (station/control/map_gate.py says what it is and why)."""
+
+    window_s: float = 0.5
+    """The change of the wind compared: over this long (0 = no gate: the map always trusted)."""
+    lag_s: float = 0.25
+    """Where the MHE's wind was met: this long back along the path (half its 0.5 s horizon)."""
+    memory_s: float = 2.0
+    """The evidence fades with this time constant."""
+    prior: float = 0.0
+    """The gain before any evidence (0: the map unused until confirmed, 1: trusted until
+    disproved)."""
+    prior_weight_m2ps: float = 0.01
+    """The evidence (Σ c·|d_map|²·dt) that weighs as much as the prior: (0.2 m/s)² for 0.25 s."""
+    dead_zone: float = 0.1
+    """A gain under this is taken as 0 and the rest rescaled to [0, 1]: the few per cent that
+    the MHE's noise and a learned map's small ripples confirm by chance."""
+
+
+@dataclass(frozen=True)
 class MpcSettings:
     """Model predictive controller (paper §IV); defaults are the paper's numbers, SI units."""
 
@@ -213,6 +233,9 @@ class MpcSettings:
     the map along the horizon, fading where the map is confident with this time constant
     (stage k: residual·(1 − c_k(1 − e^(−t_k/τ))), c_k the map's confidence there); 0 holds
     the residual over the whole horizon (docs/experiments.md, Track holding)."""
+    map_gate: MapGateSettings = MapGateSettings()
+    """With a wind map: how far to trust it, from whether the MHE sees the wind change as the
+    map says (station/control/map_gate.py; docs/experiments.md, Arena wind map)."""
     solver: SolverSettings = SolverSettings()
 
 

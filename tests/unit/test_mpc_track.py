@@ -55,7 +55,8 @@ class AlongX:
 
 
 class Recording:
-    """A back end that records the wind it is given and plans the previous command."""
+    """A back end that records the wind it is given and plans the previous command; `x_plan`:
+    the plan's states, or a function of x0 giving them."""
 
     def __init__(self, horizon, x_plan):
         self.winds, self.horizon, self.x_plan = [], horizon, x_plan
@@ -67,7 +68,8 @@ class Recording:
         from station.problems.backends.types import MpcSolution
 
         self.winds.append(np.array(wind))
-        return MpcSolution(np.tile(u_prev, (self.horizon, 1)), self.x_plan, 1, True, "ok")
+        x_plan = self.x_plan(x0) if callable(self.x_plan) else self.x_plan
+        return MpcSolution(np.tile(u_prev, (self.horizon, 1)), x_plan, 1, True, "ok")
 
 
 def _state(x_m=1.0, y_m=0.0, speed=1.0):
@@ -76,8 +78,12 @@ def _state(x_m=1.0, y_m=0.0, speed=1.0):
     return x
 
 
+UNGATED = ocp.MapGateSettings(window_s=0.0)
+"""The map trusted whatever the MHE sees (the gate: tests/unit/test_map_gate.py)."""
+
+
 def test_each_stage_gets_the_map_at_its_predicted_place_plus_the_residual(params):
-    st = ocp.track_mpc_settings()
+    st = ocp.track_mpc_settings(map_gate=UNGATED)
     # The previous plan flies along x at 1 m/s from x = 1; this tick is one sample later.
     plan = np.array([_state(1.0 + k * st.dt_s) for k in range(M + 1)])
     mpc = Mpc(params, st, AlongX(0.2))
@@ -98,7 +104,7 @@ def test_each_stage_gets_the_map_at_its_predicted_place_plus_the_residual(params
 
 
 def test_the_residual_fades_where_the_map_is_confident(params):
-    st = ocp.track_mpc_settings(map_residual_decay_s=0.1)
+    st = ocp.track_mpc_settings(map_residual_decay_s=0.1, map_gate=UNGATED)
     plan = np.array([_state(1.0 + k * st.dt_s) for k in range(M + 1)])
     for confidence, far_residual in ((1.0, 0.0), (0.0, 0.3)):
         mpc = Mpc(params, st, Uniform([0.0, 0.2, 0.0], confidence))
@@ -148,7 +154,7 @@ def test_per_stage_winds_reach_the_prediction(params):
 
 
 def test_a_uniform_or_empty_map_flies_as_the_constant_wind_mpc(params):
-    st = ocp.track_mpc_settings()
+    st = ocp.track_mpc_settings(map_gate=UNGATED)
     wind = np.array([0.1, 0.4, 0.0])
     controllers = [
         Mpc(params, st),
