@@ -39,7 +39,7 @@ COMPUTES_ONLY = {
     "test_bench_cli.py", "test_c_codec.py", "test_campaign_cli.py",
     "test_identify_real_flights.py", "test_lockstep.py", "test_performance_bound.py",
     "test_traces.py", "test_track_flight.py", "test_tune_cli.py", "test_validate_real_flights.py",
-    "test_wind_map_cli.py",
+    "test_wind_map_cli.py", "test_wrong_map.py",
 }  # fmt: skip
 NICE = 19
 
