@@ -178,22 +178,28 @@ class Mpc:
         # Stage k starts k samples from now: the last plan's path that far on (interpolated
         # when the plan's sample is not the tick, held past its end).
         shift = (t_s - self._path_t_s) / st.dt_s
+        # The points of the one query: here (the residual), the M stages, where the MHE's wind
+        # was met (the gate).
+        points = np.empty((m + 2, 3))
+        points[0] = p_here
+        points[1] = x0[P_NED]
         if self._path is not None and len(self._path) == m + 1 and 0.0 < shift < m:
             at = np.minimum(np.arange(1, m) + shift, m)
             i0 = np.minimum(at.astype(int), m - 1)
             a = (at - i0)[:, None]
             old = self._path[:, P_NED]
-            path = np.vstack([x0[P_NED], old[i0] + a * (old[i0 + 1] - old[i0])])
+            points[2 : m + 1] = old[i0] + a * (old[i0 + 1] - old[i0])
         else:
             v_ned = np.array(rotation_body_to_ned(ca.DM(x0[EULER]))) @ x0[V_BODY]
-            path = x0[P_NED] + np.arange(m)[:, None] * st.dt_s * v_ned
-        # One query: here (the residual), the stages, where the MHE's wind was met (the gate).
-        points = np.vstack([p_here, path, self.gate.lagged_position(t_s, p_here)])
+            points[2 : m + 1] = x0[P_NED] + np.arange(1, m)[:, None] * st.dt_s * v_ned
+        points[m + 1] = self.gate.lagged_position(t_s, p_here)
         mapped, confidence = _query(self.wind_map, points)
         if wind_ready:
             gain = self.gate.update(t_s, mapped[-1], wind, float(confidence[-1]))
         else:
             gain = self.gate.gain
+        if gain <= 0.0:
+            return wind  # the map unconfirmed: the constant-wind MPC, exactly
         residual = wind - mapped[0] if wind_ready else np.zeros(NW)
         predicted = mapped[1 : m + 1] + residual
         if st.map_residual_decay_s > 0:

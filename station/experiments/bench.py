@@ -8,7 +8,8 @@ solvers give in their statistics (station/common/percentiles.py), the mean itera
 failures, for the MHE, the MPC and both together per tick, and the flight's closed-loop cost
 and final |y|; with the fast back end among them, every back end's per-tick p50 and p99 over
 the fast one's (`ratio_over_fast`: a shared machine slows them alike). Back end "map" flies
-with the flight's true mean wind as its map (the ceiling a learned map can reach).
+with the flight's true mean wind as its map (the ceiling a learned map can reach), sampled on
+the grid of a learned map and queried as one (`OracleWindMap.gridded`).
 `rgblimp bench` prints it (station/commands/bench.py documents the JSON).
 """
 
@@ -106,7 +107,10 @@ def bench(backends: list[str], params: VehicleParams, flight: FlightSettings) ->
         "backends": {},
         "flight": {"duration_s": flight.time_limit_s, "wind": flight.wind, "seed": flight.seed},
     }
-    oracle = OracleWindMap.of(flight.wind, flight.arena, repeat_m=flight.wind_repeat_m)
+    oracle = None
+    if "map" in backends:
+        exact = OracleWindMap.of(flight.wind, flight.arena, repeat_m=flight.wind_repeat_m)
+        oracle = exact.gridded(flight.arena)
     pairs = {
         backend: setup_backend(backend, params, oracle if backend == "map" else None)
         for backend in backends

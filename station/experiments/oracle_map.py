@@ -4,6 +4,11 @@
 the emulated wind (the fan jets without their turbulence, uniform winds as they are, gusts at
 t = 0), confidence 1 everywhere. For experiments and tests only: the station never knows the
 true wind, and the control room may not import the simulation.
+
+`gridded()` samples it once at the cell centres of the arena's wind map grid
+(station/estimation/wind_map.py) and answers from that grid as a learned map does (the same
+trilinear query, one gather a tick): what `rgblimp bench` flies, so the bench times the query the
+station pays rather than this class's exact evaluation, a Python loop over the points.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from sim_device.wind import FanJet, WindSum
+from station.estimation.wind_map import WindGrid, WindMap
 from station.params.arena import Arena
 from station.simulation.winds import wind_field
 
@@ -46,3 +52,38 @@ class OracleWindMap:
 
     def confidence_at(self, p_ned_m: np.ndarray) -> np.ndarray:
         return np.ones(len(np.asarray(p_ned_m, dtype=float).reshape(-1, 3)))
+
+    def gridded(self, arena: Arena | None = None) -> GriddedOracle:
+        """This wind on the cells of `arena`'s wind map (`WindMap.empty`), confidence 1."""
+        cells = WindMap.empty(arena)
+        centres = cells.cell_centres()
+        mean = np.array([self._mean(self.field, p) for p in centres.reshape(-1, 3)])
+        grid = WindGrid(
+            cells.origin_ned_m, cells.cell_m, mean.reshape(centres.shape), np.ones(cells.shape)
+        )
+        return GriddedOracle(grid, self.repeat_m)
+
+
+class GriddedOracle:
+    """`OracleWindMap.gridded`: a `WindGrid`, x wrapped into the arena as lockstep's."""
+
+    def __init__(self, grid: WindGrid, repeat_m: float | None = None):
+        self.grid, self.repeat_m = grid, repeat_m
+
+    def _wrapped(self, p_ned_m: np.ndarray) -> np.ndarray:
+        points = np.asarray(p_ned_m, dtype=float).reshape(-1, 3)
+        if self.repeat_m is None:
+            return points
+        points = points.copy()
+        x = points[:, 0]
+        points[:, 0] = np.where(x >= 0, np.fmod(x, self.repeat_m), x)
+        return points
+
+    def wind_and_confidence_at(self, p_ned_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.grid.wind_and_confidence_at(self._wrapped(p_ned_m))
+
+    def wind_at(self, p_ned_m: np.ndarray) -> np.ndarray:
+        return self.wind_and_confidence_at(p_ned_m)[0]
+
+    def confidence_at(self, p_ned_m: np.ndarray) -> np.ndarray:
+        return self.wind_and_confidence_at(p_ned_m)[1]
