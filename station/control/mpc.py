@@ -19,12 +19,12 @@ With a wind map (`wind_map`, a `WindField`): the wind of stage k is the map's at
 predicted position p_k plus the MHE's residual r = v̂_w − map(p̂ now) (what the map misses here:
 its error, a gust, the fan switched off), faded where the map is confident
 (`settings.map_residual_decay_s`). While the estimate's wind is not ready (`wind_ready`: the
-MHE's horizon still filling, a controlled take-off's first 0.5 s) the residual is left out and
-the map alone is predicted (the MHE's prior, zero, would cancel the map at the release), and the
-gate below learns nothing. The predicted path is the previous plan's positions shifted one
-sample (the last held); on the first tick, after a failure or a reset, the straight line at
-x̂'s ground velocity. Where the map knows nothing (zero wind, zero confidence) every stage gets
-v̂_w: the constant-wind MPC.
+MHE's horizon still filling, a controlled take-off's first 0.5 s) the map alone is flown,
+ungated (the MHE's prior, zero, would cancel the map at the release, and cannot confirm or
+contradict it), and the gate below learns nothing. The predicted path is the previous plan's
+positions shifted one sample (the last held); on the first tick, after a failure or a reset,
+the straight line at x̂'s ground velocity. Where the map knows nothing (zero wind, zero
+confidence) every stage gets v̂_w: the constant-wind MPC.
 
 The map is gated (`settings.map_gate`, station/control/map_gate.py): stage k's wind is
 v̂_w + g·(the map's prediction − v̂_w), g in [0, 1] the map's gain, estimated from whether the
@@ -194,13 +194,14 @@ class Mpc:
             points[2 : m + 1] = x0[P_NED] + np.arange(1, m)[:, None] * st.dt_s * v_ned
         points[m + 1] = self.gate.lagged_position(t_s, p_here)
         mapped, confidence = _query(self.wind_map, points)
-        if wind_ready:
-            gain = self.gate.update(t_s, mapped[-1], wind, float(confidence[-1]))
-        else:
-            gain = self.gate.gain
+        if not wind_ready:
+            # The MHE can neither correct nor contradict the map yet: the map alone.
+            winds = mapped[1 : m + 1]
+            return winds if np.all(np.isfinite(winds)) else wind
+        gain = self.gate.update(t_s, mapped[-1], wind, float(confidence[-1]))
         if gain <= 0.0:
             return wind  # the map unconfirmed: the constant-wind MPC, exactly
-        residual = wind - mapped[0] if wind_ready else np.zeros(NW)
+        residual = wind - mapped[0]
         predicted = mapped[1 : m + 1] + residual
         if st.map_residual_decay_s > 0:
             faded = 1.0 - np.exp(-np.arange(m) * st.dt_s / st.map_residual_decay_s)

@@ -11,7 +11,7 @@ import numpy as np
 from station.experiments.oracle_map import OracleWindMap
 from station.flight.catalogue import make_controller, make_pair
 from station.params.vehicle import load_vehicle
-from station.problems.ocp import MpcSettings, track_mpc_settings
+from station.problems.ocp import MapGateSettings, MpcSettings, track_mpc_settings
 from station.simulation.lockstep import FlightSettings, run_flight
 
 PARAMS = load_vehicle("rgblimp-q")
@@ -64,10 +64,12 @@ def test_the_heading_stays_within_the_crab_limit_in_the_crosswind_jet():
     # The turn into the jet used to be stopped too late (the moving mass lags its command and
     # reverses at 100 mm/s) and swung past the limit; the preset's delay compensation and
     # yaw-rate weight stop it in time.
+    # (The map trusted from the release, ungated: the preset's turn is the point here.)
     settings = FlightSettings(wind="crosswind-1.0", seed=3)
-    preset = track_mpc_settings()
-    flown = _fly_map(settings)
+    ungated = MapGateSettings(window_s=0.0)
+    preset = track_mpc_settings(map_gate=ungated)
+    flown = _fly_map(settings, preset)
     assert flown.exit_reason == "arena-end" and abs(flown.metrics.final_y_m) < 0.2
     assert flown.metrics.max_abs_psi_deg <= preset.max_crab_deg
-    before = track_mpc_settings(input_delay_s=0.0, track_yaw_rate_weight=5.0)
+    before = track_mpc_settings(input_delay_s=0.0, track_yaw_rate_weight=5.0, map_gate=ungated)
     assert _fly_map(settings, before).metrics.max_abs_psi_deg > preset.max_crab_deg

@@ -117,15 +117,15 @@ def test_the_residual_fades_where_the_map_is_confident(params):
 
 def test_until_the_estimators_wind_is_ready_the_map_alone_is_flown(params):
     # A controlled take-off: at the release the MHE's wind is its prior (zero), which as a
-    # residual would cancel the map; while `wind_ready` is False the map is flown alone (by a
-    # map that is trusted: a gated one is not flown before the MHE confirms it).
-    st = ocp.track_mpc_settings(map_gate=UNGATED)
+    # residual would cancel the map; while `wind_ready` is False the map is flown alone, gated
+    # or not (the MHE can neither confirm nor contradict it yet).
+    st = ocp.track_mpc_settings()
     mpc = Mpc(params, st, Uniform([0.0, 0.7, 0.0]))
     mpc.backend = Recording(M, np.array([_state() for _ in range(M + 1)]))
     mpc.step(StateEstimate(_state(), np.zeros(3), wind_ready=False), 0.0)
     np.testing.assert_allclose(mpc.backend.winds[-1][:, 1], 0.7)
-    mpc.step(StateEstimate(_state(), np.zeros(3)), st.dt_s)  # ready: map + residual = MHE's
-    np.testing.assert_allclose(mpc.backend.winds[-1][:, 1], 0.0, atol=1e-12)
+    mpc.step(StateEstimate(_state(), np.zeros(3)), st.dt_s)  # ready: unconfirmed, the MHE's
+    np.testing.assert_allclose(mpc.backend.winds[-1][..., 1], 0.0, atol=1e-12)
     # Without a map the MHE's wind is flown either way (there is nothing better).
     plain = Mpc(params, st)
     plain.backend = Recording(M, np.array([_state() for _ in range(M + 1)]))
