@@ -67,6 +67,7 @@ from multiprocessing.connection import Connection
 from types import SimpleNamespace
 from typing import Any
 
+from station.common.cpu_time import stat_cpu_s
 from station.common.errors import UserError
 from station.runtime.flight_state import Intent
 from station.runtime.priority import ordinary_priority
@@ -101,8 +102,7 @@ def thin(
     (about 3 of 40) and the 800-point trail every TRAIL_EVERY sends, since those two are most of
     a snapshot's pickling, done under the station's GIL (about 120 of 160 µs here); everything
     whole when the station was restarted (`fly --manual`: time and trail start again)."""
-    restarted = last is None or snap.t_s < last.t_s or snap.trail_count < last.trail_count
-    if restarted or last is None:
+    if last is None or snap.t_s < last.t_s or snap.trail_count < last.trail_count:
         return snap, True, True
     newest = last.recent_ticks[-1].t_s if last.recent_ticks else -math.inf
     rows = tuple(row for row in snap.recent_ticks if row.t_s > newest)
@@ -398,15 +398,10 @@ class RemoteStation:
 
 def _threads_cpu_s() -> dict[str, float]:
     """CPU s of each of this process's threads by name (Linux /proc; {} elsewhere)."""
-    tick = os.sysconf("SC_CLK_TCK")
     out: dict[str, float] = {}
     for thread in threading.enumerate():
-        with (
-            contextlib.suppress(OSError, IndexError, ValueError),
-            open(f"/proc/self/task/{thread.native_id}/stat") as f,
-        ):
-            fields = f.read().rsplit(")", 1)[1].split()
-            cpu_s = (int(fields[11]) + int(fields[12])) / tick
+        with contextlib.suppress(OSError, IndexError, ValueError):
+            cpu_s = stat_cpu_s(f"/proc/self/task/{thread.native_id}/stat")
             out[thread.name] = out.get(thread.name, 0.0) + cpu_s
     return out
 

@@ -61,6 +61,7 @@ from typing import Any
 
 import numpy as np
 
+from station.common.cpu_time import stat_cpu_s
 from station.common.errors import UserError
 from station.common.percentiles import summary
 from station.flight.safety import SafetyLimits
@@ -79,11 +80,9 @@ TICK_S = os.sysconf("SC_CLK_TCK")
 
 def _thread_cpu_s(native_id: int) -> float:
     try:
-        with open(f"/proc/self/task/{native_id}/stat") as f:
-            fields = f.read().rsplit(")", 1)[1].split()
+        return stat_cpu_s(f"/proc/self/task/{native_id}/stat")
     except OSError:
         return 0.0
-    return (int(fields[11]) + int(fields[12])) / TICK_S
 
 
 def _stat(pid: str) -> tuple[str, int, float] | None:

@@ -46,6 +46,7 @@ from firmware_protocol.messages import (
     Telemetry,
     WatchdogState,
 )
+from station.common.cpu_time import stat_cpu_s
 from station.common.errors import UserError
 from station.simulation.emulated_vehicle import free_tcp_port
 
@@ -65,9 +66,7 @@ def emulator_bench(transport: str, duration_s: float, idle_s: float) -> dict[str
 
 
 def _cpu_s(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as handle:
-        fields = handle.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return stat_cpu_s(f"/proc/{pid}/stat")
 
 
 def _calibration_ms() -> float:
