@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from sim_device.wind import Gust, WindScenarioError
 from station.commands.winds import check_wind
 from station.common.errors import UserError
-from station.simulation.winds import scenario_label, wind_field
+from station.simulation.winds import load_wind_file, scenario_label, wind_field
 
 POINTS = [np.array(p, dtype=float) for p in ([3.0, 0.0, -1.5], [3.2, 0.3, -1.4], [1.0, -1.0, -1.0])]
 
@@ -110,3 +112,27 @@ def test_the_dashboard_draws_a_wind_files_fans_where_they_blow(tmp_path):
     assert cross.position_ned_m == arena.fans.crosswind.position_ned_m
     assert cross.label == "crosswind-0.5"
     assert drawn_fans("calm", arena) == () == drawn_fans("uniform:0.2,0,0", arena)
+
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "winds"
+
+
+def test_the_shipped_wind_files_blow_what_their_names_say():
+    # The track-holding and wrong-map tables fly these files (docs/experiments.md, Track
+    # holding); a table's row (and the seeds of its trials) is the file's name.
+    files = sorted(EXAMPLES.glob("*.toml"))
+    assert len(files) == 10
+    for path in files:
+        wind = load_wind_file(path)
+        assert wind.name == path.stem
+        field = wind_field(str(path), 0)
+        if path.stem.startswith("uniform-0.7-to-"):
+            heading = np.radians(float(path.stem.rsplit("-", 1)[1]))
+            expected = 0.7 * np.array([np.cos(heading), np.sin(heading), 0.0])
+            for p in POINTS:
+                np.testing.assert_allclose(field.wind_at(p, 2.0), expected, atol=1e-6)
+        else:  # the arena's crosswind fan moved along x, blowing towards +y
+            x = float(path.stem.rsplit("x", 1)[1])
+            (fan,) = wind.fan
+            assert fan.position_ned_m == (x, -2.0, -1.5) and fan.direction_ned == (0.0, 1.0)
+            assert fan.speed_mps == 1.0
