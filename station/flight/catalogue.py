@@ -13,7 +13,7 @@
 | `mhe-mpc-map` | as mhe-mpc-fast | as mhe-mpc-track, with the wind map along its path (b) |
 
 (a) the "track" objective: holds the line y = 0 and the altitude, the heading crabbing into the
-wind (within `max_crab_deg`) under line-of-sight guidance, over a 1 s horizon.
+wind (within `max_crab_deg`) under line-of-sight guidance, over a 1.5 s horizon.
 (b) the wind of each stage is the map's at the predicted position plus the MHE's residual
 (station/control/mpc.py), weighted by the map's gain, which the map earns in each flight when
 the MHE sees the wind change where the map says (station/control/map_gate.py); without a map,

@@ -226,7 +226,7 @@ class MpcSettings:
     """objective "track": Qx on p_z, per m² (replaces state_weights[2])."""
     track_yaw_rate_weight: float = 5.0
     """objective "track": Qx on the yaw rate ω_z, per (rad/s)² (replaces state_weights[11];
-    5 = the paper's). `TRACK_PRESET` sets 20: it damps the turn into a jet, which with the
+    5 = the paper's). `TRACK_PRESET` sets 30: it damps the turn into a jet, which with the
     paper's 5 overshot the crab limit by up to 9° (docs/experiments.md, Track holding)."""
     map_residual_decay_s: float = 0.0
     """With a wind map: the MHE's residual (the estimate now minus the map here) is added to
@@ -294,17 +294,22 @@ def lqr_mpc_settings(**overrides) -> MpcSettings:
 
 TRACK_PRESET: dict[str, Any] = {
     "objective": "track",
-    "dt_s": 0.05,
+    "dt_s": 0.075,
+    "track_lateral_weight": 80.0,
+    "track_heading_weight": 150.0,
     "track_altitude_weight": 30.0,
-    "track_yaw_rate_weight": 20.0,
+    "track_yaw_rate_weight": 30.0,
     "mass_rate_weight": 3e3,
     "input_delay_s": 0.1,
 }
 """The track-holding MPC (pairs `mhe-mpc-track`, `mhe-mpc-map`): the line y = 0 and the
-altitude held, the heading crabbing into the wind, a 1 s horizon (20 samples of 50 ms: the
+altitude held, the heading crabbing into the wind, a 1.5 s horizon (20 samples of 75 ms: the
 same compute as the paper's 0.5 s; 40 samples of 25 ms cost over twenty times the solve time);
 delay compensation for the actuators' lag and a heavier yaw-rate weight, so the heading stops
-at the crab limit rather than swinging past it (docs/experiments.md, Track holding)."""
+at the crab limit rather than swinging past it; the offset itself weighted beside the
+line-of-sight heading, so a vehicle blown off the line at a take-off in a quartering tailwind
+comes back before the arena's end (its subsection "The lateral weight and the horizon" of
+docs/experiments.md, Track holding)."""
 
 
 def track_mpc_settings(**overrides) -> MpcSettings:

@@ -71,5 +71,7 @@ def test_the_heading_stays_within_the_crab_limit_in_the_crosswind_jet():
     flown = _fly_map(settings, preset)
     assert flown.exit_reason == "arena-end" and abs(flown.metrics.final_y_m) < 0.2
     assert flown.metrics.max_abs_psi_deg <= preset.max_crab_deg
-    before = track_mpc_settings(input_delay_s=0.0, track_yaw_rate_weight=5.0, map_gate=ungated)
-    assert _fly_map(settings, before).metrics.max_abs_psi_deg > preset.max_crab_deg
+    # With the yaw-rate weight the preset had before its 1.5 s horizon (20, not 30) the heading
+    # swings past the limit here.
+    lighter = track_mpc_settings(track_yaw_rate_weight=20.0, map_gate=ungated)
+    assert _fly_map(settings, lighter).metrics.max_abs_psi_deg > preset.max_crab_deg

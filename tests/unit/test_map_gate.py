@@ -131,8 +131,9 @@ def test_the_mpc_flies_a_wrong_map_as_the_constant_wind_mpc_and_a_right_one_with
     right, mhe = _mpc_winds(1.0)
     gain = right.gate.gain
     assert gain > 0.9
-    # Stage k, k samples of 50 ms ahead of x = 3.5: v̂ plus the gain times the change the map
+    # Stage k, k samples ahead of x = 3.5 (at 1 m/s): v̂ plus the gain times the change the map
     # predicts from here (the jet falling behind the vehicle), not v̂ held.
-    x_stage = 3.5 + 0.05 * np.arange(ocp.track_mpc_settings().horizon)
+    st = ocp.track_mpc_settings()
+    x_stage = 3.5 + st.dt_s * np.arange(st.horizon)
     expected = mhe[1] + gain * (jet(x_stage) - jet(3.5))
     np.testing.assert_allclose(right.backend.winds[-1][:, 1], expected, atol=1e-9)

@@ -212,4 +212,6 @@ def test_track_mode_crabs_into_a_steady_side_wind_and_holds_the_line(params):
 def test_the_crab_limit_holds_in_a_wind_that_needs_more(params):
     rec = _side_wind_flight(params, ocp.track_mpc_settings(max_crab_deg=10.0), duration_s=6.0)
     assert np.degrees(np.abs(rec.x_true[:, YAW])).max() < 10.0 + 4.0
-    assert rec.x_true[-1, EAST] > 0.5  # so it drifts, as it must
+    # So it drifts, as it must: twice as far as the 0.15 m the 25° limit holds (above). The
+    # weight on the offset itself pushes the heading to the limit's few degrees over.
+    assert rec.x_true[-1, EAST] > 0.3
