@@ -22,6 +22,11 @@ ARGS = [
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
 ]  # fmt: skip
 TIMEOUT_MS = 60_000
+SMALL_VIEWPORT = {"width": 640, "height": 480}
+"""For the pages that judge the controls and texts, not the 3D view's pixels. Software-rendered
+WebGL redraws the scene every frame, and at playwright's default 1280x720 a dashboard page drew
+3 frames a second here; at 640x480 5 to 7, so each click, which waits for frames, is that much
+sooner. Wider than 576 px: viser keeps its desktop layout (the control panel beside the view)."""
 
 sync_api = pytest.importorskip("playwright.sync_api")
 if not shutil.which(CHROMIUM):
@@ -41,7 +46,7 @@ def test_dashboard_shows_state_refuses_arm_with_reason_abort_latches_and_resets(
             with sync_api.sync_playwright() as pw:
                 browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
                 try:
-                    page = browser.new_page()
+                    page = browser.new_page(viewport=SMALL_VIEWPORT)
                     page.set_default_timeout(TIMEOUT_MS)
                     page.goto(dashboard.url)
                     page.get_by_text("State: CONNECTED").wait_for()

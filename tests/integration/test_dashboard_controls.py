@@ -17,7 +17,7 @@ import pytest
 
 from station.flight.catalogue import OPERATOR_CHOICES
 from tests.integration.station_fixtures import live_station, wait_for
-from tests.integration.test_dashboard_browser import ARGS, CHROMIUM, TIMEOUT_MS
+from tests.integration.test_dashboard_browser import ARGS, CHROMIUM, SMALL_VIEWPORT, TIMEOUT_MS
 
 sync_api = pytest.importorskip("playwright.sync_api")
 expect = sync_api.expect
@@ -44,7 +44,7 @@ def _dashboard_in_chromium(runtime) -> Iterator[tuple[Any, Any]]:
 
 
 def _page(browser):
-    page = browser.new_context().new_page()
+    page = browser.new_context(viewport=SMALL_VIEWPORT).new_page()
     page.set_default_timeout(TIMEOUT_MS)
     return page
 

@@ -14,7 +14,7 @@ import time
 
 import pytest
 
-from tests.integration.test_dashboard_browser import ARGS, CHROMIUM, TIMEOUT_MS
+from tests.integration.test_dashboard_browser import ARGS, CHROMIUM, SMALL_VIEWPORT, TIMEOUT_MS
 
 sync_api = pytest.importorskip("playwright.sync_api")
 expect = sync_api.expect
@@ -70,7 +70,7 @@ def test_fly_again_in_another_wind_without_restarting_and_each_flight_reported()
         with sync_api.sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
             try:
-                page = browser.new_page()
+                page = browser.new_page(viewport=SMALL_VIEWPORT)
                 page.set_default_timeout(TIMEOUT_MS)
                 page.goto(url)
                 page.get_by_text("you hold control").wait_for()
