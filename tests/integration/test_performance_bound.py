@@ -103,8 +103,10 @@ def test_through_the_plants_lagged_actuators_the_bounds_inputs_do_no_better(boun
 
 
 def test_bound_cli_json_shape_and_errors(tmp_path):
+    # 50 intervals as SETTINGS: IPOPT converges there in 10 s of CPU here, at 30 in 25 s.
     run = subprocess.run(
-        [sys.executable, "-m", "station.cli", "bound", "--steps", "30", "--controllers", "pid"]
+        [sys.executable, "-m", "station.cli", "bound", "--steps", str(SETTINGS.steps)]
+        + ["--controllers", "pid"]
         + ["--json"],
         capture_output=True,
         text=True,
