@@ -119,3 +119,23 @@ def test_paper_weights_are_the_defaults():
     assert mpc.input_rate_weights == (200.0, 300.0, 300.0) and mpc.horizon == 20
     literal = replace(mpc, thrust_mode="paper")
     np.testing.assert_allclose(ocp.mpc_state_weights(literal), literal.state_weights)
+
+
+def test_the_fast_mhe_costs_a_diverged_rollout_as_infinite_without_a_warning(params):
+    # The line search tries steps whose rollout can overflow (a vehicle tumbling at a release in
+    # a side wind); such a step must lose to any finite one, silently.
+    import warnings
+
+    from station.problems.backends.fast import FastMhe
+
+    settings = MheSettings()
+    fast = FastMhe(params, settings)
+    window = _mhe_window(params, settings, 1)
+    theta = np.concatenate([window.x_prior, window.wind_prior])
+    xs = fast.trajectory(theta, window.inputs.T)[0].copy()
+    assert np.isfinite(fast.cost(theta, xs, window))
+    for thrown in (1e200, np.inf):  # overflows when squared; infinite (0 · inf in a start slot)
+        xs[:6, 1:] = thrown
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            assert fast.cost(theta, xs, window) == np.inf

@@ -12,6 +12,8 @@ feasible. Per tick: shift the previous solution one sample, one SQP step (`sqp_i
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from firmware_protocol.state import EAST, POSE, SURGE, YAW
@@ -335,13 +337,19 @@ class FastMhe:
         return MheSolution(x_lin.T.copy(), theta[NX:].copy(), done, True, status)
 
     def cost(self, theta: np.ndarray, xs: np.ndarray, window: MheWindow) -> float:
+        """The MHE cost; +inf where a trial step's rollout diverged. The line search tries
+        steps that can throw the trajectory far enough to overflow (a vehicle tumbling in a side
+        wind at the release): such a step is rejected either way, and numpy's overflow warning
+        for it told an operator nothing."""
         st = self.settings
-        resid = xs[POSE, 1:].T - window.poses
-        return float(
-            st.arrival_state_weight * np.sum((theta[:NX] - window.x_prior) ** 2)
-            + st.wind_prior_weight * np.sum((theta[NX:] - window.wind_prior) ** 2)
-            + np.sum(window.weights[:, None] * self.pu * resid**2)
-        )
+        with np.errstate(over="ignore", invalid="ignore"):
+            resid = xs[POSE, 1:].T - window.poses
+            value = float(
+                st.arrival_state_weight * np.sum((theta[:NX] - window.x_prior) ** 2)
+                + st.wind_prior_weight * np.sum((theta[NX:] - window.wind_prior) ** 2)
+                + np.sum(window.weights[:, None] * self.pu * resid**2)
+            )
+        return value if math.isfinite(value) else math.inf
 
     def _line_search(self, theta, delta, window, xs, x_lin):
         """The longest step 2⁻ⁱ·δ that does not raise the cost, and the trajectory it gives."""
