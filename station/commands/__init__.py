@@ -35,6 +35,7 @@ COMMANDS: tuple[str, ...] = (
     "bench_dashboard",
     "station",
     "wind_map",
+    "wrong_map",
 )
 """The modules in `rgblimp --help`'s order; each registers the command of its name with `-`
 for `_` (`bench_link`: `rgblimp bench-link`)."""

@@ -21,6 +21,7 @@ import json
 import sys
 from typing import Any
 
+from station.commands.arguments import seed_list
 from station.commands.winds import FILE_HELP, check_wind
 from station.common.errors import UserError
 from station.experiments.executors import Executor, default_jobs
@@ -52,22 +53,12 @@ def register(subparsers: Any) -> None:
     p.set_defaults(run=run)
 
 
-def _seeds(text: str) -> list[int]:
-    try:
-        seeds = [int(part) for part in text.split(",")]
-    except ValueError:
-        seeds = []
-    if not seeds or any(s < 0 for s in seeds):
-        raise UserError(f"tune: --seeds {text!r}: expected non-negative integers like 0,1,2")
-    return seeds
-
-
 def run(args: argparse.Namespace) -> int:
     if args.configurations < 1:
         raise UserError("tune: --configurations must be at least 1 (the paper's)")
     if not (args.target_y_m > 0 and args.psi_max_deg > 0):
         raise UserError("tune: --target-y-m and --psi-max-deg must be positive")
-    seeds = _seeds(args.seeds)
+    seeds = seed_list(args.seeds)
     args.wind = check_wind("--wind-file", args.wind_file) if args.wind_file else args.wind
     args.wind = check_wind("--wind", args.wind)
     executor = Executor(jobs=args.jobs, scheduler=args.scheduler)

@@ -14,8 +14,10 @@ Per flown wind, over every seed and trial: the mean final |y| and RMSE y of both
 the means (map over no map) and whether the target holds: at most `TOLERANCE` (1.1: no worse by
 more than 10 %) where the map is wrong.
 
-    python -m station.experiments.wrong_map [--map-wind crosswind-1.0] [--learn 5] [--oracle]
-        [--winds calm] [--wind-file F ...] [--trials 5] [--seeds 0,1,2,3,4] [--jobs 2] [--json]
+    rgblimp wrong-map [--map-wind crosswind-1.0] [--learn 5] [--oracle] [--winds calm]
+        [--wind-file F ...] [--trials 5] [--seeds 0,1,2,3,4] [--jobs 2] [--json]
+
+(station/commands/wrong_map.py reads the command line and prints this module's report.)
 
 JSON: {"map_wind", "map" ("learned" | "oracle"), "learn_flights", "trials", "seeds", "rows":
 [{"wind", "wrong_map" (bool), "map_final_abs_y_m" and "track_final_abs_y_m" (per flight, seed
@@ -26,9 +28,6 @@ map).
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
@@ -115,55 +114,48 @@ def rows(map_wind: str, results: list[dict[str, dict[str, list[float]]]]) -> lis
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m station.experiments.wrong_map")
-    p.add_argument("--map-wind", default="crosswind-1.0")
-    p.add_argument("--learn", type=int, default=5, metavar="N")
-    p.add_argument("--oracle", action="store_true")
-    p.add_argument("--winds", default="calm")
-    p.add_argument("--wind-file", action="append", default=[], metavar="F")
-    p.add_argument("--trials", type=int, default=5)
-    p.add_argument("--seeds", default="0,1,2,3,4")
-    p.add_argument("--jobs", type=int, default=2)
-    p.add_argument("--json", action="store_true")
-    args = p.parse_args(argv)
-    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
-    if not seeds or args.trials < 1 or args.learn < 1:
-        p.error("give at least one seed, one trial and one learning flight")
-    winds = [w for w in args.winds.split(",") if w] + args.wind_file
-    if scenario_label(args.map_wind) not in [scenario_label(w) for w in winds]:
-        winds.append(args.map_wind)  # the right map, for comparison
-    jobs = [
-        SeedJob(s, args.map_wind, args.learn, args.oracle, tuple(winds), args.trials) for s in seeds
-    ]
-    with ProcessPoolExecutor(max(1, min(args.jobs, len(jobs)))) as pool:
-        results = list(pool.map(fly_seed, jobs))
-    table = rows(args.map_wind, results)
-    report = {
-        "map_wind": scenario_label(args.map_wind),
-        "map": "oracle" if args.oracle else "learned",
-        "learn_flights": 0 if args.oracle else args.learn,
-        "trials": args.trials,
+def measure(
+    map_wind: str,
+    learn: int,
+    oracle: bool,
+    winds: list[str],
+    trials: int,
+    seeds: list[int],
+    jobs: int,
+) -> dict[str, Any]:
+    """The report (the module's JSON) of the map of `map_wind` flown in `winds` (and in its own
+    wind, added if not there), over `seeds` and `trials`, on `jobs` processes."""
+    winds = list(winds)
+    if scenario_label(map_wind) not in [scenario_label(w) for w in winds]:
+        winds.append(map_wind)  # the right map, for comparison
+    seed_jobs = [SeedJob(s, map_wind, learn, oracle, tuple(winds), trials) for s in seeds]
+    with ProcessPoolExecutor(max(1, min(jobs, len(seed_jobs)))) as pool:
+        results = list(pool.map(fly_seed, seed_jobs))
+    return {
+        "map_wind": scenario_label(map_wind),
+        "map": "oracle" if oracle else "learned",
+        "learn_flights": 0 if oracle else learn,
+        "trials": trials,
         "seeds": seeds,
-        "rows": table,
+        "rows": rows(map_wind, results),
     }
-    if args.json:
-        json.dump(report, sys.stdout)
-        sys.stdout.write("\n")
-        return 0
-    source = "its true mean wind" if args.oracle else f"learned from {args.learn} flights"
-    print(f"map of {report['map_wind']} ({source}), seeds {args.seeds}, {args.trials} trials each")
+
+
+def print_report(report: dict[str, Any]) -> None:
+    """The report as a table, a row per wind flown, with the target's verdict."""
+    source = (
+        "its true mean wind"
+        if report["map"] == "oracle"
+        else f"learned from {report['learn_flights']} flights"
+    )
+    seeds = ",".join(str(s) for s in report["seeds"])
+    print(f"map of {report['map_wind']} ({source}), seeds {seeds}, {report['trials']} trials each")
     print(f"{'wind flown':26s} {'|y_f| map':>9s} {'no map':>7s} {'ratio':>6s} "
           f"{'RMSE y map':>10s} {'no map':>7s}  target")  # fmt: skip
-    for r in table:
+    for r in report["rows"]:
         verdict = "right map" if r["holds"] is None else ("holds" if r["holds"] else "MISSED")
         print(
             f"{r['wind']:26s} {r['map_final_abs_y_mean_m']:9.3f} "
             f"{r['track_final_abs_y_mean_m']:7.3f} {r['ratio']:6.2f} {r['map_rmse_y_m']:10.3f} "
             f"{r['track_rmse_y_m']:7.3f}  {verdict}"
         )
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -5,12 +5,17 @@ measures it (station/experiments/wrong_map.py)."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from dataclasses import replace
+from pathlib import Path
 
+from station import cli
 from station.experiments import campaign, wrong_map
 from station.experiments.oracle_map import OracleWindMap
 from station.problems.ocp import MapGateSettings
 
+ROOT = Path(__file__).resolve().parents[2]
 SPEC = campaign.plan(["mhe-mpc-map"], ["calm"], 1, seed=0)[0]
 
 
@@ -38,7 +43,7 @@ def test_a_map_of_a_fan_that_is_off_costs_at_most_ten_per_cent():
 
 def test_the_bench_prints_the_target(capsys):
     args = ["--learn", "1", "--trials", "1", "--seeds", "0", "--jobs", "1", "--json"]
-    assert wrong_map.main(args) == 0
+    assert cli.main(["wrong-map", *args]) == 0
     report = json.loads(capsys.readouterr().out)
     rows = {r["wind"]: r for r in report["rows"]}
     assert report["map"] == "learned" and report["learn_flights"] == 1
@@ -47,3 +52,34 @@ def test_the_bench_prints_the_target(capsys):
     assert calm["ratio"] == calm["map_final_abs_y_mean_m"] / calm["track_final_abs_y_mean_m"]
     assert not right["wrong_map"] and right["holds"] is None
     assert len(right["map_final_abs_y_m"]) == len(right["track_final_abs_y_m"]) == 1
+
+
+def test_rgblimp_wrong_map_flies_a_moved_fan_and_words_bad_input():
+    moved = str(ROOT / "examples" / "winds" / "crosswind-1.0-at-x4.5.toml")
+    args = ["--oracle", "--trials", "1", "--seeds", "0", "--jobs", "1", "--wind-file", moved]
+    run = _rgblimp("wrong-map", *args, "--json")
+    assert run.returncode == 0, run.stderr
+    report = json.loads(run.stdout)
+    assert report["map"] == "oracle" and report["learn_flights"] == 0 and report["seeds"] == [0]
+    rows = {r["wind"]: r for r in report["rows"]}
+    assert list(rows) == ["calm", "crosswind-1.0-at-x4.5", "crosswind-1.0"]
+    for name in ("calm", "crosswind-1.0-at-x4.5"):
+        assert rows[name]["wrong_map"]
+        assert rows[name]["holds"] is (rows[name]["ratio"] <= wrong_map.TOLERANCE)
+    assert rows["crosswind-1.0"]["holds"] is None
+    for bad, words in (
+        (["--seeds", "a,b"], "--seeds 'a,b': expected non-negative integers"),
+        (["--winds", "gale"], "--winds: unknown wind scenario 'gale'"),
+        (["--wind-file", "no/such.toml"], "--wind-file: no wind file"),
+        (["--trials", "0"], "--trials, --learn and --jobs must be at least 1"),
+    ):
+        run = _rgblimp("wrong-map", *bad)
+        assert run.returncode == 2 and words in run.stderr, run.stderr
+        assert "Traceback" not in run.stderr
+
+
+def _rgblimp(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "station.cli", *args],
+        capture_output=True, text=True, timeout=600, cwd=ROOT,
+    )  # fmt: skip
