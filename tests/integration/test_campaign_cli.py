@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import shutil
@@ -13,17 +14,15 @@ from pathlib import Path
 
 import pytest
 
+from tests.integration.cli import rgblimp
+
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = ("--controllers", "pid,mhe-mpc", "--winds", "calm,crosswind-1.0", "--trials", "2",
          "--time-limit", "12")  # fmt: skip
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 
-def _rgblimp(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "station.cli", *args],
-        capture_output=True, text=True, timeout=timeout, cwd=ROOT, env=ENV,
-    )  # fmt: skip
+_rgblimp = functools.partial(rgblimp, timeout=600, env=ENV)
 
 
 def _json(*args: str) -> dict:

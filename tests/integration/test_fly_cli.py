@@ -4,19 +4,12 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 
-
-def _rgblimp(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "station.cli", *args],
-        capture_output=True, text=True, timeout=300, env=env,
-    )  # fmt: skip
+from tests.integration.cli import rgblimp
 
 
 def test_fly_prints_a_track_that_moves_forward():
-    result = _rgblimp("fly", "--lockstep", "--duration", "4", "--json")
+    result = rgblimp("fly", "--lockstep", "--duration", "4", "--json")
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     # The same default as the real-time flight: MHE-MPC (this machine has a C compiler).
@@ -29,17 +22,17 @@ def test_fly_prints_a_track_that_moves_forward():
 
 
 def test_fly_text_output_names_where_it_ended():
-    result = _rgblimp("fly", "--lockstep", "--duration", "2")
+    result = rgblimp("fly", "--lockstep", "--duration", "2")
     assert result.returncode == 0, result.stderr
     assert "ended after 2.0 s" in result.stdout and "x = " in result.stdout
 
 
 def test_fly_bad_input_is_a_clear_error_without_traceback():
     for mode in ("--lockstep", "--no-dashboard"):  # lockstep, and the real-time default
-        result = _rgblimp("fly", mode, "--wind", "hurricane")
+        result = rgblimp("fly", mode, "--wind", "hurricane")
         assert result.returncode == 2
         assert "hurricane" in result.stderr and "Traceback" not in result.stderr
-        result = _rgblimp("fly", mode, "--vehicle", "rgblimp")
+        result = rgblimp("fly", mode, "--vehicle", "rgblimp")
         assert result.returncode == 2 and "continuum arm" in result.stderr
 
 
@@ -47,7 +40,7 @@ def test_a_lockstep_flight_writes_the_same_flight_log_as_the_station(tmp_path):
     from station.runtime.flight_log import read_log
 
     log = tmp_path / "lockstep.mcap"
-    result = _rgblimp("fly", "--lockstep", "--controller", "pid", "--log", str(log), "--json")
+    result = rgblimp("fly", "--lockstep", "--controller", "pid", "--log", str(log), "--json")
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     records = read_log(log)
@@ -63,40 +56,40 @@ def test_a_lockstep_flight_writes_the_same_flight_log_as_the_station(tmp_path):
 
 
 def test_a_lockstep_flight_on_a_full_disk_is_refused_before_it_flies():
-    result = _rgblimp("fly", "--lockstep", "--controller", "pid", "--log", "/dev/full")
+    result = rgblimp("fly", "--lockstep", "--controller", "pid", "--log", "/dev/full")
     assert result.returncode == 2, result.stderr
     assert "the flight log /dev/full cannot be written: No space left on device" in result.stderr
     assert "x = " not in result.stdout
 
 
 def test_real_time_only_options_are_refused_in_lockstep(tmp_path):
-    result = _rgblimp("fly", "--lockstep", "--manual")
+    result = rgblimp("fly", "--lockstep", "--manual")
     assert result.returncode == 2 and "--manual needs the real-time flight" in result.stderr
     faults = tmp_path / "faults.toml"
     faults.write_text("reboot_at_s = [1.0]\n")
-    result = _rgblimp("fly", "--lockstep", "--faults", str(faults))
+    result = rgblimp("fly", "--lockstep", "--faults", str(faults))
     assert result.returncode == 2 and "--faults needs the real-time flight" in result.stderr
 
 
 def test_a_bad_faults_file_is_refused_before_the_emulator_starts(tmp_path):
     faults = tmp_path / "faults.toml"
     faults.write_text("[uplink]\nloss_percent = 200\n")
-    result = _rgblimp("fly", "--no-dashboard", "--faults", str(faults))
+    result = rgblimp("fly", "--no-dashboard", "--faults", str(faults))
     assert result.returncode == 2 and f"--faults {faults}" in result.stderr, result.stderr
     assert "loss_percent" in result.stderr and "Traceback" not in result.stderr
-    result = _rgblimp("fly", "--no-dashboard", "--faults", str(tmp_path / "absent.toml"))
+    result = rgblimp("fly", "--no-dashboard", "--faults", str(tmp_path / "absent.toml"))
     assert result.returncode == 2 and "no such file" in result.stderr, result.stderr
 
 
 def test_fly_says_it_compiles_the_solvers_only_while_the_cache_is_cold(tmp_path):
     env = {**os.environ, "RGBLIMP_CACHE_DIR": str(tmp_path / "cache")}  # empty: one cold build
     args = ("fly", "--lockstep", "--duration", "1.2", "--controller", "mhe-mpc", "--json")
-    cold = _rgblimp(*args, env=env)
+    cold = rgblimp(*args, env=env)
     assert cold.returncode == 0, cold.stderr
     assert cold.stderr.count("compiling") == 1, cold.stderr
     assert json.loads(cold.stdout)["controller"] == "mhe-mpc"  # the notice stays off the JSON
 
-    warm = _rgblimp(*args, env=env)
+    warm = rgblimp(*args, env=env)
     assert warm.returncode == 0, warm.stderr
     assert "compiling" not in warm.stderr + warm.stdout, warm.stderr
 
@@ -110,7 +103,7 @@ def test_a_labs_arena_file_sets_the_limits_the_core_flies_by(tmp_path):
         .read_text()
         .replace("lateral_limit_m = 2.0", "lateral_limit_m = 0.5")
     )
-    result = _rgblimp(
+    result = rgblimp(
         "fly", "--lockstep", "--controller", "open-loop", "--wind", "uniform:0,0.8,0",
         "--arena", str(arena), "--json",
     )  # fmt: skip
@@ -121,7 +114,7 @@ def test_a_labs_arena_file_sets_the_limits_the_core_flies_by(tmp_path):
     assert 0.5 <= report["track"][-1]["y_m"] < 0.6
     bad = tmp_path / "bad.toml"
     bad.write_text("name = 'x'\n")
-    result = _rgblimp("fly", "--lockstep", "--arena", str(bad))
+    result = rgblimp("fly", "--lockstep", "--arena", str(bad))
     assert (
         result.returncode == 2 and "bad.toml" in result.stderr and "Traceback" not in result.stderr
     )

@@ -21,18 +21,14 @@ import numpy as np
 import pytest
 
 from station.runtime.flight_log import read_log
+from tests.integration.cli import rgblimp
 from tests.integration.test_dashboard_browser import ARGS, CHROMIUM, TIMEOUT_MS
-
-
-def _rgblimp(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "station.cli", *args], capture_output=True,
-                          text=True, timeout=timeout)  # fmt: skip
 
 
 @pytest.fixture(scope="module")
 def flight_log(tmp_path_factory):
     log = tmp_path_factory.mktemp("replay") / "crosswind.mcap"
-    result = _rgblimp("fly", "--lockstep", "--wind", "crosswind-1.0", "--duration", "3",
+    result = rgblimp("fly", "--lockstep", "--wind", "crosswind-1.0", "--duration", "3",
                       "--log", str(log))  # fmt: skip
     assert result.returncode == 0, result.stderr
     return log
@@ -152,15 +148,15 @@ def test_the_slider_seeks_the_pose_plots_and_scene_of_a_real_log(flight_log):
 
 
 def test_the_command_serves_until_ctrl_c_and_refuses_what_is_no_flight_log(flight_log, tmp_path):
-    missing = _rgblimp("replay", str(tmp_path / "none.mcap"), timeout=60)
+    missing = rgblimp("replay", str(tmp_path / "none.mcap"), timeout=60)
     assert missing.returncode == 2 and "no such flight log" in missing.stderr
     text = tmp_path / "notes.mcap"
     text.write_text("hello\n")
-    junk = _rgblimp("replay", str(text), timeout=60)
+    junk = rgblimp("replay", str(text), timeout=60)
     assert junk.returncode == 2 and "not an MCAP flight log" in junk.stderr
-    speed = _rgblimp("replay", str(flight_log), "--speed", "0", timeout=60)
+    speed = rgblimp("replay", str(flight_log), "--speed", "0", timeout=60)
     assert speed.returncode == 2 and "--speed" in speed.stderr
-    wind = _rgblimp("replay", str(flight_log), "--wind", "hurricane", timeout=60)
+    wind = rgblimp("replay", str(flight_log), "--wind", "hurricane", timeout=60)
     assert wind.returncode == 2 and "--wind" in wind.stderr and "hurricane" in wind.stderr
     for result in (missing, junk, speed, wind):
         assert "Traceback" not in result.stderr

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import re
@@ -21,14 +22,10 @@ from firmware_protocol.keys import generate_key, write_key
 from station.runtime.device_session import DeviceSession
 from station.runtime.flight_log import read_log
 from station.simulation.emulated_vehicle import EmulatedVehicle
+from tests.integration.cli import rgblimp
 from tests.integration.device_client import ROOT
 
-
-def _rgblimp(*args: str, timeout: float = 120, env=None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "station.cli", *args],
-        capture_output=True, text=True, timeout=timeout, cwd=ROOT, env=env,
-    )  # fmt: skip
+_rgblimp = functools.partial(rgblimp, timeout=120)
 
 
 def _key_file(tmp_path, vehicle: EmulatedVehicle):

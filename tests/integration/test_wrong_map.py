@@ -5,17 +5,14 @@ measures it (station/experiments/wrong_map.py)."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from dataclasses import replace
-from pathlib import Path
 
 from station import cli
 from station.experiments import campaign, wrong_map
 from station.experiments.oracle_map import OracleWindMap
 from station.problems.ocp import MapGateSettings
+from tests.integration.cli import ROOT, rgblimp
 
-ROOT = Path(__file__).resolve().parents[2]
 SPEC = campaign.plan(["mhe-mpc-map"], ["calm"], 1, seed=0)[0]
 
 
@@ -57,7 +54,7 @@ def test_the_bench_prints_the_target(capsys):
 def test_rgblimp_wrong_map_flies_a_moved_fan_and_words_bad_input():
     moved = str(ROOT / "examples" / "winds" / "crosswind-1.0-at-x4.5.toml")
     args = ["--oracle", "--trials", "1", "--seeds", "0", "--jobs", "1", "--wind-file", moved]
-    run = _rgblimp("wrong-map", *args, "--json")
+    run = rgblimp("wrong-map", *args, "--json")
     assert run.returncode == 0, run.stderr
     report = json.loads(run.stdout)
     assert report["map"] == "oracle" and report["learn_flights"] == 0 and report["seeds"] == [0]
@@ -73,13 +70,6 @@ def test_rgblimp_wrong_map_flies_a_moved_fan_and_words_bad_input():
         (["--wind-file", "no/such.toml"], "--wind-file: no wind file"),
         (["--trials", "0"], "--trials, --learn and --jobs must be at least 1"),
     ):
-        run = _rgblimp("wrong-map", *bad)
+        run = rgblimp("wrong-map", *bad)
         assert run.returncode == 2 and words in run.stderr, run.stderr
         assert "Traceback" not in run.stderr
-
-
-def _rgblimp(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "station.cli", *args],
-        capture_output=True, text=True, timeout=600, cwd=ROOT,
-    )  # fmt: skip
