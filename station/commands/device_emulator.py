@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
 import signal
 import sys
@@ -237,7 +238,8 @@ def run(args: argparse.Namespace) -> int:
     world = World(
         params, wind=wind, mocap=mocap_config, seed=args.seed,
         start_altitude_m=arena.release.altitude_m - down, start_north_m=north,
-        start_east_m=east, battery_drop_v=faults.battery_drop_v,
+        start_east_m=east, start_yaw_rad=math.radians(arena.release.heading_deg),
+        battery_drop_v=faults.battery_drop_v,
     )  # fmt: skip
 
     stopping = []

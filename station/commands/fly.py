@@ -21,7 +21,8 @@ supervisor, end and abort rules) against the plant in simulated time (station/si
 lockstep.py), far faster than real time, with the same defaults, the same printed track and the
 same JSON: `station.counters` carries the same names (station/flight/counters.py) in both.
 `takeoff_mode` in the JSON says which take-off was flown (the arena file's
-`release.takeoff_mode`: "hold", the paper's, or "controlled").
+`release.takeoff_mode`: "hold", the paper's, or "controlled"), `release_heading_deg` the
+releaser's heading it started from (`release.heading_deg`: 0, the paper's, along +x).
 """
 
 from __future__ import annotations
@@ -224,6 +225,7 @@ def _fly_lockstep(args: argparse.Namespace, params: VehicleParams) -> dict:
         "controller": args.controller,
         "wind": args.wind,
         "takeoff_mode": settings.takeoff_mode,
+        "release_heading_deg": round(math.degrees(settings.release_yaw_rad), 9),
         "mode": "lockstep",
         "exit_reason": result.exit_reason,
         "track": _track(result.t_s, result.x_true),
@@ -387,6 +389,7 @@ def _realtime_report(args: argparse.Namespace, runtime, emulator: dict, how: str
         "controller": args.controller,
         "wind": args.wind,
         "takeoff_mode": runtime.core.rules.takeoff_mode,
+        "release_heading_deg": load_arena(args.arena).release.heading_deg,
         "mode": "realtime",
         "exit_reason": exit_reason,
         "track": [],

@@ -115,7 +115,8 @@ def settings_of(spec: TrialSpec, params: VehicleParams) -> FlightSettings:
     return FlightSettings.in_arena(
         spec.arena, wind=spec.wind, seed=spec.seed, time_limit_s=spec.time_limit_s,
         start_altitude_m=spec.arena.release.altitude_m - float(down),
-        release_east_m=float(east), release_yaw_rad=float(yaw),
+        release_east_m=float(east),
+        release_yaw_rad=math.radians(spec.arena.release.heading_deg) + float(yaw),
         plant_params=None if spec.mismatch is None else spec.mismatch.apply(params),
     )  # fmt: skip
 

@@ -11,6 +11,8 @@ strictly (station/common/settings.py): a lab flying its own arena writes its own
 from __future__ import annotations
 
 import functools
+import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -40,7 +42,7 @@ class ArenaLimits:
 @dataclass(frozen=True)
 class Release:
     altitude_m: float
-    """The releaser's height; the vehicle starts at x = y = 0, level, heading +x."""
+    """The releaser's height; the vehicle starts at x = y = 0, level, at `heading_deg`."""
     takeoff_thrust_gf: float
     """The propeller's thrust while ARMED in the releaser (spinning when let go), and during a
     "hold" take-off."""
@@ -54,10 +56,18 @@ class Release:
     wind is not used where a wind map is flown (station/control/mpc.py). Why: in a steady side
     wind the hull turns broadside during a 1 s hold before any controller acts
     (docs/experiments.md, Track holding)."""
+    heading_deg: float = 0.0
+    """The releaser's heading, degrees from +x (positive towards +y), within ±90°; 0: the
+    paper's, along the arena. Why turn it: released at rest broadside to a steady side wind
+    (the wind 90° off the nose), the hull is met by air where the plant's fits are
+    extrapolated far beyond the range they were fitted on, and it turns out of the corridor
+    before any controller can act; turned 45° into that wind it flies the arena
+    (docs/experiments.md, Track holding). `release_heading_deg` suggests a heading for a
+    wind."""
     ready_tolerance_m: float = 0.15
     """Readiness: the vehicle's mocap position within this distance of the release pose."""
     ready_heading_tolerance_deg: float = 15.0
-    """Readiness: its heading within this many degrees of the release heading (+x)."""
+    """Readiness: its heading within this many degrees of the release heading."""
 
 
 @dataclass(frozen=True)
@@ -103,6 +113,11 @@ class Arena:
                 f"arena {self.name!r}: release.ready_tolerance_m > 0,"
                 " 0 < ready_heading_tolerance_deg <= 180"
             )
+        if not -90.0 <= rel.heading_deg <= 90.0:
+            raise SettingsError(
+                f"arena {self.name!r}: release.heading_deg must be within ±90 (a heading off"
+                f" +x, along the arena), got {rel.heading_deg:g}"
+            )
         if not (rel.takeoff_thrust_gf > 0 and rel.takeoff_s >= 0):
             raise SettingsError(
                 f"arena {self.name!r}: release.takeoff_thrust_gf > 0, takeoff_s ≥ 0"
@@ -131,6 +146,31 @@ def takeoff_mode_problem(mode: str, where: str) -> str:
 def hold_s(mode: str, takeoff_s: float) -> float:
     """The hold before the controller commands: `takeoff_s` for "hold", 0 for "controlled"."""
     return takeoff_s if mode == "hold" else 0.0
+
+
+CALM_MPS = 0.05
+"""`release_heading_deg`: a wind under this speed leaves the releaser along +x."""
+
+
+def release_heading_deg(wind_ned_mps: Iterable[float], max_turn_deg: float = 45.0) -> float:
+    """A release heading (degrees from +x, within ±`max_turn_deg`) for the steady wind
+    `wind_ned_mps` met at the releaser: the nose turned into the wind as far as `max_turn_deg`
+    allows, unless the wind comes from within 45° of the tail (or is calm): then +x.
+
+    Why: released at rest, the vehicle's sideslip is the angle between its nose and where the
+    wind comes from, and broadside to it (the plant's fits extrapolated to β = ±90°) it turns out
+    of the corridor; with the wind from behind, turning the nose towards it only brings it
+    broadside. Flown with `mhe-mpc-map` and a controlled take-off in 0.7 m/s from every 5°
+    (docs/experiments.md, Track holding). `max_turn_deg`: the track MPC's `max_crab_deg`, so
+    the release asks for no more crab than the controller holds."""
+    north, east, *_ = (float(c) for c in wind_ned_mps)
+    if math.hypot(north, east) < CALM_MPS:
+        return 0.0
+    # Where the wind comes from, degrees from +x (rounded: 45° off the tail is the boundary).
+    source = round(math.degrees(math.atan2(-east, -north)), 6)
+    if abs(source) >= 135.0:
+        return 0.0
+    return max(-max_turn_deg, min(max_turn_deg, source)) + 0.0
 
 
 def arenas_dir() -> Path:

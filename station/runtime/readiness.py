@@ -9,10 +9,10 @@ must not be READY, and the reason says where the blimp is and where it should be
     rules = ReadinessRules.of(arena, vehicle_params)
     reasons = vehicle_reasons(VehicleCheck(pose_ned, pose_age_s, battery_v), rules)
 
-The release pose is the arena file's (`[release]`: x = y = 0, `altitude_m` up, heading +x) and
-so are its tolerances (`ready_tolerance_m`, `ready_heading_tolerance_deg`); the plausible
-altitudes are the arena's (`limits.below_floor_m` to `limits.ceiling_m`); the battery threshold
-is the vehicle file's (`[battery] min_ready_v`).
+The release pose is the arena file's (`[release]`: x = y = 0, `altitude_m` up, `heading_deg`
+from +x) and so are its tolerances (`ready_tolerance_m`, `ready_heading_tolerance_deg`); the
+plausible altitudes are the arena's (`limits.below_floor_m` to `limits.ceiling_m`); the battery
+threshold is the vehicle file's (`[battery] min_ready_v`).
 """
 
 from __future__ import annotations
@@ -49,6 +49,7 @@ class ReadinessRules:
         r = arena.release
         return cls(
             release_p_ned_m=(0.0, 0.0, -r.altitude_m),
+            release_psi_rad=math.radians(r.heading_deg),
             tolerance_m=r.ready_tolerance_m,
             heading_tolerance_rad=math.radians(r.ready_heading_tolerance_deg),
             altitude_range_m=(arena.limits.below_floor_m, arena.limits.ceiling_m),

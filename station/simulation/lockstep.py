@@ -67,7 +67,7 @@ class FlightSettings:
     time_limit_s: float = 20.0
     control_dt_s: float = 0.025
     arena: Arena = field(default_factory=paper_arena)
-    """Where the flight runs (station/params/arena.py): its fans, and the defaults of the six
+    """Where the flight runs (station/params/arena.py): its fans, and the defaults of the seven
     settings below (the paper's arena's; `in_arena` takes another's)."""
     takeoff_s: float = field(default_factory=lambda: paper_arena().release.takeoff_s)
     takeoff_thrust_gf: float = field(
@@ -91,7 +91,7 @@ class FlightSettings:
     release_east_m: float = 0.0
     """Where the releaser holds the vehicle off the centre line (trial-to-trial jitter)."""
     release_yaw_rad: float = 0.0
-    """How far its heading is off +x in the releaser."""
+    """Its heading in the releaser, rad from +x (`in_arena`: the arena's `release.heading_deg`)."""
 
     @classmethod
     def in_arena(cls, arena: Arena, **overrides: Any) -> FlightSettings:
@@ -102,6 +102,7 @@ class FlightSettings:
             "takeoff_thrust_gf": arena.release.takeoff_thrust_gf,
             "takeoff_mode": arena.release.takeoff_mode,
             "start_altitude_m": arena.release.altitude_m,
+            "release_yaw_rad": math.radians(arena.release.heading_deg),
             "arena_length_m": arena.limits.length_m,
             "lateral_limit_m": arena.limits.lateral_limit_m,
         }
