@@ -6,15 +6,20 @@ the command line.
   there); the map's error along the logs' paths against the true wind they recorded (simulated
   flights) and, with `--wind`, against that scenario's steady wind.
 - `show FILE`: its arena, grid, flights, samples, where it knows the wind (confidence ≥
-  `--min-confidence`), the mean and maximum speed there, with `--wind` its error against that
-  scenario over those cells, and with `--benchmark` the cost of one query of 40 points.
+  `--min-confidence`), the mean and maximum speed there, the wind it knows at the releaser and
+  the release heading for it (the arena file's `release.heading_deg`: turn the releaser into a
+  side wind), with `--wind` its error against that scenario over those cells, and with
+  `--benchmark` the cost of one query of 40 points.
 - `clear FILE`: the same grid and arena, knowing nothing.
 
 JSON (`--json`), one document: fit {"out", "logs": [{"log", "samples", "source"}], "map": {the
 summary below}, "error_recorded" and "error_steady" ({"rms_mps", "mean_mps", "max_mps", "points",
 "against"} or None)}; show {"file", "map": {"arena", "flights", "sources", "samples", "cell_m",
 "sigma_m", "shape", "extent_ned_m", "min_confidence", "known_cells", "known_extent_ned_m",
-"mean_wind_mps", "max_wind_mps"}, "wind", "error" ({"rms_mps", "max_mps", "cells"} or None),
+"mean_wind_mps", "max_wind_mps"}, "release" ({"position_ned_m", "wind_ned_mps", "confidence",
+"heading_deg" (None where the map does not know the releaser's wind)} or None when the map's arena
+is not a shipped one and no `--arena` is given), "wind", "error" ({"rms_mps", "max_mps", "cells"}
+or None),
 "benchmark" ({"points", "calls", "p50_us", "p99_us"} or None)}; clear {"file", "arena",
 "flights_cleared"}.
 """
@@ -23,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -33,6 +39,7 @@ import numpy as np
 from station.commands.winds import check_wind
 from station.common.errors import UserError
 from station.common.jsonable import jsonable
+from station.common.settings import SettingsError
 from station.estimation.wind_map import WindMap, load_wind_map
 from station.experiments import wind_maps as wm
 from station.params.arena import Arena, load_arena
@@ -75,7 +82,7 @@ def register(subparsers: Any) -> None:
         "--min-confidence", type=float, default=0.5, help="a cell known from this (0.5)"
     )
     show.add_argument(
-        "--arena", default=None, help="the map's arena, for --wind (default: the one it names)"
+        "--arena", default=None, help="the map's arena, a name or file (default: the one it names)"
     )
     show.add_argument("--benchmark", action="store_true", help="time a query of 40 points")
     show.add_argument("--json", action="store_true", help="print one JSON document")
@@ -145,6 +152,34 @@ def _print_summary(s: dict[str, Any]) -> None:
     )
 
 
+def _show_arena(option: str | None, named: str, needed: bool) -> Arena | None:
+    """`show`'s arena: `--arena`, else the one the map names if it is a shipped one (None if
+    not, unless `needed`: then the words why)."""
+    try:
+        return load_arena(option or named)
+    except SettingsError:
+        if option is not None or needed:
+            raise
+        return None
+
+
+def _print_release(release: dict[str, Any] | None, arena: str) -> None:
+    if release is None:
+        print(f"at the releaser: give --arena FILE (arena {arena!r} is not a shipped one)")
+        return
+    north, east, _ = release["wind_ned_mps"]
+    towards = math.degrees(math.atan2(east, north)) % 360
+    wind = (
+        f"wind {math.hypot(north, east):.2f} m/s towards {towards:.0f}°"
+        f" (confidence {release['confidence']:.2f})"
+    )
+    heading = release["heading_deg"]
+    if heading is None:
+        print(f"at the releaser: {wind}, not known; fly it first")
+        return
+    print(f"at the releaser: {wind}; release heading {heading:+.0f}° (release.heading_deg)")
+
+
 def benchmark(wind_map: WindMap, points: int = 40, calls: int = 2000) -> dict[str, Any]:
     """The cost of `wind_at` for `points` positions along the arena's centreline (µs)."""
     x = np.linspace(0.0, 6.0, points)
@@ -170,14 +205,16 @@ def run_show(args: argparse.Namespace) -> int:
     wind = None if args.wind is None else check_wind("--wind", args.wind)
     wind_map = load_wind_map(args.file)
     summary = wm.map_summary(wind_map, args.min_confidence)
+    arena = _show_arena(args.arena, wind_map.arena, needed=wind is not None)
+    release = None if arena is None else wm.release_suggestion(wind_map, arena, args.min_confidence)
     error = None
-    if wind is not None:
-        arena = load_arena(args.arena or wind_map.arena)
+    if wind is not None and arena is not None:
         truth = wm.scenario_truth(wind, arena)
         error = wm.known_cells_error(wind_map, truth, args.min_confidence)
     report = {
         "file": str(args.file),
         "map": summary,
+        "release": release,
         "wind": args.wind,
         "error": error,
         "benchmark": benchmark(wind_map) if args.benchmark else None,
@@ -187,6 +224,7 @@ def run_show(args: argparse.Namespace) -> int:
         return 0
     print(f"{args.file}:")
     _print_summary(summary)
+    _print_release(release, wind_map.arena)
     if wind is not None:
         cells = "no cells" if error is None else f"{error['cells']} cells"
         print(f"against {args.wind} (steady) over the known {cells}: {_err(error)}")

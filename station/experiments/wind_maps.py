@@ -21,7 +21,7 @@ import numpy as np
 from station.common.errors import UserError
 from station.estimation.wind_map import WindMap
 from station.experiments.series import FlightSeries, series_of_log_file
-from station.params.arena import Arena
+from station.params.arena import Arena, release_heading_deg
 from station.simulation.winds import WindScenarioError, mean_wind_at, wind_field
 
 SETTLE_S = 0.5
@@ -164,6 +164,25 @@ def map_summary(wind_map: WindMap, min_confidence: float = 0.5) -> dict[str, Any
         else None,
         "mean_wind_mps": float(speed.mean()) if known else None,
         "max_wind_mps": float(speed.max()) if known else None,
+    }
+
+
+def release_suggestion(
+    wind_map: WindMap, arena: Arena, min_confidence: float = 0.5
+) -> dict[str, Any]:
+    """What the map says of the wind at the arena's releaser, and the release heading for it
+    (station/params/arena.py, `release_heading_deg`): {"position_ned_m", "wind_ned_mps",
+    "confidence", "heading_deg" (None where the map's confidence there is under
+    `min_confidence`)}."""
+    at = np.array([[0.0, 0.0, -arena.release.altitude_m]])
+    wind = np.asarray(wind_map.wind_at(at), dtype=float).reshape(3)
+    confidence = float(np.asarray(wind_map.confidence_at(at)).reshape(-1)[0])
+    known = confidence >= min_confidence
+    return {
+        "position_ned_m": at[0].tolist(),
+        "wind_ned_mps": wind.tolist(),
+        "confidence": confidence,
+        "heading_deg": release_heading_deg(wind) if known else None,
     }
 
 
