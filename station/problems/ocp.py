@@ -218,6 +218,12 @@ class MpcSettings:
     a margin of 3-5°, did not: docs/experiments.md, Track holding)."""
     track_heading_weight: float = 100.0
     """objective "track": the weight of the line-of-sight term, per rad²."""
+    track_max_ground_speed_mps: float = 1.5
+    """objective "track": the tailwind-raised ground speed asked for (`track_velocity`) never
+    passes this; 1.5 = the vehicles' forward-speed bound (`forward_speed_range_mps`, the
+    paper's v_b ≤ 1.5 m/s). Why: asked for more than its own bound allows (1.68 m/s in a
+    0.68 m/s tailwind), the MPC cut the thrust to its floor for 1.6 s, sank 0.6 m and drifted
+    0.35 m off the line (docs/experiments.md, Track holding)."""
     track_lookahead_m: float = 2.0
     """objective "track": an offset of this much asks for 1 rad of heading towards the line."""
     track_lateral_weight: float = 10.0
@@ -361,14 +367,15 @@ def track_velocity(
 
     U is `forward_speed_ref_mps` (the paper's ground-speed reference), raised by a tailwind so
     the air speed never falls below it (a tailwind would otherwise leave the vehicle too slow
-    through the air to steer). The air velocity (U − w_x, −w_y) sets the nose:
+    through the air to steer), up to `track_max_ground_speed_mps`. The air velocity
+    (U − w_x, −w_y) sets the nose:
     ψ = atan2(−w_y, U − w_x), clipped to ±`max_crab_deg`. For the "heading" objective ψ = 0
     and U = the reference (the paper)."""
     w = np.asarray(winds_ned_mps, dtype=float).reshape(-1, 3)
     u_ref = np.full(len(w), settings.forward_speed_ref_mps)
     if settings.objective != "track":
         return np.zeros(len(w)), u_ref
-    ground = u_ref + np.maximum(w[:, 0], 0.0)
+    ground = np.minimum(u_ref + np.maximum(w[:, 0], 0.0), settings.track_max_ground_speed_mps)
     limit = np.radians(settings.max_crab_deg)
     return np.clip(np.arctan2(-w[:, 1], ground - w[:, 0]), -limit, limit), ground
 

@@ -180,6 +180,13 @@ def test_crab_heading_cancels_the_side_wind_within_the_limit():
     assert psi[2] == pytest.approx(-np.radians(20.0))  # 63° wanted: the limit
     # A tailwind raises the ground speed so the air speed stays 1 m/s.
     assert ground[3] == pytest.approx(1.4) and psi[3] == pytest.approx(-np.arctan2(0.3, 1.0))
+    # Up to the vehicle's forward-speed bound: past it the air speed gives way instead.
+    strong = np.array([[0.68, -0.18, 0.0]])
+    psi, ground = ocp.track_velocity(st, strong)
+    assert st.track_max_ground_speed_mps == 1.5 and ground[0] == pytest.approx(1.5)
+    assert psi[0] == pytest.approx(np.arctan2(0.18, 1.5 - 0.68))
+    for vehicle in ("rgblimp-q", "rgblimp", "rgblimp-identified"):
+        assert load_vehicle(vehicle).limits.forward_speed_range_mps[1] == 1.5
     # Line of sight: an offset asks for more heading, but never past the limit.
     coef, target = ocp.line_of_sight_terms(st, np.zeros(3), np.array([0.2, 1.5, -1.5]))
     np.testing.assert_allclose(coef, [1 / st.track_lookahead_m, 0.0, 0.0])
