@@ -150,27 +150,32 @@ def hold_s(mode: str, takeoff_s: float) -> float:
 
 CALM_MPS = 0.05
 """`release_heading_deg`: a wind under this speed leaves the releaser along +x."""
+ABEAM_DEG = 75.0
+"""`release_heading_deg`: a wind from this far off the nose or more (abeam, with 15° to spare,
+or behind it) turns the releaser."""
 
 
 def release_heading_deg(wind_ned_mps: Iterable[float], max_turn_deg: float = 45.0) -> float:
-    """A release heading (degrees from +x, within ±`max_turn_deg`) for the steady wind
-    `wind_ned_mps` met at the releaser: the nose turned into the wind as far as `max_turn_deg`
-    allows, unless the wind comes from within 45° of the tail (or is calm): then +x.
+    """A release heading (degrees from +x) for the steady wind `wind_ned_mps` met at the
+    releaser: the nose turned `max_turn_deg` into the wind where the wind comes from abeam or
+    behind it (from more than `ABEAM_DEG` off the nose) but not from within 45° of the tail;
+    +x otherwise, and in calm air.
 
     Why: released at rest, the vehicle's sideslip is the angle between its nose and where the
     wind comes from, and broadside to it (the plant's fits extrapolated to β = ±90°) it turns out
-    of the corridor; with the wind from behind, turning the nose towards it only brings it
-    broadside. Flown with `mhe-mpc-map` and a controlled take-off in 0.7 m/s from every 5°
-    (docs/experiments.md, Track holding). `max_turn_deg`: the track MPC's `max_crab_deg`, so
-    the release asks for no more crab than the controller holds."""
+    of the corridor. With the wind from behind, turning the nose towards it only brings it
+    broadside; with the wind from ahead, along +x already flies (docs/experiments.md, Track
+    holding: 0.7 m/s from every 5°, `mhe-mpc-map` and `mhe-mpc-track`, a controlled take-off).
+    `max_turn_deg`: the track MPC's `max_crab_deg`, so the release asks for no more crab than
+    the controller holds."""
     north, east, *_ = (float(c) for c in wind_ned_mps)
     if math.hypot(north, east) < CALM_MPS:
         return 0.0
-    # Where the wind comes from, degrees from +x (rounded: 45° off the tail is the boundary).
+    # Where the wind comes from, degrees from +x (rounded: the boundaries are whole degrees).
     source = round(math.degrees(math.atan2(-east, -north)), 6)
-    if abs(source) >= 135.0:
+    if not ABEAM_DEG <= abs(source) < 135.0:
         return 0.0
-    return max(-max_turn_deg, min(max_turn_deg, source)) + 0.0
+    return math.copysign(min(max_turn_deg, abs(source)), source)
 
 
 def arenas_dir() -> Path:

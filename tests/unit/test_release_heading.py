@@ -35,15 +35,17 @@ def _towards(deg: float, speed: float = 0.7) -> list[float]:
         (270, 45.0),
         (60, -45.0),  # from behind the beam, more than 45° off the tail
         (300, 45.0),
-        (150, -30.0),  # from ahead: the nose straight into it
-        (210, 30.0),
+        (105, -45.0),  # from 75° off the nose: abeam, with 15° to spare
+        (255, 45.0),
+        (110, 0.0),  # from ahead of that: along +x already flies
+        (150, 0.0),
         (0, 0.0),  # a tailwind
         (45, 0.0),  # from 45° off the tail: turning only brings it broadside
         (315, 0.0),
         (180, 0.0),  # a headwind
     ],
 )
-def test_the_nose_turns_into_a_wind_from_the_side_or_ahead(towards, heading):
+def test_the_nose_turns_into_a_wind_from_abeam_or_behind_it(towards, heading):
     assert release_heading_deg(_towards(towards)) == pytest.approx(heading, abs=1e-9)
 
 
