@@ -164,10 +164,10 @@ def release_heading_deg(wind_ned_mps: Iterable[float], max_turn_deg: float = 45.
     Why: released at rest, the vehicle's sideslip is the angle between its nose and where the
     wind comes from, and broadside to it (the plant's fits extrapolated to β = ±90°) it turns out
     of the corridor. With the wind from behind, turning the nose towards it only brings it
-    broadside; with the wind from ahead, along +x already flies (docs/experiments.md, Track
-    holding: 0.7 m/s from every 5°, `mhe-mpc-map` and `mhe-mpc-track`, a controlled take-off).
-    `max_turn_deg`: the track MPC's `max_crab_deg`, so the release asks for no more crab than
-    the controller holds."""
+    broadside; with the wind from ahead, along +x already flies. Measured at 0.3-0.7 m/s from
+    every 5° with a controlled take-off (docs/experiments.md, Track holding). `max_turn_deg`:
+    the track MPC's `max_crab_deg`, so the release asks for no more crab than the controller
+    holds."""
     north, east, *_ = (float(c) for c in wind_ned_mps)
     if math.hypot(north, east) < CALM_MPS:
         return 0.0
