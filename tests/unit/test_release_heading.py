@@ -118,3 +118,18 @@ def test_turned_into_a_side_wind_the_track_mpc_holds_the_line_it_lost_broadside(
     turned = results[suggested]
     assert turned["exit_reason"] == "arena-end" and turned["in_corridor"]
     assert abs(turned["final_y_m"]) < 0.2
+
+
+def test_the_benchs_winds_around_are_the_shipped_files_and_bad_options_are_refused(tmp_path):
+    """`track_bench --around 0.7,45` writes the eight directions of examples/winds/: the same
+    names (which seed the trials) and the same winds."""
+    written = [Path(p) for p in track_bench.uniform_winds(0.7, 45.0, tmp_path)]
+    shipped = Path(SIDE_WIND).parent
+    assert [p.name for p in written] == [f"uniform-0.7-to-{d:03d}.toml" for d in range(0, 360, 45)]
+    for path in written:
+        [line] = [t for t in path.read_text().splitlines() if t.startswith("velocity_ned_mps")]
+        assert line in (shipped / path.name).read_text(encoding="utf-8").splitlines()
+    for bad in (["--around", "0"], ["--around", "0.7,0"], ["--release-heading", "100"]):
+        with pytest.raises(SystemExit) as exit_info:
+            track_bench.main(bad)
+        assert exit_info.value.code == 2
