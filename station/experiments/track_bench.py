@@ -36,14 +36,9 @@ import numpy as np
 
 from station.experiments.campaign import TrialSpec, fly_spec, plan
 from station.experiments.oracle_map import OracleWindMap
+from station.experiments.wind_maps import release_suggestion
 from station.flight import catalogue
-from station.params.arena import (
-    TAKEOFF_MODES,
-    Arena,
-    TakeoffMode,
-    paper_arena,
-    release_heading_deg,
-)
+from station.params.arena import TAKEOFF_MODES, Arena, TakeoffMode, paper_arena
 from station.simulation.winds import scenario_label
 
 
@@ -147,9 +142,7 @@ def heading_for(option: str, wind: str) -> float:
     wind's mean at the releaser."""
     if option != "into-wind":
         return float(option)
-    release = paper_arena().release
-    at = np.array([[0.0, 0.0, -release.altitude_m]])
-    return release_heading_deg(OracleWindMap.of(wind).wind_at(at).reshape(3))
+    return release_suggestion(OracleWindMap.of(wind), paper_arena())["heading_deg"]
 
 
 def main(argv: list[str] | None = None) -> int:

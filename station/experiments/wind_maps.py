@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from station.common.errors import UserError
+from station.common.lifecycle import WindField
 from station.estimation.wind_map import WindMap
 from station.experiments.series import FlightSeries, series_of_log_file
 from station.params.arena import Arena, release_heading_deg
@@ -168,13 +169,13 @@ def map_summary(wind_map: WindMap, min_confidence: float = 0.5) -> dict[str, Any
 
 
 def release_suggestion(
-    wind_map: WindMap, arena: Arena, min_confidence: float = 0.5
+    wind_map: WindField, arena: Arena, min_confidence: float = 0.5
 ) -> dict[str, Any]:
     """What the map says of the wind at the arena's releaser, and the release heading for it
     (station/params/arena.py, `release_heading_deg`): {"position_ned_m", "wind_ned_mps",
     "confidence", "heading_deg" (None where the map's confidence there is under
     `min_confidence`)}."""
-    at = np.array([[0.0, 0.0, -arena.release.altitude_m]])
+    at = np.array([arena.release.position_ned_m])
     wind = np.asarray(wind_map.wind_at(at), dtype=float).reshape(3)
     confidence = float(np.asarray(wind_map.confidence_at(at)).reshape(-1)[0])
     known = confidence >= min_confidence

@@ -69,6 +69,11 @@ class Release:
     ready_heading_tolerance_deg: float = 15.0
     """Readiness: its heading within this many degrees of the release heading."""
 
+    @property
+    def position_ned_m(self) -> Vec3:
+        """Where the releaser holds the vehicle: x = y = 0, `altitude_m` up (NED)."""
+        return (0.0, 0.0, -self.altitude_m)
+
 
 @dataclass(frozen=True)
 class Fan:

@@ -172,7 +172,7 @@ def arena_scene(log_time_ns: int, arena: Arena) -> dict[str, Any]:
     walls = [{"pose": _pose((length / 2, side * lateral, -ceiling / 2)),
               "size": _vec((length, 0.02, ceiling)), "color": WALL}
              for side in (-1, 1)]  # fmt: skip
-    release = (0.0, 0.0, -arena.release.altitude_m)
+    release = arena.release.position_ned_m
     fans = []
     texts = [_text(release, "release")]
     for name, fan in (("headwind", arena.fans.headwind), ("crosswind", arena.fans.crosswind)):

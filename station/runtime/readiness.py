@@ -33,7 +33,7 @@ the mocap rate itself falls out of its band."""
 class ReadinessRules:
     """Where the vehicle must be, and how charged, for the station to be READY."""
 
-    release_p_ned_m: tuple[float, float, float] = (0.0, 0.0, -paper_arena().release.altitude_m)
+    release_p_ned_m: tuple[float, float, float] = paper_arena().release.position_ned_m
     release_psi_rad: float = 0.0
     tolerance_m: float = paper_arena().release.ready_tolerance_m
     heading_tolerance_rad: float = math.radians(paper_arena().release.ready_heading_tolerance_deg)
@@ -48,7 +48,7 @@ class ReadinessRules:
     def of(cls, arena: Arena, battery: Battery) -> ReadinessRules:
         r = arena.release
         return cls(
-            release_p_ned_m=(0.0, 0.0, -r.altitude_m),
+            release_p_ned_m=r.position_ned_m,
             release_psi_rad=math.radians(r.heading_deg),
             tolerance_m=r.ready_tolerance_m,
             heading_tolerance_rad=math.radians(r.ready_heading_tolerance_deg),
