@@ -234,6 +234,12 @@ class MpcSettings:
     """objective "track": Qx on the yaw rate ω_z, per (rad/s)² (replaces state_weights[11];
     5 = the paper's). `TRACK_PRESET` sets 30: it damps the turn into a jet, which with the
     paper's 5 overshot the crab limit by up to 9° (docs/experiments.md, Track holding)."""
+    thrust_floor_restart: bool = False
+    """fast back end, the arm vehicle: when the warm start's first thrust is at its floor while
+    the vehicle is slower than asked, cost it at full thrust too (as it is, and with the lateral
+    mass mirrored) and start from the cheapest (`FastMpc._restart_if_cheaper`). Why: the plan
+    then has a second, slow local minimum that a warm start does not leave while the vehicle
+    sinks (docs/experiments.md, Track holding). `TRACK_PRESET` sets it."""
     map_residual_decay_s: float = 0.0
     """With a wind map: the MHE's residual (the estimate now minus the map here) is added to
     the map along the horizon, fading where the map is confident with this time constant
@@ -307,6 +313,7 @@ TRACK_PRESET: dict[str, Any] = {
     "track_yaw_rate_weight": 30.0,
     "mass_rate_weight": 3e3,
     "input_delay_s": 0.1,
+    "thrust_floor_restart": True,
 }
 """The track-holding MPC (pairs `mhe-mpc-track`, `mhe-mpc-map`): the line y = 0 and the
 altitude held, the heading crabbing into the wind, a 1.5 s horizon (20 samples of 75 ms: the
@@ -315,7 +322,8 @@ delay compensation for the actuators' lag and a heavier yaw-rate weight, so the 
 at the crab limit rather than swinging past it; the offset itself weighted beside the
 line-of-sight heading, so a vehicle blown off the line at a take-off in a quartering tailwind
 comes back before the arena's end (its subsection "The lateral weight and the horizon" of
-docs/experiments.md, Track holding)."""
+docs/experiments.md, Track holding); a plan stuck at the thrust floor restarted at full thrust
+(`thrust_floor_restart`)."""
 
 
 def track_mpc_settings(**overrides) -> MpcSettings:

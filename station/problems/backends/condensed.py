@@ -8,7 +8,8 @@ are then a few BLAS products in numpy (`station.problems.backends.fast`): that s
 than forming them in the generated C as well (docs/experiments.md, Solver back ends), and it keeps
 the weights out of the compiled library (one build serves every tuning).
 
-MPC: decision U = (u_0..u_{M−1}); returns X̄ (12, M+1) and G = ∂(x_1..x_M)/∂U (12M, 3M).
+MPC: decision U = (u_0..u_{M−1}); returns X̄ (12, M+1) and G = ∂(x_1..x_M)/∂U (12M, 3M)
+(`mpc_rollout`: X̄ alone).
 MHE: decision θ = (x_0, v_w); returns X̄ (12, N+1) and S = ∂(x_0..x_N)/∂θ (12(N+1), 15).
 """
 
@@ -48,6 +49,15 @@ def mpc_trajectory(step: ca.Function, horizon: int, *, use_codegen: bool) -> cod
         blocks.append(g_k)
     outputs = [ca.horzcat(x0, xs), ca.densify(ca.vertcat(*blocks))]
     return _build(ca.Function(name, [x0, us, ws], outputs), use_codegen)
+
+
+def mpc_rollout(step: ca.Function, horizon: int, *, use_codegen: bool) -> codegen.BufferedCall:
+    """(x0, U (3, M), W (3, M)) -> [X̄ (12, M+1)]: the trajectory alone, without G (a plan
+    costed, not linearised)."""
+    name = f"mpc_rollout_n{horizon}"
+    x0, us, ws = ca.MX.sym("x0", NX), ca.MX.sym("U", NU, horizon), ca.MX.sym("W", NW, horizon)
+    xs = step.mapaccum(horizon)(x0, us, ws)
+    return _build(ca.Function(name, [x0, us, ws], [ca.horzcat(x0, xs)]), use_codegen)
 
 
 def mhe_trajectory(step: ca.Function, horizon: int, *, use_codegen: bool) -> codegen.BufferedCall:

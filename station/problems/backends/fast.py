@@ -8,6 +8,9 @@ the Gauss-Newton Hessian is the cost's exact Hessian. State bounds are checked o
 linearised trajectory; if a step would leave one, that tick's QP is solved instead by the
 multiple-shooting QP with soft state bounds (HPIPM, `station.problems.backends.soft`), always
 feasible. Per tick: shift the previous solution one sample, one SQP step (`sqp_iterations` = 1).
+With `thrust_floor_restart` a shifted plan stuck at the thrust floor while the vehicle is slower
+than asked is costed against two restarts at full thrust first (three rollouts without
+sensitivities, `mpc_rollout`), and the cheapest is the tick's start.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from firmware_protocol.state import EAST, POSE, SURGE, YAW
 from station.model.dynamics import NU, NW, NX
 from station.params.vehicle import VehicleParams
 from station.problems import ocp
-from station.problems.backends.condensed import mhe_trajectory, mpc_trajectory
+from station.problems.backends.condensed import mhe_trajectory, mpc_rollout, mpc_trajectory
 from station.problems.backends.shooting import box_qp
 from station.problems.backends.soft import mpc_soft_solver, soft_cost_params
 from station.problems.backends.types import MheSolution, MheWindow, MpcSolution, stage_winds
@@ -30,6 +33,7 @@ _BOUND_TOL = 1e-9
 _CONVERGED_STEP = 1e-9
 _BACKTRACKS = 30
 _PENALTY_ROUNDS = 10
+_FLOOR_TOL = 1e-9
 
 
 def _violates_bounds(x: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> bool:
@@ -82,6 +86,13 @@ class FastMpc:
         self._los_ct: tuple[np.ndarray, np.ndarray] | None = None
         self._u: np.ndarray | None = None
         self._active: np.ndarray | None = None
+        # thrust_floor_restart: the arm vehicle's single thrust and lateral mass (input rows).
+        self._restart = settings.thrust_floor_restart and params.arm is not None
+        self.rollout = (
+            mpc_rollout(step, m, use_codegen=settings.solver.codegen) if self._restart else None
+        )
+        self.restart_checks = 0  # ticks whose warm start was stuck at the floor, costed
+        self.restarts = 0  # of them, those restarted
 
     def reset(self) -> None:
         self._u = None
@@ -146,6 +157,9 @@ class FastMpc:
         winds = stage_winds(wind, m)
         refs = self._references(winds)
         self._los_ct = None
+        restarted = False
+        if self._restart and self._stuck_at_floor(x0, refs):
+            restarted = self._restart_if_cheaper(x0, winds, u_prev, refs)
         total_iters, ok, status, x_pred = 0, True, "ok", None
         for _ in range(n_iter):
             xs, h, f, g = self.qp(x0, self._u, winds, u_prev, refs)
@@ -168,7 +182,46 @@ class FastMpc:
         if not ok or x_pred is None:
             self.reset()
             return MpcSolution(np.zeros((m, NU)), np.zeros((m + 1, NX)), total_iters, False, status)
+        if restarted:
+            status = f"{status} (restarted at full thrust)"
         return MpcSolution(self._guess.T.copy(), x_pred.T.copy(), total_iters, True, status)
+
+    def _stuck_at_floor(self, x0: np.ndarray, refs) -> bool:
+        """Is the warm start's first thrust at its floor while the vehicle is slower than the
+        first stage asks? (Faster than asked, the floor is what the cost wants.)"""
+        at_floor = self._guess[0, 0] <= self.u_lo[0] + _FLOOR_TOL
+        return bool(at_floor and x0[SURGE] < refs[0][SURGE, 0])
+
+    def _restart_if_cheaper(self, x0, winds, u_prev, refs) -> bool:
+        """Replace the warm start U by a restart if one costs less (`thrust_floor_restart`).
+
+        Two candidates: U at full thrust, and U at full thrust with the lateral mass mirrored
+        across the centre line. Why: the turn the lateral mass gives changes sign with the
+        thrust (near the floor the mass's offset turns the hull one way, at speed the bank it
+        causes turns it the other), so the plan has two local minima, and a warm start in the
+        slow one stays there while the vehicle sinks (docs/experiments.md, Track holding).
+        """
+        if self.rollout is None:
+            raise RuntimeError("FastMpc: thrust_floor_restart is off")
+        self.restart_checks += 1
+        u = self._guess
+        xs = self.rollout(x0, u, winds)[0].copy()
+        self._los_ct = ocp.line_of_sight_terms(self.settings, refs[0][YAW], xs[EAST, 1:])
+        best, best_cost = u, self.cost(xs, u, u_prev, refs)
+        for mirror in (False, True):
+            trial = u.copy()
+            trial[0] = self.u_hi[0]
+            if mirror:
+                trial[2] = -trial[2]
+            cost = self.cost(self.rollout(x0, trial, winds)[0], trial, u_prev, refs)
+            if cost < best_cost:
+                best, best_cost = trial, cost
+        self._los_ct = None
+        if best is u:
+            return False
+        self._u, self._active = best, None
+        self.restarts += 1
+        return True
 
     def cost(self, xs: np.ndarray, u: np.ndarray, u_prev: np.ndarray, refs=None) -> float:
         """The MPC cost of a trajectory (without the constant term of x_0)."""
