@@ -275,7 +275,9 @@ def tick_records(
         if t_flight_s is not None:
             command["t_flight_s"] = t_flight_s
         if out.control is not None:
-            command.update(proposal=out.control.u, veto=out.veto)
+            command.update(
+                proposal=out.control.u, veto=out.veto, controller_status=out.control.stats.status
+            )
         thrust_gf, dx_mm, dy_mm = arm_command_wire(out.u)
         command.update(thrust_gf=thrust_gf, delta_x_mm=dx_mm, delta_y_mm=dy_mm)
         records.append(("/command", command))

@@ -87,6 +87,8 @@ def _command() -> dict[str, Any]:
         "proposal": vector(3, "the controller's proposal before the supervisor, SI:"
                               " [thrust N, moving mass δx m, δy m]"),
         "veto": {"type": "string", "description": "the supervisor's veto, in words ('': none)"},
+        "controller_status": {"type": "string", "description": "the controller's solver status"
+                              " ('ok', 'ok (restarted at full thrust)', a failure in words)"},
         "thrust_gf": num("the thrust sent, gram-force"),
         "delta_x_mm": num("the moving mass's x sent (body forward), mm"),
         "delta_y_mm": num("the moving mass's y sent (body right), mm"),

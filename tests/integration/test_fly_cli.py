@@ -53,6 +53,7 @@ def test_a_lockstep_flight_writes_the_same_flight_log_as_the_station(tmp_path):
     assert records["/events"][-1]["text"] == "flight over: arena-end"
     control = [r for r in records["/command"] if r["phase"] == "control"]
     assert all("proposal" in r and "thrust_gf" in r for r in control)
+    assert {r["controller_status"] for r in control} == {"ok"}  # the PID's, every tick
 
 
 def test_a_lockstep_flight_on_a_full_disk_is_refused_before_it_flies():

@@ -9,6 +9,7 @@ import pytest
 
 from station.experiments import campaign, track_bench
 from station.experiments.campaign import plan
+from station.experiments.oracle_map import OracleWindMap
 from station.params.vehicle import GF_TO_N, load_vehicle
 from station.problems import ocp
 from station.problems.backends.fast import FastMpc
@@ -86,6 +87,9 @@ def test_the_tailwind_trial_that_sank_now_holds_the_line(tmp_path, monkeypatch):
     arena = track_bench.arena_with_takeoff("controlled")
     spec = plan(["mhe-mpc-map"], [wind], 2, 0, arena=arena)[1]
     fixed = track_bench.fly(spec)
+    flown = campaign.fly_spec(spec, OracleWindMap.of(spec.wind))
+    statuses = [s.status for s in flown.controller_stats if s is not None]
+    assert 0 < statuses.count("ok (restarted at full thrust)") < 10
     monkeypatch.setitem(ocp.TRACK_PRESET, "thrust_floor_restart", False)
     monkeypatch.setattr(campaign, "_PAIRS", {})  # the campaign's pairs are built once
     stuck = track_bench.fly(spec)
