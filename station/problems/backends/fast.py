@@ -86,7 +86,7 @@ class FastMpc:
         self._los_ct: tuple[np.ndarray, np.ndarray] | None = None
         self._u: np.ndarray | None = None
         self._active: np.ndarray | None = None
-        # thrust_floor_restart: the arm vehicle's single thrust and lateral mass (input rows).
+        # thrust_floor_restart needs the arm vehicle's inputs: row 0 its one thrust, row 2 δy.
         self._restart = settings.thrust_floor_restart and params.arm is not None
         self.rollout = (
             mpc_rollout(step, m, use_codegen=settings.solver.codegen) if self._restart else None
@@ -196,10 +196,10 @@ class FastMpc:
         """Replace the warm start U by a restart if one costs less (`thrust_floor_restart`).
 
         Two candidates: U at full thrust, and U at full thrust with the lateral mass mirrored
-        across the centre line. Why: the turn the lateral mass gives changes sign with the
-        thrust (near the floor the mass's offset turns the hull one way, at speed the bank it
-        causes turns it the other), so the plan has two local minima, and a warm start in the
-        slow one stays there while the vehicle sinks (docs/experiments.md, Track holding).
+        across the centre line. Why: the way the lateral mass turns the nose changes sign with
+        the thrust (in the model: at the floor δy < 0 turns it to +ψ, at full thrust δy > 0
+        does), so the plan has two local minima, and a warm start in the slow one stays there
+        while the vehicle sinks (docs/experiments.md, Track holding).
         """
         if self.rollout is None:
             raise RuntimeError("FastMpc: thrust_floor_restart is off")
