@@ -33,7 +33,6 @@ _BOUND_TOL = 1e-9
 _CONVERGED_STEP = 1e-9
 _BACKTRACKS = 30
 _PENALTY_ROUNDS = 10
-_FLOOR_TOL = 1e-9
 
 
 def _violates_bounds(x: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> bool:
@@ -86,10 +85,11 @@ class FastMpc:
         self._los_ct: tuple[np.ndarray, np.ndarray] | None = None
         self._u: np.ndarray | None = None
         self._active: np.ndarray | None = None
-        # thrust_floor_restart needs the arm vehicle's inputs: row 0 its one thrust, row 2 δy.
-        self._restart = settings.thrust_floor_restart and params.arm is not None
+        # thrust_floor_restart (None: off) needs the arm vehicle's inputs: row 0 its one
+        # thrust, row 2 δy.
+        restart = settings.thrust_floor_restart and params.arm is not None
         self.rollout = (
-            mpc_rollout(step, m, use_codegen=settings.solver.codegen) if self._restart else None
+            mpc_rollout(step, m, use_codegen=settings.solver.codegen) if restart else None
         )
         self.restart_checks = 0  # ticks whose warm start was stuck at the floor, costed
         self.restarts = 0  # of them, those restarted
@@ -158,7 +158,7 @@ class FastMpc:
         refs = self._references(winds)
         self._los_ct = None
         restarted = False
-        if self._restart and self._stuck_at_floor(x0, refs):
+        if self.rollout is not None and self._stuck_at_floor(x0, refs):
             restarted = self._restart_if_cheaper(x0, winds, u_prev, refs)
         total_iters, ok, status, x_pred = 0, True, "ok", None
         for _ in range(n_iter):
@@ -189,7 +189,7 @@ class FastMpc:
     def _stuck_at_floor(self, x0: np.ndarray, refs) -> bool:
         """Is the warm start's first thrust at its floor while the vehicle is slower than the
         first stage asks? (Faster than asked, the floor is what the cost wants.)"""
-        at_floor = self._guess[0, 0] <= self.u_lo[0] + _FLOOR_TOL
+        at_floor = self._guess[0, 0] <= self.u_lo[0] + _BOUND_TOL
         return bool(at_floor and x0[SURGE] < refs[0][SURGE, 0])
 
     def _restart_if_cheaper(self, x0, winds, u_prev, refs) -> bool:
